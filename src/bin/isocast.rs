@@ -1,0 +1,411 @@
+//! The command line (SPEC 5): parses arguments, runs the library, prints and writes results.
+//! Every error a user can cause ends as one message on standard error and exit status 2.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+use clap::{Args, Parser, Subcommand};
+use glam::DVec3;
+
+use isocast::error::{Error, Result};
+use isocast::kdtree::DEFAULT_LEAF_CELLS;
+use isocast::ray::Camera;
+use isocast::render::{RenderOptions, Renderer, ShadeMode};
+use isocast::sample::{REFINE, Refine, SampleSettings};
+use isocast::scene::{BUILTIN, DEFAULT_SCENE, LoadLimits, Scene};
+use isocast::shade::{NORMALS, NormalMethod};
+use isocast::traverse::{self, DEFAULT_TRAVERSAL, VARIANTS};
+
+#[derive(Parser)]
+#[command(
+    name = "isocast",
+    version,
+    about = "Ray casting of sparse isosurfaces and their CSG"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Render a scene to a PNG (and optionally depth and normal PFMs).
+    Render(Box<RenderArgs>),
+    /// List the built-in scenes.
+    Scenes,
+    /// List the traversal, refine and normal methods.
+    Variants,
+    /// Build a scene and describe its fields, cells, memory and tree, without rendering.
+    Info(SceneArgs),
+}
+
+#[derive(Args)]
+struct SceneArgs {
+    /// A .toml scene file or a built-in scene's name.
+    scene: Option<String>,
+    /// Move the isovalue of a one-field scene, in the field's own units.
+    #[arg(long)]
+    iso: Option<f64>,
+    /// Voxels per cell edge (overrides the scene's grid.cell).
+    #[arg(long)]
+    cell: Option<u32>,
+    /// Maximum cells per kd-tree leaf.
+    #[arg(long, default_value_t = DEFAULT_LEAF_CELLS)]
+    leaf_cells: u32,
+    /// Memory budget for loaded fields, in MiB.
+    #[arg(long, default_value_t = 8192)]
+    max_memory: u64,
+}
+
+#[derive(Args)]
+struct RenderArgs {
+    #[command(flatten)]
+    scene: SceneArgs,
+    #[arg(long, default_value_t = 512)]
+    width: u32,
+    #[arg(long, default_value_t = 512)]
+    height: u32,
+    /// The shaded image (8-bit sRGB PNG).
+    #[arg(long, default_value = "isocast.png")]
+    out: PathBuf,
+    /// Distance from the eye to the hit per pixel (one-channel PFM, +inf where nothing is hit).
+    #[arg(long)]
+    depth: Option<PathBuf>,
+    /// Unit outward normal per pixel (three-channel PFM, 0 0 0 where nothing is hit).
+    #[arg(long)]
+    normals: Option<PathBuf>,
+    /// Print one JSON line of statistics on standard output.
+    #[arg(long)]
+    stats: bool,
+    #[arg(long, value_parser = vec3)]
+    eye: Option<DVec3>,
+    #[arg(long, value_parser = vec3)]
+    target: Option<DVec3>,
+    #[arg(long, value_parser = vec3)]
+    up: Option<DVec3>,
+    /// Vertical field of view in degrees.
+    #[arg(long)]
+    fov: Option<f64>,
+    /// Traversal variant (see `isocast variants`).
+    #[arg(long, default_value = DEFAULT_TRAVERSAL)]
+    traversal: String,
+    /// Samples per cell segment.
+    #[arg(long, default_value_t = SampleSettings::default().samples)]
+    samples: u32,
+    /// Refinement of the first sign change (see `isocast variants`).
+    #[arg(long, default_value = SampleSettings::default().refine.name())]
+    refine: String,
+    /// Normal method (see `isocast variants`).
+    #[arg(long, default_value = "gradient")]
+    normal_method: String,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// `phong` or `depth` (grey by distance).
+    #[arg(long, default_value = "phong")]
+    shade: String,
+    /// Hard shadows: one shadow ray per light through the same traversal.
+    #[arg(long)]
+    shadows: bool,
+    /// Background colour, linear RGB from 0 to 1.
+    #[arg(long, value_parser = vec3, default_value = "0.02,0.02,0.03")]
+    background: DVec3,
+}
+
+fn vec3(s: &str) -> std::result::Result<DVec3, String> {
+    let parts: Vec<&str> = s.split(',').collect();
+    if parts.len() != 3 {
+        return Err(format!("expected X,Y,Z, found '{s}'"));
+    }
+    let mut v = [0.0; 3];
+    for (x, p) in v.iter_mut().zip(&parts) {
+        *x = p
+            .trim()
+            .parse::<f64>()
+            .map_err(|_| format!("'{p}' is not a number"))?;
+        if !x.is_finite() {
+            return Err(format!("'{p}' is not a finite number"));
+        }
+    }
+    Ok(DVec3::from_array(v))
+}
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => e.exit(),
+    };
+    let result = match cli.command {
+        Command::Render(a) => render(*a),
+        Command::Scenes => {
+            for b in BUILTIN {
+                println!("{:<24} {}", b.name, b.about);
+            }
+            Ok(())
+        }
+        Command::Variants => {
+            variants();
+            Ok(())
+        }
+        Command::Info(a) => info(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("isocast: {e}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn variants() {
+    for v in VARIANTS {
+        let default = if v.name == DEFAULT_TRAVERSAL {
+            " (default)"
+        } else {
+            ""
+        };
+        println!("traversal      {:<10} {}{default}", v.name, v.about);
+    }
+    let def = SampleSettings::default().refine;
+    for r in REFINE {
+        let default = if r.refine == def { " (default)" } else { "" };
+        println!("refine         {:<10} {}{default}", r.name, r.about);
+    }
+    for n in NORMALS {
+        let default = if n.method == NormalMethod::Gradient {
+            " (default)"
+        } else {
+            ""
+        };
+        println!("normal-method  {:<10} {}{default}", n.name, n.about);
+    }
+}
+
+/// Reads the scene and applies the command line's scene options; returns it with `load_ms`.
+fn load(a: &SceneArgs) -> Result<(Scene, f64)> {
+    let start = Instant::now();
+    let limits = LoadLimits {
+        max_memory: a.max_memory.saturating_mul(1 << 20),
+    };
+    let mut scene = Scene::load(a.scene.as_deref().unwrap_or(DEFAULT_SCENE), &limits)?;
+    if let Some(iso) = a.iso {
+        if !iso.is_finite() {
+            return Err(Error::Usage("--iso must be a finite number".into()));
+        }
+        scene.set_iso(iso)?;
+    }
+    if let Some(cell) = a.cell {
+        if !(1..=64).contains(&cell) {
+            return Err(Error::Usage(format!(
+                "--cell must be from 1 to 64 voxels, found {cell}"
+            )));
+        }
+        scene.grid.cell = cell;
+    }
+    if a.leaf_cells == 0 {
+        return Err(Error::Usage("--leaf-cells must be at least 1".into()));
+    }
+    Ok((scene, start.elapsed().as_secs_f64() * 1e3))
+}
+
+fn info(a: SceneArgs) -> Result<()> {
+    let (scene, load_ms) = load(&a)?;
+    let (iso, build_ms) = isocast::build(&scene, a.leaf_cells)?;
+    let g = &scene.grid;
+    let names = scene.field_names();
+    println!("scene        {}", scene.name);
+    println!(
+        "grid         {} x {} x {} nodes, origin {:?}, spacing {:?}, cell {}",
+        g.dims.x,
+        g.dims.y,
+        g.dims.z,
+        g.origin.to_array(),
+        g.spacing.to_array(),
+        g.cell
+    );
+    for f in &scene.fields {
+        let kind = match &f.source {
+            isocast::field::Source::Primitive(p) => p.kind().to_string(),
+            isocast::field::Source::Volume(v) => format!("volume {:?}", v.dims.to_array()),
+        };
+        println!("field        {:<10} {kind}, iso {}", f.name, f.iso);
+    }
+    println!("csg          {}", scene.csg.display(&names));
+    let total = g.cells_per_axis();
+    let total = total.x as u64 * total.y as u64 * total.z as u64;
+    let cells = &iso.cells;
+    println!(
+        "cells        {} stored of {total} ({:.2}%)",
+        cells.len(),
+        100.0 * cells.len() as f64 / total as f64
+    );
+    for (f, slab) in cells.slabs.iter().enumerate() {
+        println!(
+            "slab         {:<10} {} cells",
+            names[f],
+            slab.len() / cells.block_len
+        );
+    }
+    println!(
+        "program ops  {} ({:.2} per cell)",
+        cells.ops.len(),
+        cells.ops.len() as f64 / cells.len().max(1) as f64
+    );
+    println!(
+        "tree         {} nodes in the array, {} reachable, depth {}, at most {} cells per leaf",
+        iso.tree.nodes.len(),
+        iso.tree.reachable,
+        iso.tree.depth,
+        iso.tree.leaf_cells
+    );
+    println!(
+        "memory       {} bytes (cells {}, tree {})",
+        cells.memory_bytes() + iso.tree.memory_bytes(),
+        cells.memory_bytes(),
+        iso.tree.memory_bytes()
+    );
+    println!("time         load {load_ms:.1} ms, build {build_ms:.1} ms");
+    Ok(())
+}
+
+fn render(a: RenderArgs) -> Result<()> {
+    let (scene, load_ms) = load(&a.scene)?;
+    let traversal = traverse::find(&a.traversal).ok_or_else(|| {
+        let names: Vec<_> = VARIANTS.iter().map(|v| v.name).collect();
+        Error::Usage(format!(
+            "--traversal: unknown '{}' (known: {})",
+            a.traversal,
+            names.join(", ")
+        ))
+    })?;
+    let refine = Refine::from_name(&a.refine).ok_or_else(|| {
+        let names: Vec<_> = REFINE.iter().map(|r| r.name).collect();
+        Error::Usage(format!(
+            "--refine: unknown '{}' (known: {})",
+            a.refine,
+            names.join(", ")
+        ))
+    })?;
+    let normals = NormalMethod::from_name(&a.normal_method).ok_or_else(|| {
+        let names: Vec<_> = NORMALS.iter().map(|n| n.name).collect();
+        Error::Usage(format!(
+            "--normal-method: unknown '{}' (known: {})",
+            a.normal_method,
+            names.join(", ")
+        ))
+    })?;
+    let shade = match a.shade.as_str() {
+        "phong" => ShadeMode::Phong,
+        "depth" => ShadeMode::Depth,
+        other => {
+            return Err(Error::Usage(format!(
+                "--shade: unknown '{other}' (known: phong, depth)"
+            )));
+        }
+    };
+    if a.samples < 2 || a.samples > 1_000_000 {
+        return Err(Error::Usage(format!(
+            "--samples must be from 2 to 1000000, found {}",
+            a.samples
+        )));
+    }
+    if a.width == 0 || a.height == 0 || a.width as u64 * a.height as u64 > 1 << 28 {
+        return Err(Error::Usage(format!(
+            "--width and --height must be at least 1 and at most 2^28 pixels together, found {}x{}",
+            a.width, a.height
+        )));
+    }
+    let threads = match a.threads {
+        Some(0) => return Err(Error::Usage("--threads must be at least 1".into())),
+        Some(n) => n,
+        None => std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1),
+    };
+    if a.background.min_element() < 0.0 || a.background.max_element() > 1.0 {
+        return Err(Error::Usage(
+            "--background components must be from 0 to 1".into(),
+        ));
+    }
+
+    let mut cam = scene
+        .camera
+        .clone()
+        .unwrap_or_else(|| Camera::framing(&scene.grid, a.fov.unwrap_or(40.0)));
+    if let Some(e) = a.eye {
+        cam.eye = e;
+    }
+    if let Some(t) = a.target {
+        cam.target = t;
+    }
+    if let Some(u) = a.up {
+        cam.up = u;
+    }
+    if let Some(f) = a.fov {
+        cam.fov_y = f;
+    }
+    cam.check()
+        .map_err(|m| Error::Usage(format!("camera: {m}")))?;
+
+    let (iso, build_ms) = isocast::build(&scene, a.scene.leaf_cells)?;
+    let camera = Camera::new(&cam, a.width, a.height);
+    let lights = if scene.lights.is_empty() {
+        vec![camera.default_light(cam.target)]
+    } else {
+        scene.lights.clone()
+    };
+    let opts = RenderOptions {
+        width: a.width,
+        height: a.height,
+        traversal,
+        settings: SampleSettings {
+            samples: a.samples,
+            refine,
+        },
+        normals,
+        threads,
+        shade,
+        shadows: a.shadows,
+        background: a.background.as_vec3(),
+    };
+    let frame = Renderer::new(&iso, &camera, &lights, &scene.material, &opts).render()?;
+
+    isocast::image::write_png(&a.out, frame.width, frame.height, &frame.rgb)?;
+    if let Some(p) = &a.depth {
+        isocast::image::write_pfm(p, frame.width, frame.height, 1, &frame.depth)?;
+    }
+    if let Some(p) = &a.normals {
+        let flat: Vec<f32> = frame.normals.iter().flatten().copied().collect();
+        isocast::image::write_pfm(p, frame.width, frame.height, 3, &flat)?;
+    }
+    if a.stats {
+        let rays = a.width as u64 * a.height as u64;
+        let stats = serde_json::json!({
+            "scene": scene.name,
+            "width": a.width,
+            "height": a.height,
+            "rays": rays,
+            "hits": frame.hits,
+            "fields": scene.fields.len(),
+            "cells": iso.cells.len(),
+            "memory_bytes": iso.cells.memory_bytes() + iso.tree.memory_bytes(),
+            "tree_nodes": iso.tree.nodes.len(),
+            "tree_depth": iso.tree.depth,
+            "leaf_cells": iso.tree.leaf_cells,
+            "load_ms": load_ms,
+            "build_ms": build_ms,
+            "render_ms": frame.render_ms,
+            "mrays_per_s": rays as f64 / (frame.render_ms * 1e3).max(1e-9),
+            "threads": threads,
+            "traversal": traversal.name,
+            "refine": refine.name(),
+            "samples": a.samples,
+            "normals": normals.name(),
+            "shadows": a.shadows,
+        });
+        println!("{stats}");
+    }
+    Ok(())
+}

@@ -1,0 +1,288 @@
+//! The sparse cell grid: only the cells the scene's surface can pass, each self-contained.
+//!
+//! The grid is cut into cells of `cell`³ voxels from node 0 (the last along an axis may be
+//! thinner). A cell is stored when the CSG expression, pushed through the node minima and
+//! maxima of its fields as intervals, can change sign in it, or when it is inside the solid
+//! and touches the grid box, whose faces are then surface (SPEC 1). A stored cell keeps its
+//! simplified CSG program and, for each field left in it, a block of `(cell+1)³` node samples.
+//!
+//! Layout (structure of arrays, no heap allocation per cell):
+//! - `slabs[f]`: one contiguous `f32` slab per field; a cell's block for field `f` starts at
+//!   a multiple of `block_len`, x fastest. Cells thinner than `cell` repeat their last node.
+//! - per cell, parallel arrays: `coord` (cell coordinate), `lo`/`hi` (grid-space bounds),
+//!   `slots[slot_start[c]..slot_start[c+1]]` (field and slab offset of each slot),
+//!   `ops[prog_start[c]..prog_start[c+1]]` (the postfix program; empty means solid inside).
+//! - `map`: cell coordinate → cell index, for neighbours (central differences across cells).
+//!
+//! Invariant: every slot of a cell is read by its program; every program is non-constant
+//! unless its cell is a solid boundary cell.
+
+use glam::{UVec3, Vec3};
+use rayon::prelude::*;
+use rustc_hash::FxHashMap;
+
+use crate::csg::{Class, Op, Simplified};
+use crate::field::Grid;
+use crate::sample::trilinear;
+use crate::scene::Scene;
+
+/// One slot of a cell: which field, and where its block starts in that field's slab.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, bytemuck::Pod, bytemuck::Zeroable)]
+#[repr(C)]
+pub struct Slot {
+    pub field: u32,
+    pub offset: u32,
+}
+
+#[derive(Debug)]
+pub struct CellGrid {
+    pub grid: Grid,
+    pub cells_per_axis: UVec3,
+    /// Samples along a block edge: `cell + 1`.
+    pub side: usize,
+    /// Samples in one block: `side³`.
+    pub block_len: usize,
+    pub coord: Vec<UVec3>,
+    pub lo: Vec<Vec3>,
+    pub hi: Vec<Vec3>,
+    pub slot_start: Vec<u32>,
+    pub slots: Vec<Slot>,
+    pub prog_start: Vec<u32>,
+    pub ops: Vec<Op>,
+    pub slabs: Vec<Vec<f32>>,
+    pub map: FxHashMap<u64, u32>,
+}
+
+/// What the builder found for one cell before it is laid out.
+struct Built {
+    coord: UVec3,
+    fields: Vec<usize>,
+    ops: Vec<Op>,
+    blocks: Vec<f32>,
+}
+
+impl CellGrid {
+    pub fn build(scene: &Scene) -> CellGrid {
+        let grid = scene.grid.clone();
+        let n = grid.cells_per_axis();
+        let side = grid.cell as usize + 1;
+        let block_len = side * side * side;
+        let nf = scene.fields.len();
+
+        // Each z-layer of cells is independent; layers are concatenated in order, so the cell
+        // order (z, then y, then x) does not depend on the thread count.
+        let layers: Vec<Vec<Built>> = (0..n.z)
+            .into_par_iter()
+            .map(|cz| {
+                let mut out = vec![];
+                let mut blocks = vec![0.0f32; nf * block_len];
+                let mut bounds = vec![(0.0f32, 0.0f32); nf];
+                let mut sampled = vec![false; nf];
+                let mut class = vec![Class::Mixed; nf];
+                for cy in 0..n.y {
+                    for cx in 0..n.x {
+                        let coord = UVec3::new(cx, cy, cz);
+                        let lo = coord * grid.cell;
+                        let hi = (lo + UVec3::splat(grid.cell)).min(grid.dims - UVec3::ONE);
+                        for (f, field) in scene.fields.iter().enumerate() {
+                            sampled[f] = false;
+                            let cheap = field.lipschitz_bound(&grid, lo, hi);
+                            bounds[f] = match cheap {
+                                Some(b) if Class::of(b.0, b.1) != Class::Mixed => b,
+                                _ => {
+                                    sampled[f] = true;
+                                    let blk = &mut blocks[f * block_len..(f + 1) * block_len];
+                                    sample_block(field, &grid, lo, hi, side, blk)
+                                }
+                            };
+                            class[f] = Class::of(bounds[f].0, bounds[f].1);
+                        }
+                        let on_boundary =
+                            lo.cmpeq(UVec3::ZERO).any() || hi.cmpeq(grid.dims - UVec3::ONE).any();
+                        match scene.csg.simplify(&class) {
+                            Simplified::Outside => {}
+                            Simplified::Inside => {
+                                if on_boundary {
+                                    out.push(Built {
+                                        coord,
+                                        fields: vec![],
+                                        ops: vec![],
+                                        blocks: vec![],
+                                    });
+                                }
+                            }
+                            Simplified::Expr(e) => {
+                                let mut used = vec![];
+                                e.fields(&mut used);
+                                let mut ops = vec![];
+                                e.compile(&used, &mut ops);
+                                let mut cell_blocks = Vec::with_capacity(used.len() * block_len);
+                                for &f in &used {
+                                    debug_assert!(sampled[f], "a mixed field was sampled");
+                                    cell_blocks.extend_from_slice(
+                                        &blocks[f * block_len..(f + 1) * block_len],
+                                    );
+                                }
+                                out.push(Built {
+                                    coord,
+                                    fields: used,
+                                    ops,
+                                    blocks: cell_blocks,
+                                });
+                            }
+                        }
+                    }
+                }
+                out
+            })
+            .collect();
+
+        let count: usize = layers.iter().map(Vec::len).sum();
+        let mut cg = CellGrid {
+            cells_per_axis: n,
+            side,
+            block_len,
+            coord: Vec::with_capacity(count),
+            lo: Vec::with_capacity(count),
+            hi: Vec::with_capacity(count),
+            slot_start: Vec::with_capacity(count + 1),
+            slots: vec![],
+            prog_start: Vec::with_capacity(count + 1),
+            ops: vec![],
+            slabs: vec![vec![]; nf],
+            map: FxHashMap::default(),
+            grid,
+        };
+        cg.slot_start.push(0);
+        cg.prog_start.push(0);
+        for b in layers.into_iter().flatten() {
+            let index = cg.coord.len() as u32;
+            let lo = b.coord * cg.grid.cell;
+            let hi = (lo + UVec3::splat(cg.grid.cell)).min(cg.grid.dims - UVec3::ONE);
+            cg.map.insert(cg.key(b.coord), index);
+            cg.coord.push(b.coord);
+            cg.lo.push(lo.as_vec3());
+            cg.hi.push(hi.as_vec3());
+            for (s, &f) in b.fields.iter().enumerate() {
+                let slab = &mut cg.slabs[f];
+                let offset = u32::try_from(slab.len()).expect("slab offsets fit in u32");
+                slab.extend_from_slice(&b.blocks[s * block_len..(s + 1) * block_len]);
+                cg.slots.push(Slot {
+                    field: f as u32,
+                    offset,
+                });
+            }
+            cg.ops.extend_from_slice(&b.ops);
+            cg.slot_start.push(cg.slots.len() as u32);
+            cg.prog_start.push(cg.ops.len() as u32);
+        }
+        cg
+    }
+
+    pub fn len(&self) -> usize {
+        self.coord.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.coord.is_empty()
+    }
+
+    /// The map key of a cell coordinate.
+    #[inline]
+    pub fn key(&self, c: UVec3) -> u64 {
+        let n = self.cells_per_axis;
+        c.x as u64 + n.x as u64 * (c.y as u64 + n.y as u64 * c.z as u64)
+    }
+
+    /// The stored cell containing grid point `p`, if any (points on a shared face go to the
+    /// cell above it, the grid's last face to the last cell).
+    pub fn cell_at(&self, p: Vec3) -> Option<u32> {
+        let max = self.grid.grid_max().as_vec3();
+        if !(p.cmpge(Vec3::ZERO).all() && p.cmple(max).all()) {
+            return None;
+        }
+        let c = (p / self.grid.cell as f32)
+            .floor()
+            .as_uvec3()
+            .min(self.cells_per_axis - UVec3::ONE);
+        self.map.get(&self.key(c)).copied()
+    }
+
+    #[inline]
+    pub fn program(&self, cell: u32) -> &[Op] {
+        let c = cell as usize;
+        &self.ops[self.prog_start[c] as usize..self.prog_start[c + 1] as usize]
+    }
+
+    #[inline]
+    pub fn cell_slots(&self, cell: u32) -> &[Slot] {
+        let c = cell as usize;
+        &self.slots[self.slot_start[c] as usize..self.slot_start[c + 1] as usize]
+    }
+
+    /// The block of node samples of one slot.
+    #[inline]
+    pub fn block(&self, slot: Slot) -> &[f32] {
+        let o = slot.offset as usize;
+        &self.slabs[slot.field as usize][o..o + self.block_len]
+    }
+
+    /// Bytes of cell samples, cell records and the neighbour map.
+    pub fn memory_bytes(&self) -> usize {
+        let n = self.len();
+        let samples: usize = self.slabs.iter().map(|s| s.len() * 4).sum();
+        let records = n * (12 + 12 + 12 + 4 + 4)
+            + self.slots.len() * std::mem::size_of::<Slot>()
+            + self.ops.len();
+        let map = self.map.capacity() * (8 + 4 + 1);
+        samples + records + map
+    }
+
+    /// The CSG value at grid point `p` in cell `cell` (clamped into the cell), with the
+    /// deciding slot and its sign. Solid cells have no program and report −1.
+    pub fn eval(&self, cell: u32, p: Vec3) -> (f32, Option<(u8, bool)>) {
+        let prog = self.program(cell);
+        if prog.is_empty() {
+            return (-1.0, None);
+        }
+        let c = cell as usize;
+        let local = (p - self.lo[c]).clamp(Vec3::ZERO, self.hi[c] - self.lo[c]);
+        let ext = (self.hi[c] - self.lo[c]).as_uvec3();
+        let (base, f) = trilinear::locate(local, ext, self.side);
+        let mut vals = [0.0f32; Op::MAX_SLOTS];
+        for (s, &slot) in self.cell_slots(cell).iter().enumerate() {
+            vals[s] =
+                trilinear::interpolate(&trilinear::corners(self.block(slot), base, self.side), f);
+        }
+        let (v, slot, neg) = crate::csg::run(prog, &vals[..self.cell_slots(cell).len()]);
+        (v, Some((slot, neg)))
+    }
+}
+
+/// Samples a field's nodes `lo..=hi` into a `side³` block, repeating the last node past a thin
+/// cell's end, and returns the minimum and maximum of the real nodes.
+fn sample_block(
+    field: &crate::field::Field,
+    grid: &Grid,
+    lo: UVec3,
+    hi: UVec3,
+    side: usize,
+    blk: &mut [f32],
+) -> (f32, f32) {
+    let mut min = f32::INFINITY;
+    let mut max = f32::NEG_INFINITY;
+    for z in 0..side {
+        let k = (lo.z + z as u32).min(hi.z);
+        for y in 0..side {
+            let j = (lo.y + y as u32).min(hi.y);
+            for x in 0..side {
+                let i = (lo.x + x as u32).min(hi.x);
+                let v = field.node_value(grid, i, j, k);
+                blk[x + side * (y + side * z)] = v;
+                min = min.min(v);
+                max = max.max(v);
+            }
+        }
+    }
+    (min, max)
+}

@@ -1,0 +1,48 @@
+//! Errors as values. Everything a user can type or feed in ends here, never in a panic: the
+//! message names the file, the line and the key where there is one, and says what was expected.
+//! The command line prints it on one line and exits with status 2.
+
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// A scene file (or one of its values) is not what the format expects.
+    #[error("{file}{}: {msg}", line.map(|l| format!(":{l}")).unwrap_or_default())]
+    Scene {
+        file: String,
+        line: Option<usize>,
+        msg: String,
+    },
+    /// A file could not be read or written.
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    /// An option or argument on the command line that parsed but makes no sense.
+    #[error("{0}")]
+    Usage(String),
+    /// The scene is valid but does not fit what this build can represent.
+    #[error("{0}")]
+    Limit(String),
+}
+
+pub type Result<T> = std::result::Result<T, Error>;
+
+impl Error {
+    pub fn io(path: &Path, source: std::io::Error) -> Self {
+        Error::Io {
+            path: path.to_path_buf(),
+            source,
+        }
+    }
+
+    pub fn scene(file: &str, line: Option<usize>, msg: impl Into<String>) -> Self {
+        Error::Scene {
+            file: file.to_string(),
+            line,
+            msg: msg.into(),
+        }
+    }
+}

@@ -1,0 +1,106 @@
+//! Sources of scalar fields and the grid they are sampled on (SPEC 1).
+//!
+//! A field is anything that gives a value at each grid node: an exact signed distance of a
+//! primitive, or a volume read from a file. Every field is normalised so that its surface is 0
+//! and inside is negative; [`Field::node_value`] returns the normalised value. Nothing here is
+//! dense unless the source itself is (a volume file): primitives are evaluated at the nodes on
+//! demand, and only the cells that the surface passes keep their samples (see `cells`).
+
+pub mod primitive;
+pub mod volume;
+
+use glam::{DVec3, UVec3};
+
+pub use primitive::Primitive;
+pub use volume::Volume;
+
+/// The scene grid: `dims` nodes along each axis, node (i, j, k) at `origin + (i, j, k) * spacing`.
+/// Grid space is the node index space: node (i, j, k) sits at grid point (i, j, k).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Grid {
+    pub dims: UVec3,
+    pub origin: DVec3,
+    pub spacing: DVec3,
+    /// Voxels per cell edge.
+    pub cell: u32,
+}
+
+impl Grid {
+    pub fn node_world(&self, i: u32, j: u32, k: u32) -> DVec3 {
+        self.origin + DVec3::new(i as f64, j as f64, k as f64) * self.spacing
+    }
+
+    /// Grid-space extent of the box: from 0 to `dims - 1` on each axis.
+    pub fn grid_max(&self) -> DVec3 {
+        (self.dims - UVec3::ONE).as_dvec3()
+    }
+
+    pub fn world_min(&self) -> DVec3 {
+        self.origin
+    }
+
+    pub fn world_max(&self) -> DVec3 {
+        self.origin + self.grid_max() * self.spacing
+    }
+
+    /// Cells per axis: the last cell along an axis may be thinner than `cell` voxels.
+    pub fn cells_per_axis(&self) -> UVec3 {
+        let voxels = self.dims - UVec3::ONE;
+        (voxels + UVec3::splat(self.cell - 1)) / self.cell
+    }
+
+    pub fn node_count(&self) -> u64 {
+        self.dims.x as u64 * self.dims.y as u64 * self.dims.z as u64
+    }
+}
+
+/// Where a field's values come from.
+#[derive(Clone, Debug)]
+pub enum Source {
+    Primitive(Primitive),
+    Volume(Volume),
+}
+
+/// One named field of a scene, with its normalisation: the stored value is
+/// `sign * (raw - iso)`, `sign` = +1 for inside `below` and −1 for inside `above`.
+#[derive(Clone, Debug)]
+pub struct Field {
+    pub name: String,
+    pub source: Source,
+    pub iso: f64,
+    pub inside_above: bool,
+}
+
+impl Field {
+    fn normalise(&self, raw: f64) -> f32 {
+        let v = raw - self.iso;
+        (if self.inside_above { -v } else { v }) as f32
+    }
+
+    /// The normalised value at node (i, j, k) of `grid`.
+    pub fn node_value(&self, grid: &Grid, i: u32, j: u32, k: u32) -> f32 {
+        match &self.source {
+            Source::Primitive(p) => self.normalise(p.distance(grid.node_world(i, j, k))),
+            Source::Volume(v) => self.normalise(v.value(i, j, k) as f64),
+        }
+    }
+
+    /// A cheap bound on the normalised field over the grid-space box `[lo, hi]`, when the
+    /// source has one: exact distances are 1-Lipschitz in world units, so the value at the box
+    /// centre ± the half diagonal bounds every node in the box. Volumes have no such bound.
+    pub fn lipschitz_bound(&self, grid: &Grid, lo: UVec3, hi: UVec3) -> Option<(f32, f32)> {
+        let Source::Primitive(p) = &self.source else {
+            return None;
+        };
+        let wlo = grid.origin + lo.as_dvec3() * grid.spacing;
+        let whi = grid.origin + hi.as_dvec3() * grid.spacing;
+        let centre = (wlo + whi) * 0.5;
+        let radius = (whi - wlo).length() * 0.5;
+        let d = p.distance(centre) - self.iso;
+        let d = if self.inside_above { -d } else { d };
+        // A margin so that rounding of the f32 node values can never flip a sign the bound
+        // declared constant.
+        let slack = radius * (1.0 + 1e-6) + 1e-6 * (1.0 + d.abs());
+        Some(((d - slack) as f32, (d + slack) as f32))
+    }
+}

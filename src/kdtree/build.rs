@@ -1,0 +1,94 @@
+//! Building the tree: recursive median splits on cell boundaries, axes in turn.
+
+use glam::UVec3;
+
+use super::{KdNode, KdTree};
+use crate::cells::CellGrid;
+use crate::error::{Error, Result};
+
+/// Deepest node the builder makes. The implicit layout needs `2^(depth+1)` slots, so this caps
+/// the array at 32 Mi nodes (128 MiB); a leaf at this depth may hold more than `leaf_cells`.
+pub const MAX_DEPTH: u32 = 24;
+
+impl KdTree {
+    pub fn build(cells: &CellGrid, leaf_cells: u32) -> Result<KdTree> {
+        if leaf_cells == 0 {
+            return Err(Error::Usage("--leaf-cells must be at least 1".into()));
+        }
+        if cells.len() as u64 + 1 >= KdNode::MAX_PAYLOAD as u64 / 2 {
+            return Err(Error::Limit(format!(
+                "{} cells are more than the tree can index",
+                cells.len()
+            )));
+        }
+        let mut b = Builder {
+            cells,
+            leaf_cells,
+            nodes: vec![KdNode::EMPTY],
+            leaves: vec![0],
+            depth: 0,
+            reachable: 0,
+        };
+        let mut items: Vec<u32> = (0..cells.len() as u32).collect();
+        b.node(0, 0, &mut items, UVec3::ZERO, cells.cells_per_axis);
+        Ok(KdTree {
+            nodes: b.nodes,
+            leaves: b.leaves,
+            leaf_cells,
+            depth: b.depth,
+            reachable: b.reachable,
+        })
+    }
+}
+
+struct Builder<'a> {
+    cells: &'a CellGrid,
+    leaf_cells: u32,
+    nodes: Vec<KdNode>,
+    leaves: Vec<u32>,
+    depth: u32,
+    reachable: u32,
+}
+
+impl Builder<'_> {
+    /// Builds node `index` over `items`, whose cells lie in the cell region `[lo, hi)`.
+    fn node(&mut self, index: usize, depth: u32, items: &mut [u32], lo: UVec3, hi: UVec3) {
+        if self.nodes.len() <= index {
+            self.nodes.resize(index + 1, KdNode::EMPTY);
+        }
+        self.depth = self.depth.max(depth);
+        self.reachable += 1;
+        if items.len() <= self.leaf_cells as usize || depth == MAX_DEPTH {
+            if !items.is_empty() {
+                let offset = self.leaves.len() as u32;
+                self.leaves.push(items.len() as u32);
+                self.leaves.extend_from_slice(items);
+                self.nodes[index] = KdNode::leaf(offset);
+            }
+            return;
+        }
+        let axis = (depth % 3) as usize;
+        let coord = |c: u32| self.cells.coord[c as usize][axis];
+        items.sort_unstable_by_key(|&c| (coord(c), c));
+        // The cell boundary that puts the count on each side closest to half.
+        let half = items.len() / 2;
+        let m = coord(items[half]);
+        let k_at = items.partition_point(|&c| coord(c) < m);
+        let k_after = items.partition_point(|&c| coord(c) <= m);
+        let (plane, k) = if half - k_at <= k_after - half {
+            (m, k_at)
+        } else {
+            (m + 1, k_after)
+        };
+        let split = (plane * self.cells.grid.cell).min(self.cells.grid.dims[axis] - 1);
+        self.nodes[index] = KdNode::inner(axis, split);
+        let (below, above) = items.split_at_mut(k);
+        let mut hi_below = hi;
+        hi_below[axis] = plane;
+        let mut lo_above = lo;
+        lo_above[axis] = plane;
+        let child = KdNode::below(index);
+        self.node(child, depth + 1, below, lo, hi_below);
+        self.node(child + 1, depth + 1, above, lo_above, hi);
+    }
+}

@@ -1,0 +1,86 @@
+//! The tree's invariants, checked from the root down.
+
+use glam::Vec3;
+
+use super::build::MAX_DEPTH;
+use super::{KdNode, KdTree};
+use crate::cells::CellGrid;
+
+impl KdTree {
+    /// Checks every invariant of the module doc against `cells`; says which one fails.
+    pub fn validate(&self, cells: &CellGrid) -> Result<(), String> {
+        let mut seen = vec![false; cells.len()];
+        let mut reachable = 0u32;
+        let mut depth = 0u32;
+        let lo = Vec3::ZERO;
+        let hi = cells.grid.grid_max().as_vec3();
+        let mut stack = vec![(0usize, 0u32, lo, hi)];
+        while let Some((index, d, lo, hi)) = stack.pop() {
+            let node = *self
+                .nodes
+                .get(index)
+                .ok_or(format!("node {index} is past the array"))?;
+            reachable += 1;
+            depth = depth.max(d);
+            if node.is_leaf() {
+                let run = self.leaf_run(node);
+                if run.len() > self.leaf_cells as usize && d < MAX_DEPTH {
+                    return Err(format!(
+                        "leaf {index} holds {} cells, more than {}",
+                        run.len(),
+                        self.leaf_cells
+                    ));
+                }
+                for &c in run {
+                    let c = c as usize;
+                    if c >= cells.len() {
+                        return Err(format!("leaf {index} names cell {c}, past the last"));
+                    }
+                    if std::mem::replace(&mut seen[c], true) {
+                        return Err(format!("cell {c} is in two leaves"));
+                    }
+                    if cells.lo[c].cmplt(lo).any() || cells.hi[c].cmpgt(hi).any() {
+                        return Err(format!("cell {c} lies outside leaf {index}'s region"));
+                    }
+                }
+                continue;
+            }
+            let axis = node.axis();
+            if axis != (d % 3) as usize {
+                return Err(format!(
+                    "node {index} at depth {d} splits axis {axis}, not {}",
+                    d % 3
+                ));
+            }
+            let split = node.split();
+            let plane = split as f32;
+            if plane < lo[axis] || plane > hi[axis] {
+                return Err(format!(
+                    "node {index}'s plane {split} is outside its region"
+                ));
+            }
+            if split % cells.grid.cell != 0 && split != cells.grid.dims[axis] - 1 {
+                return Err(format!(
+                    "node {index}'s plane {split} is not on a cell boundary"
+                ));
+            }
+            let mut hi_below = hi;
+            hi_below[axis] = plane;
+            let mut lo_above = lo;
+            lo_above[axis] = plane;
+            let child = KdNode::below(index);
+            stack.push((child, d + 1, lo, hi_below));
+            stack.push((child + 1, d + 1, lo_above, hi));
+        }
+        if let Some(c) = seen.iter().position(|s| !s) {
+            return Err(format!("cell {c} is in no leaf"));
+        }
+        if reachable != self.reachable || depth != self.depth {
+            return Err(format!(
+                "counted {reachable} nodes to depth {depth}, the tree says {} to {}",
+                self.reachable, self.depth
+            ));
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,41 @@
+//! isocast: a CPU ray caster for isosurfaces of sparse scalar grids and their CSG combinations.
+//!
+//! The pipeline, one module a stage: a [`scene`] (TOML or built-in) names [`field`]s and a
+//! [`csg`] expression; [`cells`] samples the fields and keeps only the cells the surface can
+//! pass, each with its own simplified CSG program; a [`kdtree`] of `u32` nodes is built over
+//! them; the [`ray::Camera`] makes rays, a [`traverse`] variant walks them through the tree to
+//! the cells, [`sample`] finds the surface inside a cell, [`shade`] computes normals and Phong
+//! colour, [`render`] runs tiles on all cores and [`image`] writes the files.
+
+pub mod cells;
+pub mod csg;
+pub mod error;
+pub mod field;
+pub mod image;
+pub mod kdtree;
+pub mod ray;
+pub mod render;
+pub mod sample;
+pub mod scene;
+pub mod shade;
+pub mod traverse;
+
+use std::time::Instant;
+
+pub use error::{Error, Result};
+
+use cells::CellGrid;
+use kdtree::KdTree;
+use scene::Scene;
+use traverse::Isosurface;
+
+/// Builds what rays are cast against; returns it with the build time in milliseconds.
+pub fn build(scene: &Scene, leaf_cells: u32) -> Result<(Isosurface, f64)> {
+    let start = Instant::now();
+    let cells = CellGrid::build(scene);
+    let tree = KdTree::build(&cells, leaf_cells)?;
+    Ok((
+        Isosurface { cells, tree },
+        start.elapsed().as_secs_f64() * 1e3,
+    ))
+}

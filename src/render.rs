@@ -1,0 +1,240 @@
+//! The frame: primary rays per pixel, traced by the chosen variant, shaded, in 16×16 tiles over
+//! rayon's threads. Each tile writes only its own pixels and tiles are gathered in order, so the
+//! image is bit for bit the same for every thread count.
+
+use std::time::Instant;
+
+use glam::{DVec3, Vec3};
+use rayon::prelude::*;
+
+use crate::error::{Error, Result};
+use crate::ray::{Camera, Ray, clip_box, entry_face_normal};
+use crate::sample::{CellHit, GridRay, SampleSettings};
+use crate::scene::{Light, Material};
+use crate::shade::{NormalMethod, Phong, normal, to_srgb8};
+use crate::traverse::{Isosurface, Scratch, Variant};
+
+pub const TILE: u32 = 16;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ShadeMode {
+    /// The Phong model with the scene's lights.
+    Phong,
+    /// Grey by distance: near is bright (the thesis's depth images).
+    Depth,
+}
+
+#[derive(Clone)]
+pub struct RenderOptions {
+    pub width: u32,
+    pub height: u32,
+    pub traversal: &'static Variant,
+    pub settings: SampleSettings,
+    pub normals: NormalMethod,
+    pub threads: usize,
+    pub shade: ShadeMode,
+    pub shadows: bool,
+    /// Linear RGB.
+    pub background: Vec3,
+}
+
+/// What a frame produced; `depth` is `+inf` and the normal zero where a ray misses.
+pub struct Frame {
+    pub width: u32,
+    pub height: u32,
+    pub depth: Vec<f32>,
+    pub normals: Vec<[f32; 3]>,
+    pub rgb: Vec<[u8; 3]>,
+    pub hits: u64,
+    /// Tracing and shading only.
+    pub render_ms: f64,
+}
+
+/// A surface point seen by a primary ray.
+#[derive(Clone, Copy, Debug)]
+pub struct PixelHit {
+    pub t: f32,
+    pub normal: Vec3,
+}
+
+pub struct Renderer<'a> {
+    pub iso: &'a Isosurface,
+    pub camera: &'a Camera,
+    pub phong: Phong<'a>,
+    pub opts: &'a RenderOptions,
+}
+
+impl<'a> Renderer<'a> {
+    pub fn new(
+        iso: &'a Isosurface,
+        camera: &'a Camera,
+        lights: &'a [Light],
+        material: &'a Material,
+        opts: &'a RenderOptions,
+    ) -> Self {
+        let g = &iso.cells.grid;
+        let centre = (g.world_min() + g.world_max()) * 0.5;
+        Renderer {
+            iso,
+            camera,
+            phong: Phong::new(lights, material, centre),
+            opts,
+        }
+    }
+
+    /// The first hit of a grid-space ray from `t = 0`, clipped to the grid box, with the box
+    /// face it entered through.
+    pub fn first_hit(
+        &self,
+        ray: &GridRay,
+        scratch: &mut Scratch,
+    ) -> Option<(CellHit, Option<Vec3>)> {
+        let max = self.iso.cells.grid.grid_max().as_vec3();
+        let (enter, exit, axis) = clip_box(ray.origin, ray.dir, Vec3::ZERO, max)?;
+        let t0 = enter.max(0.0);
+        if t0 > exit {
+            return None;
+        }
+        let hit =
+            self.opts
+                .traversal
+                .imp
+                .trace(self.iso, ray, t0, exit, &self.opts.settings, scratch)?;
+        // The entry face counts only where the ray came in from outside the box.
+        let face = match axis {
+            Some(a) if enter >= 0.0 && hit.t <= t0 => Some(entry_face_normal(ray.dir, a)),
+            _ => None,
+        };
+        Some((hit, face))
+    }
+
+    /// Traces one world ray: depth along the ray and the outward normal.
+    pub fn trace(&self, ray: &Ray, scratch: &mut Scratch) -> Option<PixelHit> {
+        let g = ray.to_grid(&self.iso.cells.grid);
+        let (hit, face) = self.first_hit(&g, scratch)?;
+        let n = normal(&self.iso.cells, &hit, &g, face, self.opts.normals);
+        Some(PixelHit {
+            t: hit.t,
+            normal: n,
+        })
+    }
+
+    fn lit(&self, p: DVec3, n: Vec3, to_light: DVec3, dist: f64, scratch: &mut Scratch) -> bool {
+        if !self.opts.shadows {
+            return true;
+        }
+        let g = &self.iso.cells.grid;
+        // Leave the surface along the normal so the shadow ray does not find its own start.
+        let offset = 1e-2 * g.spacing.min_element();
+        let ray = Ray {
+            origin: p + n.as_dvec3() * offset,
+            dir: to_light,
+        };
+        match self.first_hit(&ray.to_grid(g), scratch) {
+            Some((hit, _)) => hit.t as f64 >= dist,
+            None => true,
+        }
+    }
+
+    fn shade_pixel(&self, ray: &Ray, hit: Option<PixelHit>, scratch: &mut Scratch) -> Vec3 {
+        let Some(h) = hit else {
+            return self.opts.background;
+        };
+        let p = ray.origin + ray.dir * h.t as f64;
+        let view = ray.dir.as_vec3();
+        self.phong.shade(p, h.normal, view, |_, to_light, dist| {
+            self.lit(p, h.normal, to_light, dist, scratch)
+        })
+    }
+
+    pub fn render(&self) -> Result<Frame> {
+        let (w, h) = (self.opts.width, self.opts.height);
+        if w == 0 || h == 0 {
+            return Err(Error::Usage(
+                "the image needs a width and height of at least 1".into(),
+            ));
+        }
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(self.opts.threads)
+            .build()
+            .map_err(|e| {
+                Error::Usage(format!("cannot start {} threads: {e}", self.opts.threads))
+            })?;
+        let tiles: Vec<(u32, u32)> = (0..h.div_ceil(TILE))
+            .flat_map(|ty| (0..w.div_ceil(TILE)).map(move |tx| (tx * TILE, ty * TILE)))
+            .collect();
+        let start = Instant::now();
+        let done: Vec<Vec<(Option<PixelHit>, Vec3)>> = pool.install(|| {
+            tiles
+                .par_iter()
+                .map_init(Scratch::default, |scratch, &(x0, y0)| {
+                    let mut out = Vec::with_capacity((TILE * TILE) as usize);
+                    for row in y0..(y0 + TILE).min(h) {
+                        for col in x0..(x0 + TILE).min(w) {
+                            let ray = self.camera.ray(col, row);
+                            let hit = self.trace(&ray, scratch);
+                            let c = match self.opts.shade {
+                                ShadeMode::Phong => self.shade_pixel(&ray, hit, scratch),
+                                ShadeMode::Depth => Vec3::ZERO,
+                            };
+                            out.push((hit, c));
+                        }
+                    }
+                    out
+                })
+                .collect()
+        });
+        let n = (w * h) as usize;
+        let mut frame = Frame {
+            width: w,
+            height: h,
+            depth: vec![f32::INFINITY; n],
+            normals: vec![[0.0; 3]; n],
+            rgb: vec![[0; 3]; n],
+            hits: 0,
+            render_ms: 0.0,
+        };
+        let mut colour = vec![Vec3::ZERO; n];
+        for (&(x0, y0), px) in tiles.iter().zip(done) {
+            let mut it = px.into_iter();
+            for row in y0..(y0 + TILE).min(h) {
+                for col in x0..(x0 + TILE).min(w) {
+                    let (hit, c) = it.next().expect("a tile holds all its pixels");
+                    let i = (row * w + col) as usize;
+                    colour[i] = c;
+                    if let Some(hit) = hit {
+                        frame.depth[i] = hit.t;
+                        frame.normals[i] = hit.normal.to_array();
+                        frame.hits += 1;
+                    }
+                }
+            }
+        }
+        if self.opts.shade == ShadeMode::Depth {
+            depth_shade(&frame.depth, &mut colour, self.opts.background);
+        }
+        frame.render_ms = start.elapsed().as_secs_f64() * 1e3;
+        for (px, c) in frame.rgb.iter_mut().zip(&colour) {
+            *px = to_srgb8(*c);
+        }
+        Ok(frame)
+    }
+}
+
+/// Grey by depth between the nearest and farthest hit: near white, far dark grey.
+fn depth_shade(depth: &[f32], colour: &mut [Vec3], background: Vec3) {
+    let (lo, hi) = depth
+        .iter()
+        .filter(|d| d.is_finite())
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &d| {
+            (a.min(d), b.max(d))
+        });
+    let range = (hi - lo).max(1e-6);
+    for (c, &d) in colour.iter_mut().zip(depth) {
+        *c = if d.is_finite() {
+            Vec3::splat(1.0 - 0.85 * (d - lo) / range)
+        } else {
+            background
+        };
+    }
+}

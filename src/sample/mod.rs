@@ -1,0 +1,245 @@
+//! Finding the surface inside one cell (thesis 3.1.5): sample the CSG program on the
+//! trilinear fields at evenly spaced points of the ray's segment in the cell, take the first
+//! sign change, and refine it. Scalar reference path; the packet path mirrors it per lane.
+//!
+//! A sample counts as inside when the CSG value is `<= 0`. A segment whose first sample is
+//! already inside reports its entry point, flagged, so that shading can give a box face
+//! its flat normal (SPEC 1).
+
+pub mod trilinear;
+
+use glam::Vec3;
+
+use crate::cells::CellGrid;
+use crate::csg::{self, Op};
+
+/// How the bracket around the first sign change is narrowed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Refine {
+    /// The first inside sample itself.
+    None,
+    /// Halve the bracket a fixed number of times; the midpoint of the last bracket.
+    Bisect,
+    /// Secant steps from the bracket's ends, each kept inside the bracket.
+    Secant,
+}
+
+pub struct RefineInfo {
+    pub refine: Refine,
+    pub name: &'static str,
+    pub about: &'static str,
+}
+
+pub static REFINE: &[RefineInfo] = &[
+    RefineInfo {
+        refine: Refine::None,
+        name: "none",
+        about: "take the first sample inside the surface",
+    },
+    RefineInfo {
+        refine: Refine::Bisect,
+        name: "bisect",
+        about: "bisect the bracketing samples (BISECT_STEPS halvings)",
+    },
+    RefineInfo {
+        refine: Refine::Secant,
+        name: "secant",
+        about: "secant steps between the bracketing samples (SECANT_STEPS steps, kept in the bracket)",
+    },
+];
+
+impl Refine {
+    pub fn from_name(name: &str) -> Option<Refine> {
+        REFINE.iter().find(|r| r.name == name).map(|r| r.refine)
+    }
+
+    pub fn name(self) -> &'static str {
+        REFINE
+            .iter()
+            .find(|r| r.refine == self)
+            .map(|r| r.name)
+            .expect("every method is listed")
+    }
+}
+
+pub const BISECT_STEPS: u32 = 12;
+pub const SECANT_STEPS: u32 = 4;
+
+/// Sampling settings shared by every traversal variant.
+#[derive(Clone, Copy, Debug)]
+pub struct SampleSettings {
+    /// Samples per cell segment, ends included (at least 2).
+    pub samples: u32,
+    pub refine: Refine,
+}
+
+impl Default for SampleSettings {
+    fn default() -> Self {
+        SampleSettings {
+            samples: 10,
+            refine: Refine::Secant,
+        }
+    }
+}
+
+/// A surface point found in a cell.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CellHit {
+    pub t: f32,
+    pub cell: u32,
+    /// The segment's first sample was already inside.
+    pub entered_inside: bool,
+}
+
+/// A ray in grid space: `origin + t * dir`, with `t` in world units.
+#[derive(Clone, Copy, Debug)]
+pub struct GridRay {
+    pub origin: Vec3,
+    pub dir: Vec3,
+}
+
+/// Evaluates one cell's CSG program along a ray.
+pub struct CellSampler<'a> {
+    cells: &'a CellGrid,
+    cell: u32,
+    prog: &'a [Op],
+    blocks: [&'a [f32]; 8],
+    nslots: usize,
+    lo: Vec3,
+    ext: glam::UVec3,
+    ext_f: Vec3,
+}
+
+impl<'a> CellSampler<'a> {
+    /// Cells with more slots than this fall back to `CellGrid::eval` per sample.
+    const FAST_SLOTS: usize = 8;
+
+    pub fn new(cells: &'a CellGrid, cell: u32) -> Self {
+        let c = cell as usize;
+        let slots = cells.cell_slots(cell);
+        let mut blocks: [&[f32]; 8] = [&[]; 8];
+        for (b, &s) in blocks.iter_mut().zip(slots) {
+            *b = cells.block(s);
+        }
+        let ext_f = cells.hi[c] - cells.lo[c];
+        CellSampler {
+            cells,
+            cell,
+            prog: cells.program(cell),
+            blocks,
+            nslots: slots.len(),
+            lo: cells.lo[c],
+            ext: ext_f.as_uvec3(),
+            ext_f,
+        }
+    }
+
+    /// The CSG value at grid point `p` (clamped into the cell).
+    #[inline]
+    pub fn value(&self, p: Vec3) -> f32 {
+        if self.prog.is_empty() {
+            return -1.0;
+        }
+        if self.nslots > Self::FAST_SLOTS {
+            return self.cells.eval(self.cell, p).0;
+        }
+        let local = (p - self.lo).clamp(Vec3::ZERO, self.ext_f);
+        let (base, f) = trilinear::locate(local, self.ext, self.cells.side);
+        let mut vals = [0.0f32; Self::FAST_SLOTS];
+        for (v, block) in vals.iter_mut().zip(&self.blocks[..self.nslots]) {
+            *v = trilinear::interpolate(&trilinear::corners(block, base, self.cells.side), f);
+        }
+        csg::run_value(self.prog, &vals[..self.nslots])
+    }
+
+    /// The first surface point on `[t0, t1]`, or `None`.
+    pub fn first_hit(
+        &self,
+        ray: &GridRay,
+        t0: f32,
+        t1: f32,
+        s: &SampleSettings,
+    ) -> Option<CellHit> {
+        let at = |t: f32| self.value(ray.origin + ray.dir * t);
+        let n = s.samples.max(2);
+        let step = (t1 - t0) / (n - 1) as f32;
+        let mut prev_t = t0;
+        let mut prev_v = at(t0);
+        if prev_v <= 0.0 {
+            return Some(CellHit {
+                t: t0,
+                cell: self.cell,
+                entered_inside: true,
+            });
+        }
+        for i in 1..n {
+            let t = if i == n - 1 { t1 } else { t0 + step * i as f32 };
+            let v = at(t);
+            if v <= 0.0 {
+                let t = refine(&at, prev_t, prev_v, t, v, s.refine);
+                return Some(CellHit {
+                    t,
+                    cell: self.cell,
+                    entered_inside: false,
+                });
+            }
+            prev_t = t;
+            prev_v = v;
+        }
+        None
+    }
+}
+
+/// Narrows a bracket with `f(a) > 0 >= f(b)`.
+pub fn refine(
+    f: &impl Fn(f32) -> f32,
+    mut a: f32,
+    mut fa: f32,
+    mut b: f32,
+    mut fb: f32,
+    how: Refine,
+) -> f32 {
+    match how {
+        Refine::None => b,
+        Refine::Bisect => {
+            for _ in 0..BISECT_STEPS {
+                let m = 0.5 * (a + b);
+                let fm = f(m);
+                if fm <= 0.0 {
+                    b = m;
+                } else {
+                    a = m;
+                }
+            }
+            0.5 * (a + b)
+        }
+        Refine::Secant => {
+            // Secant through the last two iterates, clamped into the bracket, which each step
+            // also narrows so that a bad step cannot leave the root behind.
+            let (mut x0, mut f0, mut x1, mut f1) = (a, fa, b, fb);
+            for _ in 0..SECANT_STEPS {
+                let denom = f1 - f0;
+                if denom == 0.0 || f1 == 0.0 {
+                    break;
+                }
+                let x = (x1 - f1 * (x1 - x0) / denom).clamp(a, b);
+                let fx = f(x);
+                if fx <= 0.0 {
+                    b = x;
+                    fb = fx;
+                } else {
+                    a = x;
+                    fa = fx;
+                }
+                (x0, f0, x1, f1) = (x1, f1, x, fx);
+            }
+            // One last interpolation across the final bracket.
+            let denom = fa - fb;
+            if denom > 0.0 {
+                a + (b - a) * (fa / denom)
+            } else {
+                b
+            }
+        }
+    }
+}

@@ -1,0 +1,188 @@
+//! Normals and the Phong model of the thesis (3.3):
+//! `I = Ia·ka·Od + Σ f_att·Ip·[kd·Od·(N·L) + ks·Os·(R·V)^n]`, with Ia and Os white.
+//!
+//! Normals point out of the solid, in world space. `gradient` is the analytic gradient of the
+//! trilinear interpolant of the field that decides the CSG result at the hit (negated where
+//! the CSG negates it); `central` takes central differences of the interpolated CSG field,
+//! reaching into neighbour cells through the cell map. A hit on a face of the grid box, where
+//! the solid is cut (SPEC 1), has that face's outward normal.
+
+use glam::{DVec3, Vec3};
+
+use crate::cells::CellGrid;
+use crate::sample::{CellHit, GridRay, trilinear};
+use crate::scene::{Light, Material};
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum NormalMethod {
+    Gradient,
+    Central,
+}
+
+pub struct NormalInfo {
+    pub method: NormalMethod,
+    pub name: &'static str,
+    pub about: &'static str,
+}
+
+pub static NORMALS: &[NormalInfo] = &[
+    NormalInfo {
+        method: NormalMethod::Gradient,
+        name: "gradient",
+        about: "analytic gradient of the trilinear field that decides the CSG result",
+    },
+    NormalInfo {
+        method: NormalMethod::Central,
+        name: "central",
+        about: "central differences of the CSG field, across cell borders via the cell map",
+    },
+];
+
+impl NormalMethod {
+    pub fn from_name(name: &str) -> Option<NormalMethod> {
+        NORMALS.iter().find(|n| n.name == name).map(|n| n.method)
+    }
+
+    pub fn name(self) -> &'static str {
+        NORMALS
+            .iter()
+            .find(|n| n.method == self)
+            .map(|n| n.name)
+            .expect("every method is listed")
+    }
+}
+
+/// Step of the central differences, in voxels.
+const CENTRAL_STEP: f32 = 0.5;
+
+/// The outward world-space unit normal at a hit. `box_face` is the outward normal of the grid
+/// box face the ray entered through, when the hit is that entry point.
+pub fn normal(
+    cells: &CellGrid,
+    hit: &CellHit,
+    ray: &GridRay,
+    box_face: Option<Vec3>,
+    method: NormalMethod,
+) -> Vec3 {
+    if let (true, Some(n)) = (hit.entered_inside, box_face) {
+        return n;
+    }
+    let p = ray.origin + ray.dir * hit.t;
+    let grad_grid = match method {
+        NormalMethod::Gradient => gradient(cells, hit.cell, p),
+        NormalMethod::Central => central(cells, hit.cell, p),
+    };
+    // d/dx_world = d/dx_grid / spacing.
+    let g = grad_grid / cells.grid.spacing.as_vec3();
+    let len = g.length();
+    if len > 0.0 && len.is_finite() {
+        g / len
+    } else {
+        // No gradient (a solid cell, a flat spot): face the viewer.
+        -(ray.dir * cells.grid.spacing.as_vec3()).normalize()
+    }
+}
+
+fn gradient(cells: &CellGrid, cell: u32, p: Vec3) -> Vec3 {
+    let (_, decider) = cells.eval(cell, p);
+    let Some((slot, negated)) = decider else {
+        return Vec3::ZERO;
+    };
+    let c = cell as usize;
+    let ext = cells.hi[c] - cells.lo[c];
+    let local = (p - cells.lo[c]).clamp(Vec3::ZERO, ext);
+    let (base, f) = trilinear::locate(local, ext.as_uvec3(), cells.side);
+    let block = cells.block(cells.cell_slots(cell)[slot as usize]);
+    let g = trilinear::gradient(&trilinear::corners(block, base, cells.side), f);
+    if negated { -g } else { g }
+}
+
+/// The CSG value at `p`, from the stored cell that holds it, else from `home` (clamped), so that
+/// differences at a border with an unstored cell become one-sided.
+fn value_near(cells: &CellGrid, home: u32, p: Vec3) -> f32 {
+    let cell = cells.cell_at(p).unwrap_or(home);
+    cells.eval(cell, p).0
+}
+
+fn central(cells: &CellGrid, cell: u32, p: Vec3) -> Vec3 {
+    let mut g = Vec3::ZERO;
+    for a in 0..3 {
+        let mut e = Vec3::ZERO;
+        e[a] = CENTRAL_STEP;
+        g[a] = (value_near(cells, cell, p + e) - value_near(cells, cell, p - e))
+            / (2.0 * CENTRAL_STEP);
+    }
+    g
+}
+
+/// Phong with distance attenuation relative to each light's distance to the scene centre.
+pub struct Phong<'a> {
+    pub lights: &'a [Light],
+    pub material: &'a Material,
+    /// Per light: the distance at which attenuation is 1.
+    pub reference: Vec<f64>,
+}
+
+impl<'a> Phong<'a> {
+    pub fn new(lights: &'a [Light], material: &'a Material, centre: DVec3) -> Self {
+        let reference = lights
+            .iter()
+            .map(|l| (l.position - centre).length().max(1e-9))
+            .collect();
+        Phong {
+            lights,
+            material,
+            reference,
+        }
+    }
+
+    /// f_att = min(1, 1 / (c1 + c2·d' + c3·d'²)) with d' the distance over the reference.
+    pub fn attenuation(&self, light: usize, dist: f64) -> f32 {
+        let d = (dist / self.reference[light]) as f32;
+        (1.0 / (0.25 + 0.5 * d + 0.25 * d * d)).min(1.0)
+    }
+
+    /// Linear RGB at world point `p` with outward normal `n`, seen along `view_dir` (from the
+    /// eye). `lit(i)` says whether light `i` reaches `p` (shadows).
+    pub fn shade(
+        &self,
+        p: DVec3,
+        n: Vec3,
+        view_dir: Vec3,
+        mut lit: impl FnMut(usize, DVec3, f64) -> bool,
+    ) -> Vec3 {
+        let m = self.material;
+        let v = -view_dir;
+        // A normal facing away from the viewer (a hit from inside) is lit as seen.
+        let n = if n.dot(v) < 0.0 { -n } else { n };
+        let mut c = m.color * m.ambient;
+        for (i, light) in self.lights.iter().enumerate() {
+            let to = light.position - p;
+            let dist = to.length();
+            let l = (to / dist).as_vec3();
+            let ndl = n.dot(l);
+            if ndl <= 0.0 || !lit(i, to / dist, dist) {
+                continue;
+            }
+            let r = 2.0 * ndl * n - l;
+            let spec = r.dot(v).max(0.0).powf(m.shininess);
+            let f = self.attenuation(i, dist);
+            c += f * light.color * (m.diffuse * m.color * ndl + m.specular * Vec3::ONE * spec);
+        }
+        c
+    }
+}
+
+/// Linear to sRGB, 8 bits.
+pub fn to_srgb8(c: Vec3) -> [u8; 3] {
+    let enc = |x: f32| {
+        let x = x.clamp(0.0, 1.0);
+        let s = if x <= 0.003_130_8 {
+            12.92 * x
+        } else {
+            1.055 * x.powf(1.0 / 2.4) - 0.055
+        };
+        (s * 255.0 + 0.5) as u8
+    };
+    [enc(c.x), enc(c.y), enc(c.z)]
+}
