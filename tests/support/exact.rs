@@ -25,7 +25,10 @@ pub enum Prim {
         radius: f64,
     },
     /// Axis-aligned.
-    Box { min: DVec3, max: DVec3 },
+    Box {
+        min: DVec3,
+        max: DVec3,
+    },
     /// `center` is the middle of the axis segment; `axis` need not be unit. `height: None` is an
     /// infinite cylinder, `Some(h)` a capped one of total length `h`.
     Cylinder {
@@ -35,7 +38,10 @@ pub enum Prim {
         height: Option<f64>,
     },
     /// Half-space `(p - point) · normal <= 0`; `normal` need not be unit and points outward.
-    Plane { point: DVec3, normal: DVec3 },
+    Plane {
+        point: DVec3,
+        normal: DVec3,
+    },
     /// Ring around `axis` (need not be unit) through `center`; `major` is the ring radius,
     /// `minor` the tube radius.
     Torus {
@@ -108,8 +114,16 @@ pub fn span_intersection(a: &[Span], b: &[Span]) -> Vec<Span> {
         let (x, y) = (&a[i], &b[j]);
         // The later entry and the earlier exit bound the overlap, and the solid whose surface
         // that is supplies the normal.
-        let (t0, n0) = if x.t0 >= y.t0 { (x.t0, x.n0) } else { (y.t0, y.n0) };
-        let (t1, n1) = if x.t1 <= y.t1 { (x.t1, x.n1) } else { (y.t1, y.n1) };
+        let (t0, n0) = if x.t0 >= y.t0 {
+            (x.t0, x.n0)
+        } else {
+            (y.t0, y.n0)
+        };
+        let (t1, n1) = if x.t1 <= y.t1 {
+            (x.t1, x.n1)
+        } else {
+            (y.t1, y.n1)
+        };
         if t0 < t1 {
             out.push(Span::new(t0, t1, n0, n1));
         }
@@ -201,7 +215,11 @@ fn box_span(min: DVec3, max: DVec3, o: DVec3, d: DVec3) -> Option<Span> {
         }
         let e = DVec3::AXES[k];
         let (ta, tb) = ((lo - ok) / dk, (hi - ok) / dk);
-        let (tn, nn, tf, nf) = if dk > 0.0 { (ta, -e, tb, e) } else { (tb, e, ta, -e) };
+        let (tn, nn, tf, nf) = if dk > 0.0 {
+            (ta, -e, tb, e)
+        } else {
+            (tb, e, ta, -e)
+        };
         if tn > s.t0 {
             s.t0 = tn;
             s.n0 = nn;
@@ -276,7 +294,11 @@ fn plane_spans(point: DVec3, normal: DVec3, o: DVec3, d: DVec3) -> Vec<Span> {
     let s = (o - point).dot(n);
     let dn = d.dot(n);
     if dn == 0.0 {
-        return if s <= 0.0 { vec![Span::everything()] } else { Vec::new() };
+        return if s <= 0.0 {
+            vec![Span::everything()]
+        } else {
+            Vec::new()
+        };
     }
     let t = -s / dn;
     if dn > 0.0 {
@@ -405,7 +427,10 @@ fn poly_eval(c: &[f64], x: f64) -> f64 {
 /// Forward error bound of Horner evaluation (Higham, Accuracy and Stability, §5.1).
 fn poly_eval_error(c: &[f64], x: f64) -> f64 {
     let ax = x.abs();
-    let mag = c.iter().rev().fold(0.0, |acc: f64, &ci| acc * ax + ci.abs());
+    let mag = c
+        .iter()
+        .rev()
+        .fold(0.0, |acc: f64, &ci| acc * ax + ci.abs());
     let n = c.len() as f64;
     2.0 * n * f64::EPSILON * mag
 }
@@ -433,7 +458,11 @@ fn poly_roots(c: &[f64], lo: f64, hi: f64) -> Vec<f64> {
     }
     if deg == 1 {
         let x = -c[0] / c[1];
-        return if lo <= x && x <= hi { vec![x] } else { Vec::new() };
+        return if lo <= x && x <= hi {
+            vec![x]
+        } else {
+            Vec::new()
+        };
     }
     let crit = poly_roots(&poly_derivative(c), lo, hi);
     let mut pts = Vec::with_capacity(crit.len() + 2);

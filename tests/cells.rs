@@ -1,0 +1,198 @@
+//! The sparse cell grid and the tree over it: per-cell CSG simplification keeps the sign of the
+//! full expression, cells left out contain no surface, and the tree's invariants hold (and
+//! `validate` does catch a broken tree).
+
+mod support;
+
+use glam::{UVec3, Vec3};
+use isocast::cells::CellGrid;
+use isocast::sample::trilinear;
+use isocast::scene::Scene;
+use support::*;
+
+/// The full CSG expression at grid point `p`, from every field's own nodes.
+fn full_value(scene: &Scene, p: Vec3) -> f32 {
+    let g = &scene.grid;
+    let v = p.floor().as_uvec3().min(g.dims - UVec3::splat(2));
+    let f = p - v.as_vec3();
+    let vals: Vec<f32> = scene
+        .fields
+        .iter()
+        .map(|field| {
+            let mut c = [0.0f32; 8];
+            for (n, c) in c.iter_mut().enumerate() {
+                let o = UVec3::new(n as u32 & 1, (n as u32 >> 1) & 1, (n as u32 >> 2) & 1);
+                let q = v + o;
+                *c = field.node_value(g, q.x, q.y, q.z);
+            }
+            trilinear::interpolate(&c, f)
+        })
+        .collect();
+    scene.csg.eval(&vals)
+}
+
+fn scenes() -> Vec<Scene> {
+    let mut rng = Rng::new(5);
+    let mut out: Vec<Scene> = isocast::scene::BUILTIN
+        .iter()
+        .map(|b| builtin(b.name))
+        .collect();
+    for _ in 0..8 {
+        out.push(parse(&random_scene_toml(&mut rng)));
+    }
+    // A thin last cell on every axis (63 voxels is not a multiple of 4... 62 is not either).
+    out.push(parse(
+        "csg = \"a - b\"\n[grid]\ndims = [40, 35, 30]\nspacing = [1.0, 0.8, 1.2]\ncell = 4\n[fields]\n\
+         a = { sphere = { center = [20, 14, 18], radius = 14 } }\nb = { box = { min = [10, 0, 0], max = [30, 12, 20] } }\n",
+    ));
+    out
+}
+
+#[test]
+fn simplified_programs_keep_the_sign_of_the_full_expression() {
+    let mut rng = Rng::new(17);
+    for scene in scenes() {
+        let cells = CellGrid::build(&scene);
+        assert!(!cells.is_empty(), "{}: some cells are stored", scene.name);
+        let mut simplified = 0;
+        for c in 0..cells.len() as u32 {
+            let i = c as usize;
+            if cells.program(c).is_empty() {
+                continue;
+            }
+            if cells.cell_slots(c).len() < scene.fields.len() {
+                simplified += 1;
+            }
+            for _ in 0..24 {
+                let p = cells.lo[i]
+                    + (cells.hi[i] - cells.lo[i])
+                        * Vec3::new(rng.f64() as f32, rng.f64() as f32, rng.f64() as f32);
+                let ours = cells.eval(c, p).0;
+                let full = full_value(&scene, p);
+                assert_eq!(
+                    ours <= 0.0,
+                    full <= 0.0,
+                    "{}: cell {c} at {p}: {ours} vs full {full}",
+                    scene.name
+                );
+                assert_eq!(ours > 0.0, full > 0.0);
+            }
+        }
+        if scene.fields.len() > 1 {
+            assert!(
+                simplified > 0,
+                "{}: multi-field scenes simplify some cells",
+                scene.name
+            );
+        }
+    }
+}
+
+#[test]
+fn cells_left_out_contain_no_surface() {
+    let mut rng = Rng::new(23);
+    for scene in scenes() {
+        let cells = CellGrid::build(&scene);
+        let g = &scene.grid;
+        let n = g.cells_per_axis();
+        let mut left_out = 0;
+        for z in 0..n.z {
+            for y in 0..n.y {
+                for x in 0..n.x {
+                    let coord = UVec3::new(x, y, z);
+                    if cells.map.contains_key(&cells.key(coord)) {
+                        continue;
+                    }
+                    left_out += 1;
+                    let lo = (coord * g.cell).as_vec3();
+                    let hi = (coord * g.cell + UVec3::splat(g.cell))
+                        .min(g.dims - UVec3::ONE)
+                        .as_vec3();
+                    let mut points: Vec<Vec3> = (0..8)
+                        .map(|k| {
+                            Vec3::new(
+                                if k & 1 == 0 { lo.x } else { hi.x },
+                                if k & 2 == 0 { lo.y } else { hi.y },
+                                if k & 4 == 0 { lo.z } else { hi.z },
+                            )
+                        })
+                        .collect();
+                    for _ in 0..16 {
+                        points.push(
+                            lo + (hi - lo)
+                                * Vec3::new(rng.f64() as f32, rng.f64() as f32, rng.f64() as f32),
+                        );
+                    }
+                    let inside: Vec<bool> = points
+                        .iter()
+                        .map(|&p| full_value(&scene, p) <= 0.0)
+                        .collect();
+                    assert!(
+                        inside.iter().all(|&s| s == inside[0]),
+                        "{}: left-out cell {coord} has a sign change",
+                        scene.name
+                    );
+                    let on_box =
+                        coord.cmpeq(UVec3::ZERO).any() || (coord + UVec3::ONE).cmpeq(n).any();
+                    assert!(
+                        !(on_box && inside[0]),
+                        "{}: left-out cell {coord} is inside at the grid box",
+                        scene.name
+                    );
+                }
+            }
+        }
+        assert!(left_out > 0, "{}: the grid is sparse", scene.name);
+    }
+}
+
+#[test]
+fn trees_validate_at_every_leaf_size() {
+    for scene in scenes() {
+        let cells = CellGrid::build(&scene);
+        for leaf in [1, 2, 3, 4, 8, 64, 1 << 20] {
+            let tree = isocast::kdtree::KdTree::build(&cells, leaf).unwrap();
+            tree.validate(&cells)
+                .unwrap_or_else(|e| panic!("{} leaf {leaf}: {e}", scene.name));
+            let in_leaves: usize = tree
+                .nodes
+                .iter()
+                .filter(|n| n.is_leaf())
+                .map(|&n| tree.leaf_run(n).len())
+                .sum();
+            assert_eq!(in_leaves, cells.len());
+        }
+    }
+}
+
+#[test]
+fn validate_catches_broken_trees() {
+    use isocast::kdtree::{KdNode, KdTree};
+    let scene = builtin("sphere");
+    let cells = CellGrid::build(&scene);
+    let fresh = || KdTree::build(&cells, 4).unwrap();
+
+    let mut t = fresh();
+    let root = t.nodes[0];
+    t.nodes[0] = KdNode::inner(root.axis(), root.split() + 1);
+    assert!(
+        t.validate(&cells).is_err(),
+        "a plane off the cell boundaries"
+    );
+
+    let mut t = fresh();
+    let last = t.leaves.len() - 1;
+    t.leaves[last] = t.leaves[last - 1];
+    assert!(
+        t.validate(&cells).is_err(),
+        "a cell in two leaves and one in none"
+    );
+
+    let mut t = fresh();
+    t.nodes[0] = KdNode::inner((t.nodes[0].axis() + 1) % 3, 32);
+    assert!(t.validate(&cells).is_err(), "axes out of turn");
+
+    let mut t = fresh();
+    t.leaf_cells = 1;
+    assert!(t.validate(&cells).is_err(), "a leaf over the maximum");
+}

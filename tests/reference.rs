@@ -1,0 +1,116 @@
+//! Renders against exact answers: depth and normals of the built-in scenes and of seeded random
+//! CSG scenes from random cameras, compared with the analytic ray / CSG intersections of
+//! `support::exact`. The bounds are those of the outside check: hit or miss may differ only
+//! near silhouettes (at most 1% of pixels), median depth error ≤ 0.05 voxel, 95th percentile
+//! ≤ 0.5 voxel, median normal error ≤ 3°.
+
+mod support;
+
+use support::*;
+
+fn check(label: &str, c: &Comparison) {
+    eprintln!("{label}: {c:?}");
+    assert!(
+        c.mismatched as f64 <= 0.01 * c.pixels as f64,
+        "{label}: {} of {} pixels differ in hit or miss",
+        c.mismatched,
+        c.pixels
+    );
+    assert_eq!(
+        c.mismatched_off_silhouette, 0,
+        "{label}: a hit or miss differs away from a silhouette"
+    );
+    assert!(
+        c.depth_median <= 0.05,
+        "{label}: median depth error {} voxels",
+        c.depth_median
+    );
+    assert!(
+        c.depth_p95 <= 0.5,
+        "{label}: p95 depth error {} voxels",
+        c.depth_p95
+    );
+    assert!(
+        c.normal_median_deg <= 3.0,
+        "{label}: median normal error {}°",
+        c.normal_median_deg
+    );
+}
+
+#[test]
+fn builtin_scenes_match_exact_intersections() {
+    let mut rng = Rng::new(7);
+    for name in [
+        "sphere",
+        "box-minus-sphere",
+        "drilled-blocks",
+        "sphere-minus-cylinders",
+        "diagonal",
+    ] {
+        let scene = builtin(name);
+        let iso = build(&scene);
+        let opts = options(40, 30, "kd");
+        let default = camera_for(&scene, None, 40, 30);
+        let c = compare(&scene, &default, &render(&iso, &scene, &default, &opts));
+        assert!(
+            c.reference_hits > 50,
+            "{name}: the default camera sees the surface"
+        );
+        check(&format!("{name}, default camera"), &c);
+        for k in 0..2 {
+            let spec = random_camera(&mut rng, &scene);
+            let cam = camera_for(&scene, Some(&spec), 40, 30);
+            check(
+                &format!("{name}, camera {k}"),
+                &compare(&scene, &cam, &render(&iso, &scene, &cam, &opts)),
+            );
+        }
+    }
+}
+
+#[test]
+fn random_csg_scenes_match_exact_intersections() {
+    let mut rng = Rng::new(2024);
+    let mut checked = 0;
+    for k in 0..24 {
+        let text = random_scene_toml(&mut rng);
+        let scene = parse(&text);
+        let iso = build(&scene);
+        let spec = random_camera(&mut rng, &scene);
+        let cam = camera_for(&scene, Some(&spec), 40, 30);
+        let c = compare(
+            &scene,
+            &cam,
+            &render(&iso, &scene, &cam, &options(40, 30, "kd")),
+        );
+        if c.reference_hits < 30 {
+            continue;
+        }
+        checked += 1;
+        check(&format!("random scene {k}:\n{text}"), &c);
+    }
+    assert!(
+        checked >= 12,
+        "only {checked} random scenes showed a surface"
+    );
+}
+
+/// Fixed sampling at 10 samples per cell misses parts of a sheet thinner than a voxel (the
+/// thesis's method's known failure); pinned so that a change in either direction shows.
+#[test]
+fn thin_sheet_is_partly_missed_by_fixed_sampling() {
+    let scene = builtin("thin-sheet");
+    let iso = build(&scene);
+    let cam = camera_for(&scene, None, 40, 30);
+    let c = compare(
+        &scene,
+        &cam,
+        &render(&iso, &scene, &cam, &options(40, 30, "kd")),
+    );
+    eprintln!("thin-sheet: {c:?}");
+    assert!(c.reference_hits > 200);
+    assert!(
+        c.mismatched as f64 > 0.05 * c.reference_hits as f64,
+        "fixed sampling was expected to miss parts of the sheet: {c:?}"
+    );
+}

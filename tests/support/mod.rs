@@ -1,0 +1,350 @@
+//! Shared test fixtures: a seeded generator, random scenes in the scene format, the bridge from
+//! a parsed scene to the exact reference, and one-call renders.
+#![allow(dead_code)]
+
+pub mod exact;
+
+use std::path::Path;
+
+use glam::{DVec3, UVec3};
+use isocast::csg::Expr;
+use isocast::field::{Primitive, Source};
+use isocast::kdtree::DEFAULT_LEAF_CELLS;
+use isocast::ray::Camera;
+use isocast::render::{Frame, RenderOptions, Renderer, ShadeMode};
+use isocast::sample::SampleSettings;
+use isocast::scene::{CameraSpec, LoadLimits, Scene};
+use isocast::shade::NormalMethod;
+use isocast::traverse::{self, Isosurface};
+
+/// SplitMix64: small, seeded, reproducible.
+pub struct Rng(u64);
+
+impl Rng {
+    pub fn new(seed: u64) -> Rng {
+        Rng(seed ^ 0x9E37_79B9_7F4A_7C15)
+    }
+    pub fn u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    /// Uniform in [0, 1).
+    pub fn f64(&mut self) -> f64 {
+        (self.u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+    pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.f64()
+    }
+    pub fn below(&mut self, n: usize) -> usize {
+        (self.u64() % n as u64) as usize
+    }
+    pub fn unit(&mut self) -> DVec3 {
+        loop {
+            let v = DVec3::new(
+                self.range(-1.0, 1.0),
+                self.range(-1.0, 1.0),
+                self.range(-1.0, 1.0),
+            );
+            let l = v.length();
+            if l > 0.1 && l <= 1.0 {
+                return v / l;
+            }
+        }
+    }
+}
+
+fn v3(v: DVec3) -> String {
+    format!("[{}, {}, {}]", v.x, v.y, v.z)
+}
+
+/// A random CSG scene of spheres, boxes, cylinders, planes and tori on a 64³ grid, features no
+/// thinner than a few voxels, written in the scene format.
+pub fn random_scene_toml(rng: &mut Rng) -> String {
+    let c = DVec3::splat(32.0);
+    let n = 2 + rng.below(3);
+    let mut fields = String::new();
+    for i in 0..n {
+        let p = c + rng.unit() * rng.range(0.0, 12.0);
+        let def = match rng.below(6) {
+            0 | 5 => format!(
+                "sphere = {{ center = {}, radius = {} }}",
+                v3(p),
+                rng.range(8.0, 20.0)
+            ),
+            1 => {
+                let h = DVec3::new(
+                    rng.range(5.0, 18.0),
+                    rng.range(5.0, 18.0),
+                    rng.range(5.0, 18.0),
+                );
+                format!("box = {{ min = {}, max = {} }}", v3(p - h), v3(p + h))
+            }
+            2 => {
+                let height = if rng.below(2) == 0 {
+                    String::new()
+                } else {
+                    format!(", height = {}", rng.range(15.0, 50.0))
+                };
+                format!(
+                    "cylinder = {{ center = {}, axis = {}, radius = {}{height} }}",
+                    v3(p),
+                    v3(rng.unit()),
+                    rng.range(4.0, 12.0)
+                )
+            }
+            3 => format!(
+                "plane = {{ point = {}, normal = {} }}",
+                v3(p),
+                v3(rng.unit() * rng.range(0.5, 3.0))
+            ),
+            _ => format!(
+                "torus = {{ center = {}, axis = {}, major = {}, minor = {} }}",
+                v3(p),
+                v3(rng.unit()),
+                rng.range(10.0, 16.0),
+                rng.range(3.0, 6.0)
+            ),
+        };
+        fields += &format!("f{i} = {{ {def} }}\n");
+    }
+    let csg = random_csg(rng, 0, n);
+    format!("csg = \"{csg}\"\n[grid]\ndims = [64, 64, 64]\n[fields]\n{fields}")
+}
+
+fn random_csg(rng: &mut Rng, lo: usize, hi: usize) -> String {
+    if hi - lo == 1 {
+        return if rng.below(8) == 0 {
+            format!("!f{lo}")
+        } else {
+            format!("f{lo}")
+        };
+    }
+    let mid = lo + 1 + rng.below(hi - lo - 1);
+    let op = ["|", "&", "-", "|"][rng.below(4)];
+    format!(
+        "({} {op} {})",
+        random_csg(rng, lo, mid),
+        random_csg(rng, mid, hi)
+    )
+}
+
+/// A camera outside the grid looking at its middle.
+pub fn random_camera(rng: &mut Rng, scene: &Scene) -> CameraSpec {
+    let g = &scene.grid;
+    let centre = (g.world_min() + g.world_max()) * 0.5;
+    let size = (g.world_max() - g.world_min()).length();
+    CameraSpec {
+        eye: centre + rng.unit() * size * rng.range(1.0, 1.6),
+        target: centre + rng.unit() * size * 0.05,
+        up: rng.unit(),
+        fov_y: rng.range(35.0, 55.0),
+    }
+}
+
+pub fn parse(text: &str) -> Scene {
+    Scene::parse(text, "test.toml", Path::new("."), &LoadLimits::default())
+        .expect("test scenes parse")
+}
+
+pub fn builtin(name: &str) -> Scene {
+    Scene::load(name, &LoadLimits::default()).expect("built-in scenes load")
+}
+
+/// The scene's primitives and CSG in the exact reference's terms.
+pub fn to_exact(scene: &Scene) -> (Vec<exact::Prim>, exact::Csg) {
+    let prims = scene
+        .fields
+        .iter()
+        .map(|f| {
+            assert_eq!(f.iso, 0.0, "the reference knows no isovalue offsets");
+            match &f.source {
+                Source::Primitive(p) => match *p {
+                    Primitive::Sphere { center, radius } => exact::Prim::Sphere { center, radius },
+                    Primitive::Box { min, max } => exact::Prim::Box { min, max },
+                    Primitive::Cylinder {
+                        center,
+                        axis,
+                        radius,
+                        height,
+                    } => exact::Prim::Cylinder {
+                        center,
+                        axis,
+                        radius,
+                        height,
+                    },
+                    Primitive::Plane { point, normal } => exact::Prim::Plane { point, normal },
+                    Primitive::Torus {
+                        center,
+                        axis,
+                        major,
+                        minor,
+                    } => exact::Prim::Torus {
+                        center,
+                        axis,
+                        major,
+                        minor,
+                    },
+                },
+                Source::Volume(_) => panic!("the reference has no volumes"),
+            }
+        })
+        .collect();
+    (prims, csg_to_exact(&scene.csg))
+}
+
+fn csg_to_exact(e: &Expr) -> exact::Csg {
+    use exact::Csg as C;
+    match e {
+        Expr::Field(i) => C::Leaf(*i),
+        Expr::Not(a) => C::Not(Box::new(csg_to_exact(a))),
+        Expr::Union(a, b) => C::Union(Box::new(csg_to_exact(a)), Box::new(csg_to_exact(b))),
+        Expr::Inter(a, b) => C::Inter(Box::new(csg_to_exact(a)), Box::new(csg_to_exact(b))),
+        Expr::Diff(a, b) => C::Diff(Box::new(csg_to_exact(a)), Box::new(csg_to_exact(b))),
+    }
+}
+
+pub fn options(width: u32, height: u32, traversal: &str) -> RenderOptions {
+    RenderOptions {
+        width,
+        height,
+        traversal: traverse::find(traversal).expect("known variant"),
+        settings: SampleSettings::default(),
+        normals: NormalMethod::Gradient,
+        threads: 2,
+        shade: ShadeMode::Phong,
+        shadows: false,
+        background: glam::Vec3::ZERO,
+    }
+}
+
+pub fn build(scene: &Scene) -> Isosurface {
+    build_with(scene, DEFAULT_LEAF_CELLS)
+}
+
+pub fn build_with(scene: &Scene, leaf_cells: u32) -> Isosurface {
+    isocast::build(scene, leaf_cells)
+        .expect("test scenes build")
+        .0
+}
+
+pub fn camera_for(scene: &Scene, spec: Option<&CameraSpec>, width: u32, height: u32) -> Camera {
+    let spec = spec
+        .cloned()
+        .or(scene.camera.clone())
+        .unwrap_or_else(|| Camera::framing(&scene.grid, 40.0));
+    Camera::new(&spec, width, height)
+}
+
+pub fn render(iso: &Isosurface, scene: &Scene, camera: &Camera, opts: &RenderOptions) -> Frame {
+    let lights = vec![camera.default_light(camera.eye + camera.forward * 50.0)];
+    Renderer::new(iso, camera, &lights, &scene.material, opts)
+        .render()
+        .expect("renders")
+}
+
+/// How a render compares with the exact reference.
+#[derive(Debug)]
+pub struct Comparison {
+    pub pixels: usize,
+    /// Pixels where one hits and the other does not.
+    pub mismatched: usize,
+    /// Of those, pixels that are not on a silhouette: their 3×3 neighbourhood in the reference
+    /// is all hits or all misses, and the reference does not merely graze a sliver thinner
+    /// than a voxel there (an edge seen from the side).
+    pub mismatched_off_silhouette: usize,
+    pub reference_hits: usize,
+    pub depth_median: f64,
+    pub depth_p95: f64,
+    pub normal_median_deg: f64,
+    pub normal_p95_deg: f64,
+}
+
+pub fn percentile(v: &mut [f64], p: f64) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[((v.len() - 1) as f64 * p).round() as usize]
+}
+
+/// Compares a frame with the exact first hits of the same camera's rays; depth errors are in
+/// voxels (world distance over the smallest spacing).
+pub fn compare(scene: &Scene, camera: &Camera, frame: &Frame) -> Comparison {
+    let (prims, csg) = to_exact(scene);
+    let g = &scene.grid;
+    let (w, h) = (frame.width as usize, frame.height as usize);
+    let mut ref_hit = vec![None; w * h];
+    for row in 0..h {
+        for col in 0..w {
+            let ray = camera.ray(col as u32, row as u32);
+            ref_hit[row * w + col] = exact::first_hit(
+                &csg,
+                &prims,
+                ray.origin,
+                ray.dir,
+                g.world_min(),
+                g.world_max(),
+            );
+        }
+    }
+    let voxel = g.spacing.min_element();
+    let (mut mismatched, mut off_sil) = (0, 0);
+    let mut depth_err = vec![];
+    let mut normal_err = vec![];
+    for row in 0..h {
+        for col in 0..w {
+            let i = row * w + col;
+            let ours = frame.depth[i].is_finite();
+            match (ref_hit[i], ours) {
+                (Some((t, n)), true) => {
+                    depth_err.push((frame.depth[i] as f64 - t).abs() / voxel);
+                    let m = DVec3::from_array(frame.normals[i].map(|x| x as f64));
+                    normal_err.push(m.dot(n).clamp(-1.0, 1.0).acos().to_degrees());
+                }
+                (None, false) => {}
+                (r, _) => {
+                    mismatched += 1;
+                    if let Some((t, _)) = r {
+                        let ray = camera.ray(col as u32, row as u32);
+                        let thin = exact::csg_spans(&csg, &prims, ray.origin, ray.dir)
+                            .iter()
+                            .any(|s| s.t0 <= t + 1e-9 && t <= s.t1 && s.t1 - t < voxel);
+                        if thin {
+                            continue;
+                        }
+                    }
+                    let mut kinds = [false; 2];
+                    for dy in -1i64..=1 {
+                        for dx in -1i64..=1 {
+                            let (x, y) = (col as i64 + dx, row as i64 + dy);
+                            if x >= 0 && y >= 0 && (x as usize) < w && (y as usize) < h {
+                                kinds[ref_hit[y as usize * w + x as usize].is_some() as usize] =
+                                    true;
+                            }
+                        }
+                    }
+                    if !(kinds[0] && kinds[1]) {
+                        off_sil += 1;
+                    }
+                }
+            }
+        }
+    }
+    Comparison {
+        pixels: w * h,
+        mismatched,
+        mismatched_off_silhouette: off_sil,
+        reference_hits: ref_hit.iter().filter(|h| h.is_some()).count(),
+        depth_median: percentile(&mut depth_err, 0.5),
+        depth_p95: percentile(&mut depth_err, 0.95),
+        normal_median_deg: percentile(&mut normal_err.clone(), 0.5),
+        normal_p95_deg: percentile(&mut normal_err, 0.95),
+    }
+}
+
+pub fn grid_dims(scene: &Scene) -> UVec3 {
+    scene.grid.dims
+}

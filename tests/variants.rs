@@ -1,0 +1,115 @@
+//! Every traversal variant agrees with the brute-force `linear` list, hit for hit, on the
+//! built-in scenes and on seeded random scenes and cameras, at several leaf sizes.
+
+mod support;
+
+use isocast::traverse::VARIANTS;
+use support::*;
+
+fn agree(label: &str, a: &isocast::render::Frame, b: &isocast::render::Frame) {
+    for (i, (da, db)) in a.depth.iter().zip(&b.depth).enumerate() {
+        assert_eq!(
+            da.is_finite(),
+            db.is_finite(),
+            "{label}: pixel {i} hits in one and not the other"
+        );
+        if da.is_finite() {
+            // Both sample the same cells over the same segments; only the order in which a tie
+            // at a shared cell face is met could differ, and that leaves the depth alone.
+            assert!(
+                (da - db).abs() <= 1e-4 * da.abs().max(1.0),
+                "{label}: pixel {i} depth {da} vs {db}"
+            );
+        }
+    }
+}
+
+#[test]
+fn variants_agree_with_linear_on_builtin_scenes() {
+    let mut rng = Rng::new(11);
+    for b in isocast::scene::BUILTIN {
+        let scene = builtin(b.name);
+        let spec = random_camera(&mut rng, &scene);
+        for leaf in [1, 2, 4, 16, 100_000] {
+            let iso = build_with(&scene, leaf);
+            iso.tree.validate(&iso.cells).expect("valid tree");
+            for cam in [
+                camera_for(&scene, None, 32, 24),
+                camera_for(&scene, Some(&spec), 32, 24),
+            ] {
+                let want = render(&iso, &scene, &cam, &options(32, 24, "linear"));
+                for v in VARIANTS {
+                    let got = render(&iso, &scene, &cam, &options(32, 24, v.name));
+                    agree(&format!("{} leaf {leaf} {}", b.name, v.name), &want, &got);
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn variants_agree_with_linear_on_random_scenes() {
+    let mut rng = Rng::new(99);
+    for k in 0..12 {
+        let scene = parse(&random_scene_toml(&mut rng));
+        let spec = random_camera(&mut rng, &scene);
+        let leaf = [1, 3, 8][k % 3];
+        let iso = build_with(&scene, leaf);
+        iso.tree.validate(&iso.cells).expect("valid tree");
+        let cam = camera_for(&scene, Some(&spec), 32, 24);
+        let want = render(&iso, &scene, &cam, &options(32, 24, "linear"));
+        for v in VARIANTS {
+            agree(
+                &format!("random {k} {}", v.name),
+                &want,
+                &render(&iso, &scene, &cam, &options(32, 24, v.name)),
+            );
+        }
+    }
+}
+
+/// Cameras looking exactly along the axes: rays run along grid and split planes, and two
+/// direction components are zero for the central pixel.
+#[test]
+fn axis_aligned_views_agree() {
+    use glam::DVec3;
+    use isocast::scene::CameraSpec;
+    for name in [
+        "sphere-minus-cylinders",
+        "drilled-blocks",
+        "box-minus-sphere",
+    ] {
+        let scene = builtin(name);
+        let iso = build_with(&scene, 2);
+        for (dir, up) in [
+            (DVec3::X, DVec3::Y),
+            (DVec3::NEG_Y, DVec3::Z),
+            (DVec3::Z, DVec3::Y),
+        ] {
+            // An odd image size puts the middle pixel's ray exactly on the axis through the
+            // centre, which lies on split planes at 32.
+            let spec = CameraSpec {
+                eye: DVec3::splat(32.0) - dir * 120.0,
+                target: DVec3::splat(32.0),
+                up,
+                fov_y: 40.0,
+            };
+            let cam = camera_for(&scene, Some(&spec), 33, 33);
+            let mid = cam.ray(16, 16);
+            assert_eq!(
+                (mid.dir - dir).length(),
+                0.0,
+                "the middle ray runs along the axis"
+            );
+            let want = render(&iso, &scene, &cam, &options(33, 33, "linear"));
+            assert!(want.hits > 0);
+            for v in VARIANTS {
+                agree(
+                    &format!("{name} along {dir} {}", v.name),
+                    &want,
+                    &render(&iso, &scene, &cam, &options(33, 33, v.name)),
+                );
+            }
+        }
+    }
+}
