@@ -45,7 +45,7 @@ struct SceneArgs {
     /// A .toml scene file or a built-in scene's name.
     scene: Option<String>,
     /// Move the isovalue of a one-field scene, in the field's own units.
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     iso: Option<f64>,
     /// Voxels per cell edge (overrides the scene's grid.cell).
     #[arg(long)]
@@ -78,14 +78,14 @@ struct RenderArgs {
     /// Print one JSON line of statistics on standard output.
     #[arg(long)]
     stats: bool,
-    #[arg(long, value_parser = vec3)]
+    #[arg(long, value_parser = vec3, allow_hyphen_values = true)]
     eye: Option<DVec3>,
-    #[arg(long, value_parser = vec3)]
+    #[arg(long, value_parser = vec3, allow_hyphen_values = true)]
     target: Option<DVec3>,
-    #[arg(long, value_parser = vec3)]
+    #[arg(long, value_parser = vec3, allow_hyphen_values = true)]
     up: Option<DVec3>,
     /// Vertical field of view in degrees.
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     fov: Option<f64>,
     /// Traversal variant (see `isocast variants`).
     #[arg(long, default_value = DEFAULT_TRAVERSAL)]

@@ -1,0 +1,366 @@
+//! The command line through the real binary: every SPEC command and option, the output files,
+//! `--stats`, and bad input, which must exit with status 2 and one message, never a panic.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn isocast(args: &[&str], dir: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_isocast"))
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("the binary runs")
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("isocast-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// Status 2, a message that mentions each of `words`, and no panic.
+fn refused(o: &Output, words: &[&str]) {
+    let err = stderr(o);
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "expected status 2, got {:?}: {err}",
+        o.status
+    );
+    assert!(
+        !err.contains("panicked") && !err.contains("RUST_BACKTRACE"),
+        "a panic: {err}"
+    );
+    for w in words {
+        assert!(err.contains(w), "the message should mention '{w}': {err}");
+    }
+}
+
+#[test]
+fn render_writes_the_three_files_and_stats() {
+    let d = tmp("render");
+    let o = isocast(
+        &[
+            "render",
+            "box-minus-sphere",
+            "--width",
+            "48",
+            "--height",
+            "32",
+            "--out",
+            "a.png",
+            "--depth",
+            "d.pfm",
+            "--normals",
+            "n.pfm",
+            "--stats",
+            "--threads",
+            "1",
+        ],
+        &d,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let line = String::from_utf8(o.stdout).unwrap();
+    assert_eq!(line.lines().count(), 1, "one JSON line: {line}");
+    let v: serde_json::Value = serde_json::from_str(line.trim()).unwrap();
+    for key in [
+        "width",
+        "height",
+        "rays",
+        "hits",
+        "fields",
+        "cells",
+        "memory_bytes",
+        "tree_nodes",
+        "tree_depth",
+        "leaf_cells",
+        "load_ms",
+        "build_ms",
+        "render_ms",
+        "mrays_per_s",
+        "threads",
+        "traversal",
+        "refine",
+        "samples",
+        "normals",
+    ] {
+        assert!(v.get(key).is_some(), "--stats lacks {key}: {line}");
+    }
+    assert_eq!(v["rays"], 48 * 32);
+    assert_eq!(v["fields"], 2);
+    assert_eq!(v["threads"], 1);
+    let hits = v["hits"].as_u64().unwrap();
+    assert!(hits > 0 && hits < 48 * 32);
+    let png = std::fs::read(d.join("a.png")).unwrap();
+    assert!(png.starts_with(b"\x89PNG"));
+    let (w, h, c, depth) = isocast::image::read_pfm(&d.join("d.pfm")).unwrap();
+    assert_eq!((w, h, c), (48, 32, 1));
+    assert_eq!(depth.iter().filter(|x| x.is_finite()).count() as u64, hits);
+    let (_, _, c, normals) = isocast::image::read_pfm(&d.join("n.pfm")).unwrap();
+    assert_eq!(c, 3);
+    for (px, n) in depth.iter().zip(normals.chunks(3)) {
+        let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+        if px.is_finite() {
+            assert!((len - 1.0).abs() < 1e-4, "unit normals on hits");
+        } else {
+            assert_eq!(len, 0.0, "zero normals on misses");
+        }
+    }
+}
+
+#[test]
+fn render_without_a_scene_draws_the_default_to_isocast_png() {
+    let d = tmp("default");
+    let o = isocast(&["render", "--width", "32", "--height", "24"], &d);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(d.join("isocast.png").exists());
+}
+
+#[test]
+fn every_render_option_is_accepted() {
+    let d = tmp("options");
+    std::fs::write(
+        d.join("one.toml"),
+        "[grid]\ndims = [32, 32, 32]\n[fields]\nball = { sphere = { center = [16, 16, 16], radius = 9 } }\n",
+    )
+    .unwrap();
+    let o = isocast(
+        &[
+            "render",
+            "one.toml",
+            "--width",
+            "40",
+            "--height",
+            "30",
+            "--eye",
+            "60,50,70",
+            "--target",
+            "16,16,16",
+            "--up",
+            "0,1,0",
+            "--fov",
+            "35",
+            "--iso",
+            "-2",
+            "--cell",
+            "3",
+            "--traversal",
+            "linear",
+            "--leaf-cells",
+            "2",
+            "--samples",
+            "6",
+            "--refine",
+            "bisect",
+            "--normal-method",
+            "central",
+            "--threads",
+            "2",
+            "--shadows",
+            "--shade",
+            "depth",
+            "--stats",
+        ],
+        &d,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value =
+        serde_json::from_str(String::from_utf8(o.stdout).unwrap().trim()).unwrap();
+    assert_eq!(v["traversal"], "linear");
+    assert_eq!(v["refine"], "bisect");
+    assert_eq!(v["normals"], "central");
+    assert_eq!(v["samples"], 6);
+    assert_eq!(v["leaf_cells"], 2);
+    for r in ["none", "secant"] {
+        let o = isocast(
+            &[
+                "render", "one.toml", "--width", "8", "--height", "8", "--refine", r,
+            ],
+            &d,
+        );
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+}
+
+#[test]
+fn listing_commands_work() {
+    let d = tmp("lists");
+    let o = isocast(&["scenes"], &d);
+    assert!(o.status.success());
+    let s = String::from_utf8(o.stdout).unwrap();
+    for name in [
+        "sphere",
+        "box-minus-sphere",
+        "drilled-blocks",
+        "sphere-minus-cylinders",
+        "diagonal",
+        "thin-sheet",
+    ] {
+        assert!(
+            s.lines().any(|l| l.split_whitespace().next() == Some(name)),
+            "scenes lists {name}"
+        );
+    }
+    let o = isocast(&["variants"], &d);
+    assert!(o.status.success());
+    let s = String::from_utf8(o.stdout).unwrap();
+    for want in [
+        "traversal",
+        "linear",
+        "kd",
+        "refine",
+        "bisect",
+        "secant",
+        "none",
+        "normal-method",
+        "gradient",
+        "central",
+    ] {
+        assert!(s.contains(want), "variants lists {want}");
+    }
+    let o = isocast(&["info", "drilled-blocks"], &d);
+    assert!(o.status.success());
+    let s = String::from_utf8(o.stdout).unwrap();
+    assert!(
+        s.contains("cells") && s.contains("tree") && s.contains("memory"),
+        "{s}"
+    );
+}
+
+#[test]
+fn bad_input_exits_2_with_a_message() {
+    let d = tmp("bad");
+    let w = |name: &str, text: &str| std::fs::write(d.join(name), text).unwrap();
+    w("broken.toml", "[grid\ndims = [8, 8, 8]\n");
+    w(
+        "unknown_prim.toml",
+        "[grid]\ndims = [8, 8, 8]\n[fields]\na = { blob = { r = 1 } }\n",
+    );
+    w(
+        "unknown_key.toml",
+        "[grid]\ndims = [8, 8, 8]\ncolour = 3\n[fields]\na = { sphere = { center = [4, 4, 4], radius = 2 } }\n",
+    );
+    w(
+        "bad_csg.toml",
+        "csg = \"a | nope\"\n[grid]\ndims = [8, 8, 8]\n[fields]\na = { sphere = { center = [4, 4, 4], radius = 2 } }\n",
+    );
+    w(
+        "no_grid.toml",
+        "[fields]\na = { sphere = { center = [4, 4, 4], radius = 2 } }\n",
+    );
+    w(
+        "neg_radius.toml",
+        "[grid]\ndims = [8, 8, 8]\n[fields]\na = { sphere = { center = [4, 4, 4], radius = -2 } }\n",
+    );
+    w(
+        "two_sources.toml",
+        "[grid]\ndims = [8, 8, 8]\n[fields]\na = { sphere = { center = [4, 4, 4], radius = 2 }, plane = { point = [0, 0, 0], normal = [1, 0, 0] } }\n",
+    );
+    w(
+        "bad_camera.toml",
+        "[grid]\ndims = [8, 8, 8]\n[fields]\na = { sphere = { center = [4, 4, 4], radius = 2 } }\n[camera]\neye = [4, 4, 4]\ntarget = [4, 4, 4]\n",
+    );
+    w(
+        "missing_raw.toml",
+        "[fields]\nv = { file = \"nothere.raw\", dims = [4, 4, 4], type = \"u8\" }\n",
+    );
+    w("short.raw", "abc");
+    w(
+        "short_raw.toml",
+        "[fields]\nv = { file = \"short.raw\", dims = [4, 4, 4], type = \"u8\" }\n",
+    );
+    w(
+        "huge_raw.toml",
+        "[fields]\nv = { file = \"short.raw\", dims = [65536, 65536, 65536], type = \"f32\" }\n",
+    );
+    w(
+        "bad_type.toml",
+        "[fields]\nv = { file = \"short.raw\", dims = [4, 4, 4], type = \"f16\" }\n",
+    );
+    w(
+        "zero_dims.toml",
+        "[grid]\ndims = [0, 8, 8]\n[fields]\na = { sphere = { center = [4, 4, 4], radius = 2 } }\n",
+    );
+    w(
+        "bad_spacing.toml",
+        "[grid]\ndims = [8, 8, 8]\nspacing = [1, 0, 1]\n[fields]\na = { sphere = { center = [4, 4, 4], radius = 2 } }\n",
+    );
+    std::fs::create_dir_all(d.join("adir.toml")).unwrap();
+
+    let cases: &[(&[&str], &[&str])] = &[
+        (&["render", "broken.toml"], &["broken.toml", ":1"]),
+        (
+            &["render", "unknown_prim.toml"],
+            &["unknown_prim.toml", "blob"],
+        ),
+        (
+            &["render", "unknown_key.toml"],
+            &["unknown_key.toml", "colour"],
+        ),
+        (&["render", "bad_csg.toml"], &["bad_csg.toml", ":1", "nope"]),
+        (&["render", "no_grid.toml"], &["no_grid.toml", "grid"]),
+        (
+            &["render", "neg_radius.toml"],
+            &["neg_radius.toml", ":4", "radius"],
+        ),
+        (
+            &["render", "two_sources.toml"],
+            &["two_sources.toml", "exactly one"],
+        ),
+        (
+            &["render", "bad_camera.toml"],
+            &["bad_camera.toml", "camera"],
+        ),
+        (
+            &["render", "missing_raw.toml"],
+            &["missing_raw.toml", "nothere.raw"],
+        ),
+        (&["render", "short_raw.toml"], &["short_raw.toml", "bytes"]),
+        (&["render", "huge_raw.toml"], &["huge_raw.toml", "memory"]),
+        (&["render", "bad_type.toml"], &["bad_type.toml", "f16"]),
+        (&["render", "zero_dims.toml"], &["zero_dims.toml", "dims"]),
+        (
+            &["render", "bad_spacing.toml"],
+            &["bad_spacing.toml", "spacing"],
+        ),
+        (&["render", "nothere.toml"], &["nothere.toml"]),
+        (&["render", "adir.toml"], &["adir.toml", "directory"]),
+        (&["render", "no-such-scene"], &["no-such-scene"]),
+        (&["info", "broken.toml"], &["broken.toml"]),
+        (&["render", "sphere", "--traversal", "warp"], &["warp"]),
+        (&["render", "sphere", "--refine", "magic"], &["magic"]),
+        (
+            &["render", "sphere", "--normal-method", "guess"],
+            &["guess"],
+        ),
+        (&["render", "sphere", "--width", "0"], &["width"]),
+        (&["render", "sphere", "--width", "-3"], &["-3"]),
+        (&["render", "sphere", "--samples", "1"], &["samples"]),
+        (&["render", "sphere", "--threads", "0"], &["threads"]),
+        (&["render", "sphere", "--leaf-cells", "0"], &["leaf-cells"]),
+        (&["render", "sphere", "--cell", "0"], &["cell"]),
+        (&["render", "sphere", "--eye", "1,2"], &["X,Y,Z"]),
+        (
+            &[
+                "render", "sphere", "--eye", "32,32,32", "--target", "32,32,32",
+            ],
+            &["camera"],
+        ),
+        (&["render", "sphere", "--fov", "200"], &["fov"]),
+        (&["render", "box-minus-sphere", "--iso", "1"], &["--iso"]),
+        (
+            &["render", "sphere", "--out", "no/such/dir/x.png"],
+            &["x.png"],
+        ),
+        (&["render", "sphere", "--bogus"], &["--bogus"]),
+        (&["frobnicate"], &["frobnicate"]),
+    ];
+    for (args, words) in cases {
+        refused(&isocast(args, &d), words);
+    }
+}
