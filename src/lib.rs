@@ -18,6 +18,8 @@ pub mod render;
 pub mod sample;
 pub mod scene;
 pub mod shade;
+pub mod simd;
+pub mod stats;
 pub mod traverse;
 
 use std::time::Instant;

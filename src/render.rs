@@ -12,9 +12,19 @@ use crate::ray::{Camera, Ray, clip_box, entry_face_normal};
 use crate::sample::{CellHit, GridRay, SampleSettings};
 use crate::scene::{Light, Material};
 use crate::shade::{NormalMethod, Phong, normal, to_srgb8};
-use crate::traverse::{Isosurface, Scratch, Variant};
+use crate::simd::LANES;
+use crate::stats::Counters;
+use crate::traverse::{Isosurface, Packet, Scratch, Variant};
 
 pub const TILE: u32 = 16;
+/// Primary rays go in packets of 4×2 pixels.
+pub const BLOCK_W: u32 = 4;
+pub const BLOCK_H: u32 = 2;
+const _: () = assert!(
+    (BLOCK_W * BLOCK_H) as usize == LANES
+        && TILE.is_multiple_of(BLOCK_W)
+        && TILE.is_multiple_of(BLOCK_H)
+);
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ShadeMode {
@@ -48,6 +58,8 @@ pub struct Frame {
     pub hits: u64,
     /// Tracing and shading only.
     pub render_ms: f64,
+    /// Work counted with the `stats` feature (zero without it).
+    pub counters: Counters,
 }
 
 /// A surface point seen by a primary ray.
@@ -119,6 +131,56 @@ impl<'a> Renderer<'a> {
         })
     }
 
+    /// Traces up to eight primary rays (`None` lanes are outside the image) as one packet.
+    pub fn trace_block(
+        &self,
+        rays: &[Option<Ray>; LANES],
+        scratch: &mut Scratch,
+    ) -> [Option<PixelHit>; LANES] {
+        let grid = &self.iso.cells.grid;
+        let max = grid.grid_max().as_vec3();
+        let mut p = Packet {
+            rays: [GridRay {
+                origin: Vec3::ZERO,
+                dir: Vec3::X,
+            }; LANES],
+            t0: [0.0; LANES],
+            t1: [0.0; LANES],
+            valid: 0,
+        };
+        let mut face = [None; LANES];
+        for (l, r) in rays.iter().enumerate() {
+            let Some(r) = r else { continue };
+            let g = r.to_grid(grid);
+            p.rays[l] = g;
+            if let Some((enter, exit, axis)) = clip_box(g.origin, g.dir, Vec3::ZERO, max) {
+                let t0 = enter.max(0.0);
+                if t0 <= exit {
+                    p.t0[l] = t0;
+                    p.t1[l] = exit;
+                    p.valid |= 1 << l;
+                    if let (Some(a), true) = (axis, enter >= 0.0) {
+                        face[l] = Some(entry_face_normal(g.dir, a));
+                    }
+                }
+            }
+        }
+        let hits = self
+            .opts
+            .traversal
+            .imp
+            .trace_packet(self.iso, &p, &self.opts.settings, scratch);
+        std::array::from_fn(|l| {
+            let hit = hits[l]?;
+            let face = face[l].filter(|_| hit.t <= p.t0[l]);
+            let n = normal(&self.iso.cells, &hit, &p.rays[l], face, self.opts.normals);
+            Some(PixelHit {
+                t: hit.t,
+                normal: n,
+            })
+        })
+    }
+
     fn lit(&self, p: DVec3, n: Vec3, to_light: DVec3, dist: f64, scratch: &mut Scratch) -> bool {
         if !self.opts.shadows {
             return true;
@@ -164,23 +226,33 @@ impl<'a> Renderer<'a> {
             .flat_map(|ty| (0..w.div_ceil(TILE)).map(move |tx| (tx * TILE, ty * TILE)))
             .collect();
         let start = Instant::now();
-        let done: Vec<Vec<(Option<PixelHit>, Vec3)>> = pool.install(|| {
+        #[allow(clippy::type_complexity)]
+        let done: Vec<(Vec<(Option<PixelHit>, Vec3)>, Counters)> = pool.install(|| {
             tiles
                 .par_iter()
                 .map_init(Scratch::default, |scratch, &(x0, y0)| {
-                    let mut out = Vec::with_capacity((TILE * TILE) as usize);
-                    for row in y0..(y0 + TILE).min(h) {
-                        for col in x0..(x0 + TILE).min(w) {
-                            let ray = self.camera.ray(col, row);
-                            let hit = self.trace(&ray, scratch);
-                            let c = match self.opts.shade {
-                                ShadeMode::Phong => self.shade_pixel(&ray, hit, scratch),
-                                ShadeMode::Depth => Vec3::ZERO,
-                            };
-                            out.push((hit, c));
+                    let (tw, th) = ((x0 + TILE).min(w) - x0, (y0 + TILE).min(h) - y0);
+                    let mut out = vec![(None, Vec3::ZERO); (tw * th) as usize];
+                    for by in (0..th).step_by(BLOCK_H as usize) {
+                        for bx in (0..tw).step_by(BLOCK_W as usize) {
+                            let px = |l: usize| (bx + l as u32 % BLOCK_W, by + l as u32 / BLOCK_W);
+                            let rays: [Option<Ray>; LANES] = std::array::from_fn(|l| {
+                                let (x, y) = px(l);
+                                (x < tw && y < th).then(|| self.camera.ray(x0 + x, y0 + y))
+                            });
+                            let hits = self.trace_block(&rays, scratch);
+                            for l in 0..LANES {
+                                let Some(ray) = rays[l] else { continue };
+                                let (x, y) = px(l);
+                                let c = match self.opts.shade {
+                                    ShadeMode::Phong => self.shade_pixel(&ray, hits[l], scratch),
+                                    ShadeMode::Depth => Vec3::ZERO,
+                                };
+                                out[(y * tw + x) as usize] = (hits[l], c);
+                            }
                         }
                     }
-                    out
+                    (out, std::mem::take(&mut scratch.counters))
                 })
                 .collect()
         });
@@ -193,9 +265,11 @@ impl<'a> Renderer<'a> {
             rgb: vec![[0; 3]; n],
             hits: 0,
             render_ms: 0.0,
+            counters: Counters::default(),
         };
         let mut colour = vec![Vec3::ZERO; n];
-        for (&(x0, y0), px) in tiles.iter().zip(done) {
+        for (&(x0, y0), (px, counters)) in tiles.iter().zip(done) {
+            frame.counters.add(&counters);
             let mut it = px.into_iter();
             for row in y0..(y0 + TILE).min(h) {
                 for col in x0..(x0 + TILE).min(w) {

@@ -6,6 +6,7 @@
 //! already inside reports its entry point, flagged, so that shading can give a box face
 //! its flat normal (SPEC 1).
 
+pub mod packet;
 pub mod trilinear;
 
 use glam::Vec3;

@@ -16,11 +16,12 @@ impl Traversal for Linear {
         settings: &SampleSettings,
         scratch: &mut Scratch,
     ) -> Option<CellHit> {
+        crate::count!(scratch.counters.rays += 1);
         let cand = &mut scratch.candidates;
         cand.clear();
         for cell in 0..iso.cells.len() as u32 {
             consider(&iso.cells, ray, cell, t0, t1, cand);
         }
-        first_hit_in(&iso.cells, ray, cand, settings, t1)
+        first_hit_in(&iso.cells, ray, cand, settings, &mut scratch.counters)
     }
 }

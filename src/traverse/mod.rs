@@ -8,12 +8,16 @@
 //! Adding a variant is one file here and one line in [`VARIANTS`].
 
 mod kd;
+mod kd_hybrid;
+mod kd_packet;
 mod linear;
 
 use crate::cells::CellGrid;
 use crate::kdtree::KdTree;
 use crate::ray::clip_box;
 use crate::sample::{CellHit, CellSampler, GridRay, SampleSettings};
+use crate::simd::LANES;
+use crate::stats::Counters;
 
 /// What rays are cast against: the stored cells and the tree over them.
 pub struct Isosurface {
@@ -24,7 +28,18 @@ pub struct Isosurface {
 /// Reusable per-thread memory, so that no variant allocates per ray.
 #[derive(Default)]
 pub struct Scratch {
-    pub candidates: Vec<(f32, u32)>,
+    /// Cells a ray passes in a leaf: entry, exit, cell.
+    pub candidates: Vec<(f32, f32, u32)>,
+    pub counters: Counters,
+}
+
+/// Eight rays for a packet variant: grid-space rays, their clipped ranges, and which lanes hold
+/// a ray that meets the grid box at all.
+pub struct Packet {
+    pub rays: [GridRay; LANES],
+    pub t0: [f32; LANES],
+    pub t1: [f32; LANES],
+    pub valid: u32,
 }
 
 pub trait Traversal: Sync {
@@ -38,6 +53,22 @@ pub trait Traversal: Sync {
         settings: &SampleSettings,
         scratch: &mut Scratch,
     ) -> Option<CellHit>;
+
+    /// Eight rays at once; the default traces them one by one.
+    fn trace_packet(
+        &self,
+        iso: &Isosurface,
+        p: &Packet,
+        settings: &SampleSettings,
+        scratch: &mut Scratch,
+    ) -> [Option<CellHit>; LANES] {
+        std::array::from_fn(|l| {
+            if p.valid & (1 << l) == 0 {
+                return None;
+            }
+            self.trace(iso, &p.rays[l], p.t0[l], p.t1[l], settings, scratch)
+        })
+    }
 }
 
 pub struct Variant {
@@ -47,6 +78,16 @@ pub struct Variant {
 }
 
 pub static VARIANTS: &[Variant] = &[
+    Variant {
+        name: "kd-hybrid",
+        about: "8-ray packets through the kd-tree, single rays once few lanes remain active",
+        imp: &kd_hybrid::KdHybrid,
+    },
+    Variant {
+        name: "kd-packet",
+        about: "8-ray packets through the kd-tree with one shared stack, SIMD cell sampling",
+        imp: &kd_packet::KdPacket,
+    },
     Variant {
         name: "kd",
         about: "single rays through the kd-tree, front to back with a stack of far children",
@@ -71,23 +112,31 @@ pub fn find(name: &str) -> Option<&'static Variant> {
 fn first_hit_in(
     cells: &CellGrid,
     ray: &GridRay,
-    candidates: &mut [(f32, u32)],
+    candidates: &mut [(f32, f32, u32)],
     settings: &SampleSettings,
-    t1: f32,
+    counters: &mut Counters,
 ) -> Option<CellHit> {
-    candidates.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-    for &(enter, cell) in candidates.iter() {
-        let c = cell as usize;
-        let Some((_, exit, _)) = clip_box(ray.origin, ray.dir, cells.lo[c], cells.hi[c]) else {
-            continue;
-        };
-        if let Some(hit) =
-            CellSampler::new(cells, cell).first_hit(ray, enter, exit.min(t1), settings)
-        {
+    candidates.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.2.cmp(&b.2)));
+    let _ = &counters;
+    for &(enter, exit, cell) in candidates.iter() {
+        crate::count!(counters.cells += 1);
+        if let Some(hit) = CellSampler::new(cells, cell).first_hit(ray, enter, exit, settings) {
+            crate::count!(counters.samples += sample_count(hit.t, enter, exit, settings));
             return Some(hit);
         }
+        crate::count!(counters.samples += settings.samples);
     }
     None
+}
+
+/// Samples the search took in a cell when it stopped at `t` (refinement not counted).
+#[cfg(feature = "stats")]
+fn sample_count(t: f32, enter: f32, exit: f32, s: &SampleSettings) -> u32 {
+    let n = s.samples.max(2);
+    if exit <= enter {
+        return 1;
+    }
+    (((t - enter) / (exit - enter) * (n - 1) as f32).ceil() as u32 + 1).min(n)
 }
 
 /// Pushes `cell` onto the candidates if the ray's segment `[t0, t1]` passes through it.
@@ -98,13 +147,13 @@ fn consider(
     cell: u32,
     t0: f32,
     t1: f32,
-    out: &mut Vec<(f32, u32)>,
+    out: &mut Vec<(f32, f32, u32)>,
 ) {
     let c = cell as usize;
     if let Some((enter, exit, _)) = clip_box(ray.origin, ray.dir, cells.lo[c], cells.hi[c]) {
-        let enter = enter.max(t0);
-        if enter <= exit.min(t1) {
-            out.push((enter, cell));
+        let (enter, exit) = (enter.max(t0), exit.min(t1));
+        if enter <= exit {
+            out.push((enter, exit, cell));
         }
     }
 }

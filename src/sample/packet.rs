@@ -1,0 +1,312 @@
+//! Eight rays sampled in one cell at once: the 8-lane twin of [`super::CellSampler`].
+//!
+//! Each lane has its own segment `[a, b]` in the cell and takes the same evenly spaced samples
+//! as the scalar path, in the same operation order (no fused multiply-adds), so the lanes give
+//! bit for bit the scalar results; the tests hold them to that. Corner values are gathered lane
+//! by lane from the slabs; interpolation, the CSG program (min / max / negate on lanes), the
+//! sign-change search and the refinement run on all lanes together.
+
+use crate::cells::CellGrid;
+use crate::csg::{MAX_STACK, Op};
+use crate::simd::{F8, LANES, arr, bits, le, mask, select, splat};
+
+use super::{BISECT_STEPS, CellSampler, GridRay, Refine, SECANT_STEPS, SampleSettings};
+
+/// Eight grid-space rays in structure-of-arrays form.
+#[derive(Clone, Copy, Debug)]
+pub struct Rays8 {
+    pub origin: [F8; 3],
+    pub dir: [F8; 3],
+}
+
+impl Rays8 {
+    pub fn new(rays: &[GridRay; LANES]) -> Rays8 {
+        let get = |f: &dyn Fn(&GridRay) -> f32| {
+            F8::from(std::array::from_fn::<f32, LANES, _>(|i| f(&rays[i])))
+        };
+        Rays8 {
+            origin: [
+                get(&|r| r.origin.x),
+                get(&|r| r.origin.y),
+                get(&|r| r.origin.z),
+            ],
+            dir: [get(&|r| r.dir.x), get(&|r| r.dir.y), get(&|r| r.dir.z)],
+        }
+    }
+}
+
+/// What the lanes found in one cell.
+#[derive(Clone, Copy, Debug)]
+pub struct Hits8 {
+    pub t: [f32; LANES],
+    /// Lanes that hit.
+    pub hit: u32,
+    /// Lanes whose first sample was already inside.
+    pub entered: u32,
+}
+
+/// Samples cell `cell` for the lanes in `want` over their segments `[a, b]`.
+pub fn first_hit_x8(
+    cells: &CellGrid,
+    cell: u32,
+    rays: &Rays8,
+    a: F8,
+    b: F8,
+    want: u32,
+    s: &SampleSettings,
+) -> Hits8 {
+    let prog = cells.program(cell);
+    if prog.is_empty() {
+        return Hits8 {
+            t: arr(a),
+            hit: want,
+            entered: want,
+        };
+    }
+    let slots = cells.cell_slots(cell);
+    if slots.len() > SLOTS {
+        return scalar_lanes(cells, cell, rays, a, b, want, s);
+    }
+    let smp = Sampler8::new(cells, cell, prog, rays);
+    smp.first_hit(a, b, want, s)
+}
+
+/// The per-lane scalar fallback for cells with many fields.
+fn scalar_lanes(
+    cells: &CellGrid,
+    cell: u32,
+    rays: &Rays8,
+    a: F8,
+    b: F8,
+    want: u32,
+    s: &SampleSettings,
+) -> Hits8 {
+    let smp = CellSampler::new(cells, cell);
+    let (a, b) = (arr(a), arr(b));
+    let (o, d) = (rays.origin.map(arr), rays.dir.map(arr));
+    let mut out = Hits8 {
+        t: [f32::INFINITY; LANES],
+        hit: 0,
+        entered: 0,
+    };
+    for l in 0..LANES {
+        if want & (1 << l) == 0 {
+            continue;
+        }
+        let ray = GridRay {
+            origin: glam::Vec3::new(o[0][l], o[1][l], o[2][l]),
+            dir: glam::Vec3::new(d[0][l], d[1][l], d[2][l]),
+        };
+        if let Some(h) = smp.first_hit(&ray, a[l], b[l], s) {
+            out.t[l] = h.t;
+            out.hit |= 1 << l;
+            if h.entered_inside {
+                out.entered |= 1 << l;
+            }
+        }
+    }
+    out
+}
+
+struct Sampler8<'a> {
+    prog: &'a [Op],
+    blocks: [&'a [f32]; SLOTS],
+    nslots: usize,
+    side: usize,
+    lo: [F8; 3],
+    ext: [F8; 3],
+    /// The last voxel index along each axis (`ext - 1`).
+    last: [F8; 3],
+    rays: &'a Rays8,
+}
+
+/// Cells with more slots than this are sampled lane by lane with the scalar path.
+const SLOTS: usize = 8;
+
+impl<'a> Sampler8<'a> {
+    fn new(cells: &'a CellGrid, cell: u32, prog: &'a [Op], rays: &'a Rays8) -> Self {
+        let c = cell as usize;
+        let slots = cells.cell_slots(cell);
+        let mut blocks: [&[f32]; SLOTS] = [&[]; SLOTS];
+        for (b, &s) in blocks.iter_mut().zip(slots) {
+            *b = cells.block(s);
+        }
+        let ext = cells.hi[c] - cells.lo[c];
+        Sampler8 {
+            prog,
+            blocks,
+            nslots: slots.len(),
+            side: cells.side,
+            lo: cells.lo[c].to_array().map(splat),
+            ext: ext.to_array().map(splat),
+            last: (ext - glam::Vec3::ONE).to_array().map(splat),
+            rays,
+        }
+    }
+
+    /// The CSG value at `origin + dir * t` per lane, clamped into the cell.
+    #[inline]
+    fn value(&self, t: F8) -> F8 {
+        let mut idx = [0usize; LANES];
+        let mut f = [splat(0.0); 3];
+        let mut v = [splat(0.0); 3];
+        for a in 0..3 {
+            let p = self.rays.origin[a] + self.rays.dir[a] * t;
+            let local = (p - self.lo[a]).max(splat(0.0)).min(self.ext[a]);
+            v[a] = local.floor().max(splat(0.0)).min(self.last[a]);
+            f[a] = local - v[a];
+        }
+        let (vx, vy, vz) = (arr(v[0]), arr(v[1]), arr(v[2]));
+        let side = self.side;
+        for l in 0..LANES {
+            idx[l] = vx[l] as usize + side * (vy[l] as usize + side * vz[l] as usize);
+        }
+        let mut vals = [splat(0.0); SLOTS];
+        let s2 = side * side;
+        let offs = [0, 1, side, side + 1, s2, s2 + 1, s2 + side, s2 + side + 1];
+        for (val, block) in vals.iter_mut().zip(&self.blocks[..self.nslots]) {
+            let mut c = [[0.0f32; LANES]; 8];
+            for l in 0..LANES {
+                let base = idx[l];
+                let corner = &block[base..base + s2 + side + 2];
+                for (k, &o) in offs.iter().enumerate() {
+                    c[k][l] = corner[o];
+                }
+            }
+            *val = interpolate8(&c.map(F8::from), f);
+        }
+        run8(self.prog, &vals[..self.nslots])
+    }
+
+    fn first_hit(&self, a: F8, b: F8, want: u32, s: &SampleSettings) -> Hits8 {
+        let n = s.samples.max(2);
+        let step = (b - a) / splat((n - 1) as f32);
+        let mut prev_t = a;
+        let mut prev_v = self.value(a);
+        let entered = bits(le(prev_v, splat(0.0))) & want;
+        let mut found = entered;
+        let mut t_hit = a;
+        // The bracket of each lane's first sign change.
+        let (mut lo_t, mut lo_v, mut hi_t, mut hi_v) = (a, prev_v, a, prev_v);
+        let mut bracketed = 0u32;
+        for i in 1..n {
+            if found == want {
+                break;
+            }
+            let t = if i == n - 1 {
+                b
+            } else {
+                a + step * splat(i as f32)
+            };
+            let v = self.value(t);
+            let new = bits(le(v, splat(0.0))) & want & !found;
+            if new != 0 {
+                let m = mask(new);
+                lo_t = select(m, prev_t, lo_t);
+                lo_v = select(m, prev_v, lo_v);
+                hi_t = select(m, t, hi_t);
+                hi_v = select(m, v, hi_v);
+                bracketed |= new;
+                found |= new;
+            }
+            prev_t = t;
+            prev_v = v;
+        }
+        if bracketed != 0 {
+            let r = self.refine(lo_t, lo_v, hi_t, hi_v, s.refine);
+            t_hit = select(mask(bracketed), r, t_hit);
+        }
+        Hits8 {
+            t: arr(t_hit),
+            hit: found,
+            entered,
+        }
+    }
+
+    /// The lane twin of `super::refine`: the same steps, lanes frozen where the scalar loop
+    /// would have stopped.
+    fn refine(&self, mut a: F8, mut fa: F8, mut b: F8, mut fb: F8, how: Refine) -> F8 {
+        let zero = splat(0.0);
+        match how {
+            Refine::None => b,
+            Refine::Bisect => {
+                for _ in 0..BISECT_STEPS {
+                    let m = splat(0.5) * (a + b);
+                    let fm = self.value(m);
+                    let inside = le(fm, zero);
+                    b = select(inside, m, b);
+                    a = select(inside, a, m);
+                }
+                splat(0.5) * (a + b)
+            }
+            Refine::Secant => {
+                let (mut x0, mut f0, mut x1, mut f1) = (a, fa, b, fb);
+                let mut running = splat(f32::from_bits(u32::MAX));
+                for _ in 0..SECANT_STEPS {
+                    let denom = f1 - f0;
+                    running &= !(crate::simd::eq(denom, zero) | crate::simd::eq(f1, zero));
+                    if bits(running) == 0 {
+                        break;
+                    }
+                    let x = (x1 - f1 * (x1 - x0) / denom).max(a).min(b);
+                    let fx = self.value(x);
+                    let inside = le(fx, zero);
+                    let upd_b = running & inside;
+                    let upd_a = running & !inside;
+                    b = select(upd_b, x, b);
+                    fb = select(upd_b, fx, fb);
+                    a = select(upd_a, x, a);
+                    fa = select(upd_a, fx, fa);
+                    x0 = select(running, x1, x0);
+                    f0 = select(running, f1, f0);
+                    x1 = select(running, x, x1);
+                    f1 = select(running, fx, f1);
+                }
+                let denom = fa - fb;
+                let pos = crate::simd::lt(zero, denom);
+                let safe = select(pos, denom, splat(1.0));
+                select(pos, a + (b - a) * (fa / safe), b)
+            }
+        }
+    }
+}
+
+/// Trilinear interpolation on lanes, in the scalar kernel's operation order.
+#[inline(always)]
+pub fn interpolate8(c: &[F8; 8], f: [F8; 3]) -> F8 {
+    let x00 = c[0] + (c[1] - c[0]) * f[0];
+    let x10 = c[2] + (c[3] - c[2]) * f[0];
+    let x01 = c[4] + (c[5] - c[4]) * f[0];
+    let x11 = c[6] + (c[7] - c[6]) * f[0];
+    let y0 = x00 + (x10 - x00) * f[1];
+    let y1 = x01 + (x11 - x01) * f[1];
+    y0 + (y1 - y0) * f[2]
+}
+
+/// A cell program on lanes: the twin of `csg::run_value`.
+#[inline]
+pub fn run8(prog: &[Op], slots: &[F8]) -> F8 {
+    if let [Op(s)] = prog {
+        return slots[*s as usize];
+    }
+    let mut stack = [splat(0.0); MAX_STACK];
+    let mut sp = 0;
+    for &op in prog {
+        match op {
+            Op::MIN => {
+                sp -= 1;
+                stack[sp - 1] = stack[sp - 1].min(stack[sp]);
+            }
+            Op::MAX => {
+                sp -= 1;
+                stack[sp - 1] = stack[sp - 1].max(stack[sp]);
+            }
+            Op::NEG => stack[sp - 1] = -stack[sp - 1],
+            Op(slot) => {
+                stack[sp] = slots[slot as usize];
+                sp += 1;
+            }
+        }
+    }
+    stack[0]
+}

@@ -1,0 +1,78 @@
+//! Lane types and mask helpers: the one place that chooses the SIMD width. Everything else
+//! uses [`F8`] and these helpers; `wide` picks AVX2 when the build targets it (see
+//! `.cargo/config.toml`) and plain arrays otherwise, so the same code runs on any machine.
+//!
+//! Masks are `F8` values with all bits set in true lanes (as the comparisons return), or
+//! `u32` bitmasks with bit `i` for lane `i` where control flow needs them.
+
+pub use wide::f32x8 as F8;
+
+pub const LANES: usize = 8;
+
+#[inline(always)]
+pub fn splat(x: f32) -> F8 {
+    F8::splat(x)
+}
+
+#[inline(always)]
+pub fn le(a: F8, b: F8) -> F8 {
+    a.simd_le(b)
+}
+
+#[inline(always)]
+pub fn lt(a: F8, b: F8) -> F8 {
+    a.simd_lt(b)
+}
+
+#[inline(always)]
+pub fn ge(a: F8, b: F8) -> F8 {
+    a.simd_ge(b)
+}
+
+#[inline(always)]
+pub fn eq(a: F8, b: F8) -> F8 {
+    a.simd_eq(b)
+}
+
+/// `m ? a : b` per lane.
+#[inline(always)]
+pub fn select(m: F8, a: F8, b: F8) -> F8 {
+    m.select(a, b)
+}
+
+/// Bit `i` set where lane `i` of the mask is true.
+#[inline(always)]
+pub fn bits(m: F8) -> u32 {
+    m.to_bitmask()
+}
+
+/// The mask with the lanes of `bits` true.
+#[inline(always)]
+pub fn mask(bits: u32) -> F8 {
+    let mut a = [0.0f32; LANES];
+    for (i, x) in a.iter_mut().enumerate() {
+        if bits & (1 << i) != 0 {
+            *x = f32::from_bits(u32::MAX);
+        }
+    }
+    F8::from(a)
+}
+
+#[inline(always)]
+pub fn arr(v: F8) -> [f32; LANES] {
+    v.to_array()
+}
+
+/// Lane-wise `1 / d` with zero components mapped to an infinity of the same sign, so that no
+/// lane divides by zero.
+#[inline(always)]
+pub fn inverse(d: F8) -> F8 {
+    let zero = eq(d, splat(0.0));
+    let safe = select(zero, splat(1.0), d);
+    let inf = select(
+        d.is_sign_negative(),
+        splat(f32::NEG_INFINITY),
+        splat(f32::INFINITY),
+    );
+    select(zero, inf, splat(1.0) / safe)
+}

@@ -1,0 +1,267 @@
+//! `kd-packet`: eight rays walk the kd-tree together with one shared stack of far children;
+//! each stack entry is a node and per-lane `t` ranges, a lane being inactive where its range is
+//! empty. At a leaf, every cell is sampled for all lanes that pass it at once (SIMD sampling),
+//! each lane keeping its nearest hit; lanes that have hit retire from the mask.
+//!
+//! Policy where lanes disagree: the near child of a split is chosen by the direction's sign on
+//! its axis, so the packet is traced together only when all its lanes share the sign on every
+//! axis; otherwise its rays are traced one by one. Primary rays of a 4×2 pixel block disagree
+//! only next to the image lines through the view axis, so this costs little and keeps the
+//! shared walk simple and exactly front to back for every lane.
+//!
+//! Zero direction components get an infinite inverse of their sign (`simd::inverse`), and a
+//! split `t` that comes out NaN (origin on the plane) counts as never crossing.
+
+use super::kd::trace_range;
+use super::{Isosurface, Packet, Scratch, Traversal};
+use crate::kdtree::KdNode;
+use crate::sample::packet::{Rays8, first_hit_x8};
+use crate::sample::{CellHit, GridRay, SampleSettings};
+use crate::simd::{F8, LANES, arr, bits, eq, ge, inverse, le, lt, mask, select, splat};
+
+pub struct KdPacket;
+
+impl Traversal for KdPacket {
+    fn trace(
+        &self,
+        iso: &Isosurface,
+        ray: &GridRay,
+        t0: f32,
+        t1: f32,
+        settings: &SampleSettings,
+        scratch: &mut Scratch,
+    ) -> Option<CellHit> {
+        super::kd::Kd.trace(iso, ray, t0, t1, settings, scratch)
+    }
+
+    fn trace_packet(
+        &self,
+        iso: &Isosurface,
+        p: &Packet,
+        settings: &SampleSettings,
+        scratch: &mut Scratch,
+    ) -> [Option<CellHit>; LANES] {
+        trace_packet(iso, p, settings, scratch, 0)
+    }
+}
+
+const STACK: usize = 64;
+
+/// The packet walk; lanes still alive are finished as single rays once no more than
+/// `single_at` remain (0: never).
+pub(super) fn trace_packet(
+    iso: &Isosurface,
+    p: &Packet,
+    settings: &SampleSettings,
+    scratch: &mut Scratch,
+    single_at: u32,
+) -> [Option<CellHit>; LANES] {
+    let out = [None; LANES];
+    if p.valid == 0 {
+        return out;
+    }
+    let rays = Rays8::new(&p.rays);
+    // All lanes must agree on the direction's sign on every axis to walk together.
+    let mut neg = [false; 3];
+    for (a, n) in neg.iter_mut().enumerate() {
+        let s = bits(rays.dir[a].is_sign_negative()) & p.valid;
+        if s != 0 && s != p.valid {
+            return single_rays(
+                iso,
+                p,
+                p.valid,
+                &[f32::NEG_INFINITY; LANES],
+                settings,
+                scratch,
+                out,
+            );
+        }
+        *n = s != 0;
+    }
+    crate::count!(scratch.counters.rays += p.valid.count_ones());
+    let inv = rays.dir.map(inverse);
+    let t0 = F8::from(p.t0);
+    let t1 = F8::from(p.t1);
+    let inf = splat(f32::INFINITY);
+    let valid = mask(p.valid);
+    let mut best_t = inf;
+    let mut best_enter = inf;
+    let mut best_cell = [0u32; LANES];
+    let mut entered = 0u32;
+    let mut done = 0u32;
+
+    let mut stack = [(0u32, inf, inf); STACK];
+    let mut sp = 0;
+    let mut index = 0usize;
+    let mut tmin = select(valid, t0, inf);
+    let mut tmax = select(valid, t1, -inf);
+    loop {
+        let live = bits(le(tmin, tmax)) & p.valid & !done;
+        if live == 0 {
+            // Nothing left here: the next stack entry with a live lane.
+            let mut resumed = false;
+            while sp > 0 {
+                sp -= 1;
+                let (i, a, b) = stack[sp];
+                if bits(le(a, b)) & !done != 0 {
+                    (index, tmin, tmax) = (i as usize, a, b);
+                    resumed = true;
+                    break;
+                }
+            }
+            if !resumed {
+                break;
+            }
+            continue;
+        }
+        let alive = p.valid & !done;
+        if alive.count_ones() <= single_at {
+            // Few lanes left: finish each from where it got to, as a single ray.
+            let mut from = select(mask(live), tmin, inf);
+            for &(_, a, b) in &stack[..sp] {
+                from = from.min(select(le(a, b), a, inf));
+            }
+            let from = arr(from);
+            let found = collect(done, best_t, &best_cell, entered);
+            return single_rays(iso, p, alive, &from, settings, scratch, found);
+        }
+        crate::count!(scratch.counters.packet_steps += 1);
+        crate::count!(scratch.counters.active_lanes += live.count_ones());
+        crate::count!(scratch.counters.nodes += 1);
+        let node = iso.tree.nodes[index];
+        if !node.is_leaf() {
+            let axis = node.axis();
+            let plane = splat(node.split() as f32);
+            let ts = (plane - rays.origin[axis]) * inv[axis];
+            let ts = select(ts.is_nan(), inf, ts);
+            let below = KdNode::below(index);
+            let (near, far) = if neg[axis] {
+                (below + 1, below)
+            } else {
+                (below, below + 1)
+            };
+            let lm = mask(live);
+            let go_near = lm & le(tmin, ts);
+            let go_far = lm & le(ts, tmax);
+            let (any_near, any_far) = (bits(go_near) != 0, bits(go_far) != 0);
+            if any_far {
+                let far_min = select(go_far, tmin.max(ts), inf);
+                let far_max = select(go_far, tmax, -inf);
+                if any_near {
+                    stack[sp] = (far as u32, far_min, far_max);
+                    sp += 1;
+                } else {
+                    (index, tmin, tmax) = (far, far_min, far_max);
+                    continue;
+                }
+            }
+            if any_near {
+                index = near;
+                tmax = select(go_near, tmax.min(ts), -inf);
+                tmin = select(go_near, tmin, inf);
+            } else {
+                tmax = -inf;
+            }
+            continue;
+        }
+        // A leaf: every cell for the lanes that pass it; each lane keeps its nearest hit.
+        for &cell in iso.tree.leaf_run(node) {
+            let c = cell as usize;
+            let (enter, exit) = slabs(&rays, &inv, iso.cells.lo[c], iso.cells.hi[c]);
+            let a = enter.max(t0);
+            let b = exit.min(t1);
+            let want = live & bits(le(a, b)) & bits(le(a, best_enter));
+            if want == 0 {
+                continue;
+            }
+            crate::count!(scratch.counters.cells += want.count_ones());
+            crate::count!(scratch.counters.samples += want.count_ones() * settings.samples);
+            let h = first_hit_x8(&iso.cells, cell, &rays, a, b, want, settings);
+            if h.hit == 0 {
+                continue;
+            }
+            let (ta, aa) = (F8::from(h.t), a);
+            // Nearest hit; a tie goes to the cell entered first, then the lower index, as the
+            // single-ray path orders them.
+            let better = lt(ta, best_t) | (eq(ta, best_t) & lt(aa, best_enter));
+            let take = bits(better) & h.hit;
+            if take == 0 {
+                continue;
+            }
+            let m = mask(take);
+            best_t = select(m, ta, best_t);
+            best_enter = select(m, aa, best_enter);
+            for (l, bc) in best_cell.iter_mut().enumerate() {
+                if take & (1 << l) != 0 {
+                    *bc = cell;
+                }
+            }
+            entered = (entered & !take) | (h.entered & take);
+        }
+        done |= bits(lt(best_t, inf)) & live;
+        tmax = -inf;
+    }
+    collect(done, best_t, &best_cell, entered)
+}
+
+/// The hits of the lanes in `done`.
+fn collect(
+    done: u32,
+    best_t: F8,
+    best_cell: &[u32; LANES],
+    entered: u32,
+) -> [Option<CellHit>; LANES] {
+    let bt = arr(best_t);
+    std::array::from_fn(|l| {
+        (done & (1 << l) != 0 && bt[l] < f32::INFINITY).then(|| CellHit {
+            t: bt[l],
+            cell: best_cell[l],
+            entered_inside: entered & (1 << l) != 0,
+        })
+    })
+}
+
+/// Traces lanes `lanes` one by one from `from` (or their start), keeping hits already in `out`.
+fn single_rays(
+    iso: &Isosurface,
+    p: &Packet,
+    lanes: u32,
+    from: &[f32; LANES],
+    settings: &SampleSettings,
+    scratch: &mut Scratch,
+    mut out: [Option<CellHit>; LANES],
+) -> [Option<CellHit>; LANES] {
+    for l in 0..LANES {
+        if lanes & (1 << l) == 0 || from[l] == f32::INFINITY {
+            continue;
+        }
+        crate::count!(scratch.counters.rays += 1);
+        let start = from[l].max(p.t0[l]);
+        out[l] = trace_range(
+            iso, &p.rays[l], start, p.t1[l], p.t0[l], p.t1[l], settings, scratch,
+        );
+    }
+    out
+}
+
+/// Per-lane entry and exit of the box `[lo, hi]`, the lane twin of `ray::clip_box`: a zero
+/// direction component keeps the whole line where the origin is inside the slab, else none.
+#[inline]
+fn slabs(rays: &Rays8, inv: &[F8; 3], lo: glam::Vec3, hi: glam::Vec3) -> (F8, F8) {
+    let inf = splat(f32::INFINITY);
+    let mut enter = -inf;
+    let mut exit = inf;
+    for a in 0..3 {
+        let (o, d) = (rays.origin[a], rays.dir[a]);
+        let (l, h) = (splat(lo[a]), splat(hi[a]));
+        let ta = (l - o) * inv[a];
+        let tb = (h - o) * inv[a];
+        let zero = eq(d, splat(0.0));
+        let inside = ge(o, l) & le(o, h);
+        let near = select(zero, select(inside, -inf, inf), ta.min(tb));
+        let far = select(zero, select(inside, inf, -inf), ta.max(tb));
+        enter = enter.max(near);
+        exit = exit.min(far);
+    }
+    (enter, exit)
+}
