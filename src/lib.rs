@@ -7,6 +7,7 @@
 //! the cells, [`sample`] finds the surface inside a cell, [`shade`] computes normals and Phong
 //! colour, [`render`] runs tiles on all cores and [`image`] writes the files.
 
+pub mod bench;
 pub mod cells;
 pub mod csg;
 pub mod error;

@@ -76,3 +76,14 @@ pub fn inverse(d: F8) -> F8 {
     );
     select(zero, inf, splat(1.0) / safe)
 }
+
+/// The instruction set the lanes compile to.
+pub const LEVEL: &str = if cfg!(all(target_feature = "avx2", target_feature = "fma")) {
+    "AVX2+FMA (x86-64-v3), 8 x f32 lanes"
+} else if cfg!(target_feature = "avx") {
+    "AVX, 8 x f32 lanes"
+} else if cfg!(any(target_feature = "sse2", target_feature = "neon")) {
+    "128-bit SIMD, 8 x f32 lanes as two halves"
+} else {
+    "scalar, 8 x f32 lanes emulated"
+};

@@ -38,6 +38,39 @@ enum Command {
     Variants,
     /// Build a scene and describe its fields, cells, memory and tree, without rendering.
     Info(SceneArgs),
+    /// Throughput sweeps: every combination, median render time and Mrays/s.
+    Bench(BenchArgs),
+}
+
+#[derive(Args)]
+struct BenchArgs {
+    /// Scenes (.toml files or built-in names); default: every built-in scene.
+    scenes: Vec<String>,
+    /// Traversal variants, comma separated; default: every variant but `linear`.
+    #[arg(long, value_delimiter = ',')]
+    traversal: Vec<String>,
+    /// Thread counts, comma separated; default: 1 and all cores.
+    #[arg(long, value_delimiter = ',')]
+    threads: Vec<usize>,
+    #[arg(long, value_delimiter = ',', default_value = "4")]
+    leaf_cells: Vec<u32>,
+    #[arg(long, value_delimiter = ',', default_value = "10")]
+    samples: Vec<u32>,
+    #[arg(long, value_delimiter = ',', default_value = "secant")]
+    refine: Vec<String>,
+    #[arg(long, default_value_t = 512)]
+    width: u32,
+    #[arg(long, default_value_t = 512)]
+    height: u32,
+    /// Timed runs per combination after one warm-up; the median is reported.
+    #[arg(long, default_value_t = 5)]
+    repeat: usize,
+    /// Write every row, with every parameter, as JSON.
+    #[arg(long)]
+    json: Option<PathBuf>,
+    /// Write every row as CSV.
+    #[arg(long)]
+    csv: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -149,6 +182,7 @@ fn main() -> ExitCode {
             Ok(())
         }
         Command::Info(a) => info(a),
+        Command::Bench(a) => bench(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -208,6 +242,98 @@ fn load(a: &SceneArgs) -> Result<(Scene, f64)> {
         return Err(Error::Usage("--leaf-cells must be at least 1".into()));
     }
     Ok((scene, start.elapsed().as_secs_f64() * 1e3))
+}
+
+fn variant(name: &str) -> Result<&'static traverse::Variant> {
+    traverse::find(name).ok_or_else(|| {
+        let names: Vec<_> = VARIANTS.iter().map(|v| v.name).collect();
+        Error::Usage(format!(
+            "--traversal: unknown '{name}' (known: {})",
+            names.join(", ")
+        ))
+    })
+}
+
+fn refine_method(name: &str) -> Result<Refine> {
+    Refine::from_name(name).ok_or_else(|| {
+        let names: Vec<_> = REFINE.iter().map(|r| r.name).collect();
+        Error::Usage(format!(
+            "--refine: unknown '{name}' (known: {})",
+            names.join(", ")
+        ))
+    })
+}
+
+fn bench(a: BenchArgs) -> Result<()> {
+    let cores = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1);
+    let sweep = isocast::bench::Sweep {
+        scenes: if a.scenes.is_empty() {
+            BUILTIN.iter().map(|b| b.name.to_string()).collect()
+        } else {
+            a.scenes.clone()
+        },
+        traversals: if a.traversal.is_empty() {
+            VARIANTS.iter().filter(|v| v.name != "linear").collect()
+        } else {
+            a.traversal
+                .iter()
+                .map(|n| variant(n))
+                .collect::<Result<_>>()?
+        },
+        threads: if a.threads.is_empty() {
+            let mut t = vec![1, cores];
+            t.dedup();
+            t
+        } else {
+            a.threads.clone()
+        },
+        leaf_cells: a.leaf_cells.clone(),
+        samples: a.samples.clone(),
+        refines: a
+            .refine
+            .iter()
+            .map(|n| refine_method(n))
+            .collect::<Result<_>>()?,
+        width: a.width,
+        height: a.height,
+        repeat: a.repeat,
+    };
+    if sweep.threads.contains(&0) {
+        return Err(Error::Usage("--threads must be at least 1".into()));
+    }
+    if sweep.leaf_cells.contains(&0) {
+        return Err(Error::Usage("--leaf-cells must be at least 1".into()));
+    }
+    if sweep.samples.iter().any(|&s| !(2..=1_000_000).contains(&s)) {
+        return Err(Error::Usage("--samples must be from 2 to 1000000".into()));
+    }
+    if a.width == 0 || a.height == 0 || a.width as u64 * a.height as u64 > 1 << 28 {
+        return Err(Error::Usage(
+            "--width and --height must be at least 1 and at most 2^28 pixels together".into(),
+        ));
+    }
+    let bar = indicatif::ProgressBar::new(sweep.combinations() as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} {msg} (eta {eta})")
+            .expect("a valid template"),
+    );
+    let rows = sweep.run(&LoadLimits::default(), |_, row| {
+        bar.set_message(format!("{} {} x{}", row.scene, row.traversal, row.threads));
+        bar.inc(1);
+    });
+    bar.finish_and_clear();
+    let rows = rows?;
+    let machine = isocast::bench::Machine::here();
+    print!("{}", isocast::bench::markdown(&machine, &rows));
+    if let Some(p) = &a.json {
+        isocast::bench::write_json(p, &machine, &rows)?;
+    }
+    if let Some(p) = &a.csv {
+        isocast::bench::write_csv(p, &rows)?;
+    }
+    Ok(())
 }
 
 fn info(a: SceneArgs) -> Result<()> {
@@ -272,22 +398,8 @@ fn info(a: SceneArgs) -> Result<()> {
 
 fn render(a: RenderArgs) -> Result<()> {
     let (scene, load_ms) = load(&a.scene)?;
-    let traversal = traverse::find(&a.traversal).ok_or_else(|| {
-        let names: Vec<_> = VARIANTS.iter().map(|v| v.name).collect();
-        Error::Usage(format!(
-            "--traversal: unknown '{}' (known: {})",
-            a.traversal,
-            names.join(", ")
-        ))
-    })?;
-    let refine = Refine::from_name(&a.refine).ok_or_else(|| {
-        let names: Vec<_> = REFINE.iter().map(|r| r.name).collect();
-        Error::Usage(format!(
-            "--refine: unknown '{}' (known: {})",
-            a.refine,
-            names.join(", ")
-        ))
-    })?;
+    let traversal = variant(&a.traversal)?;
+    let refine = refine_method(&a.refine)?;
     let normals = NormalMethod::from_name(&a.normal_method).ok_or_else(|| {
         let names: Vec<_> = NORMALS.iter().map(|n| n.name).collect();
         Error::Usage(format!(

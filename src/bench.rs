@@ -1,0 +1,247 @@
+//! Throughput sweeps (`isocast bench`): every combination of scenes, traversal variants,
+//! thread counts, leaf sizes, sample counts and refine methods, each rendered once to warm up
+//! and then `repeat` times; the median time is reported. Rendering is the full frame with
+//! Phong shading, as users run it; loading and building are not timed.
+//!
+//! Timings on a shared machine are noisy: compare rows of one sweep (ratios), not sweeps run
+//! at different times.
+
+use serde::Serialize;
+
+use crate::error::{Error, Result};
+use crate::ray::Camera;
+use crate::render::{RenderOptions, Renderer, ShadeMode};
+use crate::sample::{Refine, SampleSettings};
+use crate::scene::{LoadLimits, Scene};
+use crate::shade::NormalMethod;
+use crate::traverse::Variant;
+
+/// What to sweep.
+pub struct Sweep {
+    pub scenes: Vec<String>,
+    pub traversals: Vec<&'static Variant>,
+    pub threads: Vec<usize>,
+    pub leaf_cells: Vec<u32>,
+    pub samples: Vec<u32>,
+    pub refines: Vec<Refine>,
+    pub width: u32,
+    pub height: u32,
+    pub repeat: usize,
+}
+
+/// One measured combination. Work counts per ray are present only with the `stats` feature.
+#[derive(Clone, Debug, Serialize)]
+pub struct Row {
+    pub scene: String,
+    pub traversal: String,
+    pub threads: usize,
+    pub leaf_cells: u32,
+    pub samples: u32,
+    pub refine: String,
+    pub width: u32,
+    pub height: u32,
+    pub repeat: usize,
+    pub cells: usize,
+    pub tree_nodes: usize,
+    pub hits: u64,
+    pub render_ms: f64,
+    pub render_ms_min: f64,
+    pub render_ms_max: f64,
+    pub mrays_per_s: f64,
+    pub nodes_per_ray: Option<f64>,
+    pub cells_per_ray: Option<f64>,
+    pub samples_per_ray: Option<f64>,
+    pub lanes_per_packet_step: Option<f64>,
+}
+
+/// The machine the numbers come from.
+#[derive(Clone, Debug, Serialize)]
+pub struct Machine {
+    pub cpu: String,
+    pub cores: usize,
+    pub simd: &'static str,
+}
+
+impl Machine {
+    pub fn here() -> Machine {
+        let cpu = std::fs::read_to_string("/proc/cpuinfo")
+            .ok()
+            .and_then(|s| {
+                s.lines()
+                    .find(|l| l.starts_with("model name"))
+                    .and_then(|l| l.split(':').nth(1))
+                    .map(|m| m.trim().to_string())
+            })
+            .unwrap_or_else(|| std::env::consts::ARCH.to_string());
+        Machine {
+            cpu,
+            cores: std::thread::available_parallelism()
+                .map(|n| n.get())
+                .unwrap_or(1),
+            simd: crate::simd::LEVEL,
+        }
+    }
+}
+
+impl Sweep {
+    pub fn combinations(&self) -> usize {
+        self.scenes.len()
+            * self.traversals.len()
+            * self.threads.len()
+            * self.leaf_cells.len()
+            * self.samples.len()
+            * self.refines.len()
+    }
+
+    /// Runs the sweep; `progress` is called after each combination with the number done.
+    pub fn run(
+        &self,
+        limits: &LoadLimits,
+        mut progress: impl FnMut(usize, &Row),
+    ) -> Result<Vec<Row>> {
+        if self.repeat == 0 {
+            return Err(Error::Usage("--repeat must be at least 1".into()));
+        }
+        let mut rows = vec![];
+        for name in &self.scenes {
+            let scene = Scene::load(name, limits)?;
+            let spec = scene
+                .camera
+                .clone()
+                .unwrap_or_else(|| Camera::framing(&scene.grid, 40.0));
+            let camera = Camera::new(&spec, self.width, self.height);
+            let lights = if scene.lights.is_empty() {
+                vec![camera.default_light(spec.target)]
+            } else {
+                scene.lights.clone()
+            };
+            for &leaf in &self.leaf_cells {
+                let (iso, _) = crate::build(&scene, leaf)?;
+                for &traversal in &self.traversals {
+                    for &threads in &self.threads {
+                        for &samples in &self.samples {
+                            for &refine in &self.refines {
+                                let opts = RenderOptions {
+                                    width: self.width,
+                                    height: self.height,
+                                    traversal,
+                                    settings: SampleSettings { samples, refine },
+                                    normals: NormalMethod::Gradient,
+                                    threads,
+                                    shade: ShadeMode::Phong,
+                                    shadows: false,
+                                    background: glam::Vec3::ZERO,
+                                };
+                                let r =
+                                    Renderer::new(&iso, &camera, &lights, &scene.material, &opts);
+                                r.render()?; // warm-up
+                                let mut times = vec![];
+                                let mut last = None;
+                                for _ in 0..self.repeat {
+                                    let f = r.render()?;
+                                    times.push(f.render_ms);
+                                    last = Some(f);
+                                }
+                                let f = last.expect("repeat >= 1");
+                                times.sort_by(|a, b| a.total_cmp(b));
+                                let median = times[times.len() / 2];
+                                let rays = (self.width as u64 * self.height as u64) as f64;
+                                let c = f.counters;
+                                let per_ray = |x: u64| {
+                                    crate::stats::Counters::ENABLED
+                                        .then(|| x as f64 / c.rays.max(1) as f64)
+                                };
+                                let row = Row {
+                                    scene: scene.name.clone(),
+                                    traversal: traversal.name.to_string(),
+                                    threads,
+                                    leaf_cells: leaf,
+                                    samples,
+                                    refine: refine.name().to_string(),
+                                    width: self.width,
+                                    height: self.height,
+                                    repeat: self.repeat,
+                                    cells: iso.cells.len(),
+                                    tree_nodes: iso.tree.nodes.len(),
+                                    hits: f.hits,
+                                    render_ms: median,
+                                    render_ms_min: times[0],
+                                    render_ms_max: times[times.len() - 1],
+                                    mrays_per_s: rays / (median * 1e3),
+                                    nodes_per_ray: per_ray(c.nodes),
+                                    cells_per_ray: per_ray(c.cells),
+                                    samples_per_ray: per_ray(c.samples),
+                                    lanes_per_packet_step: crate::stats::Counters::ENABLED.then(
+                                        || c.active_lanes as f64 / c.packet_steps.max(1) as f64,
+                                    ),
+                                };
+                                rows.push(row);
+                                progress(rows.len(), rows.last().expect("just pushed"));
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        Ok(rows)
+    }
+}
+
+/// The rows as a markdown table, with the machine on top.
+pub fn markdown(machine: &Machine, rows: &[Row]) -> String {
+    let mut s = format!(
+        "machine: {}, {} cores, {}\n\n| scene | traversal | threads | leaf | samples | refine | size | render_ms | Mrays/s |",
+        machine.cpu, machine.cores, machine.simd
+    );
+    let stats = rows.iter().any(|r| r.nodes_per_ray.is_some());
+    if stats {
+        s += " nodes/ray | cells/ray | samples/ray | lanes/step |";
+    }
+    s += "\n|---|---|---|---|---|---|---|---|---|";
+    if stats {
+        s += "---|---|---|---|";
+    }
+    s += "\n";
+    for r in rows {
+        s += &format!(
+            "| {} | {} | {} | {} | {} | {} | {}x{} | {:.2} | {:.2} |",
+            r.scene,
+            r.traversal,
+            r.threads,
+            r.leaf_cells,
+            r.samples,
+            r.refine,
+            r.width,
+            r.height,
+            r.render_ms,
+            r.mrays_per_s
+        );
+        if stats {
+            let f = |x: Option<f64>| x.map(|v| format!("{v:.2}")).unwrap_or_default();
+            s += &format!(
+                " {} | {} | {} | {} |",
+                f(r.nodes_per_ray),
+                f(r.cells_per_ray),
+                f(r.samples_per_ray),
+                f(r.lanes_per_packet_step)
+            );
+        }
+        s += "\n";
+    }
+    s
+}
+
+pub fn write_json(path: &std::path::Path, machine: &Machine, rows: &[Row]) -> Result<()> {
+    let v = serde_json::json!({ "machine": machine, "rows": rows });
+    let text = serde_json::to_string_pretty(&v).map_err(|e| Error::Usage(e.to_string()))?;
+    std::fs::write(path, text).map_err(|e| Error::io(path, e))
+}
+
+pub fn write_csv(path: &std::path::Path, rows: &[Row]) -> Result<()> {
+    let err = |e: csv::Error| Error::Usage(format!("{}: {e}", path.display()));
+    let mut w = csv::Writer::from_path(path).map_err(err)?;
+    for r in rows {
+        w.serialize(r).map_err(err)?;
+    }
+    w.flush().map_err(|e| Error::io(path, e))
+}
