@@ -165,7 +165,7 @@ impl<'a> Phong<'a> {
                 continue;
             }
             let r = 2.0 * ndl * n - l;
-            let spec = r.dot(v).max(0.0).powf(m.shininess);
+            let spec = specular_power(r.dot(v).max(0.0), m.shininess);
             let f = self.attenuation(i, dist);
             c += f * light.color * (m.diffuse * m.color * ndl + m.specular * Vec3::ONE * spec);
         }
@@ -173,16 +173,79 @@ impl<'a> Phong<'a> {
     }
 }
 
-/// Linear to sRGB, 8 bits.
+/// `x^n`, by repeated squaring for the usual whole exponents.
+#[inline]
+fn specular_power(x: f32, n: f32) -> f32 {
+    if n.fract() == 0.0 && (0.0..=1024.0).contains(&n) {
+        x.powi(n as i32)
+    } else {
+        x.powf(n)
+    }
+}
+
+/// sRGB decoding (linear from encoded).
+fn srgb_decode(s: f32) -> f32 {
+    if s <= 0.040_45 {
+        s / 12.92
+    } else {
+        ((s + 0.055) / 1.055).powf(2.4)
+    }
+}
+
+/// The linear values at which the 8-bit code steps from k − 1 to k, for k = 1..=255: encoding
+/// becomes a binary search instead of a `powf` per channel.
+fn srgb_steps() -> &'static [f32; 255] {
+    static STEPS: std::sync::OnceLock<[f32; 255]> = std::sync::OnceLock::new();
+    STEPS.get_or_init(|| std::array::from_fn(|k| srgb_decode((k as f32 + 0.5) / 255.0)))
+}
+
+/// Linear to sRGB, 8 bits: the code nearest to the encoded value.
 pub fn to_srgb8(c: Vec3) -> [u8; 3] {
+    let steps = srgb_steps();
     let enc = |x: f32| {
-        let x = x.clamp(0.0, 1.0);
-        let s = if x <= 0.003_130_8 {
+        let x = if x.is_nan() { 0.0 } else { x.clamp(0.0, 1.0) };
+        steps.partition_point(|&t| t <= x) as u8
+    };
+    [enc(c.x), enc(c.y), enc(c.z)]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// sRGB encoding of a linear value in [0, 1], the formula the step table replaces.
+    fn srgb_encode(x: f32) -> f32 {
+        if x <= 0.003_130_8 {
             12.92 * x
         } else {
             1.055 * x.powf(1.0 / 2.4) - 0.055
-        };
-        (s * 255.0 + 0.5) as u8
-    };
-    [enc(c.x), enc(c.y), enc(c.z)]
+        }
+    }
+
+    #[test]
+    fn srgb_steps_match_the_formula() {
+        // The direct formula, rounded; the step table may differ only where the encoded value
+        // lies within rounding of a half code.
+        for i in 0..=100_000 {
+            let x = i as f32 / 100_000.0;
+            let direct = srgb_encode(x) * 255.0;
+            let code = to_srgb8(Vec3::splat(x))[0] as f32;
+            assert!(
+                (code - direct).abs() <= 0.5 + 1e-3,
+                "{x}: {code} vs {direct}"
+            );
+        }
+        assert_eq!(to_srgb8(Vec3::new(0.0, 1.0, 2.0)), [0, 255, 255]);
+        assert_eq!(to_srgb8(Vec3::new(-1.0, f32::NAN, 0.5))[0], 0);
+    }
+
+    #[test]
+    fn whole_specular_exponents_use_powers() {
+        for n in [1.0f32, 2.0, 32.0, 100.0] {
+            for x in [0.0f32, 0.3, 0.9, 1.0] {
+                assert!((specular_power(x, n) - x.powf(n)).abs() <= 1e-5);
+            }
+        }
+        assert!((specular_power(0.5, 2.5) - 0.5f32.powf(2.5)).abs() < 1e-6);
+    }
 }

@@ -87,3 +87,17 @@ pub const LEVEL: &str = if cfg!(all(target_feature = "avx2", target_feature = "f
 } else {
     "scalar, 8 x f32 lanes emulated"
 };
+
+/// `out[k]` lane `i` = `data[base[i] + offsets[k]]`: the 8 corners of 8 voxels, loaded lane by
+/// lane. (AVX2 hardware gathers measured no faster here, so the plain loads stay.)
+#[inline]
+pub fn gather_corners(data: &[f32], base: &[u32; LANES], offsets: &[u32; 8]) -> [F8; 8] {
+    let mut c = [[0.0f32; LANES]; 8];
+    for (i, &b) in base.iter().enumerate() {
+        let corner = &data[b as usize..];
+        for (k, &o) in offsets.iter().enumerate() {
+            c[k][i] = corner[o as usize];
+        }
+    }
+    c.map(F8::from)
+}

@@ -8,7 +8,7 @@
 
 use crate::cells::CellGrid;
 use crate::csg::{MAX_STACK, Op};
-use crate::simd::{F8, LANES, arr, bits, le, mask, select, splat};
+use crate::simd::{F8, LANES, arr, bits, gather_corners, le, mask, select, splat};
 
 use super::{BISECT_STEPS, CellSampler, GridRay, Refine, SECANT_STEPS, SampleSettings};
 
@@ -118,6 +118,8 @@ struct Sampler8<'a> {
     /// The last voxel index along each axis (`ext - 1`).
     last: [F8; 3],
     rays: &'a Rays8,
+    /// Block offsets of a voxel's 8 corners from its low corner.
+    offsets: [u32; 8],
 }
 
 /// Cells with more slots than this are sampled lane by lane with the scalar path.
@@ -141,13 +143,17 @@ impl<'a> Sampler8<'a> {
             ext: ext.to_array().map(splat),
             last: (ext - glam::Vec3::ONE).to_array().map(splat),
             rays,
+            offsets: {
+                let (s, s2) = (cells.side as u32, (cells.side * cells.side) as u32);
+                [0, 1, s, s + 1, s2, s2 + 1, s2 + s, s2 + s + 1]
+            },
         }
     }
 
     /// The CSG value at `origin + dir * t` per lane, clamped into the cell.
     #[inline]
     fn value(&self, t: F8) -> F8 {
-        let mut idx = [0usize; LANES];
+        let mut idx = [0u32; LANES];
         let mut f = [splat(0.0); 3];
         let mut v = [splat(0.0); 3];
         for a in 0..3 {
@@ -157,23 +163,13 @@ impl<'a> Sampler8<'a> {
             f[a] = local - v[a];
         }
         let (vx, vy, vz) = (arr(v[0]), arr(v[1]), arr(v[2]));
-        let side = self.side;
+        let side = self.side as u32;
         for l in 0..LANES {
-            idx[l] = vx[l] as usize + side * (vy[l] as usize + side * vz[l] as usize);
+            idx[l] = vx[l] as u32 + side * (vy[l] as u32 + side * vz[l] as u32);
         }
         let mut vals = [splat(0.0); SLOTS];
-        let s2 = side * side;
-        let offs = [0, 1, side, side + 1, s2, s2 + 1, s2 + side, s2 + side + 1];
         for (val, block) in vals.iter_mut().zip(&self.blocks[..self.nslots]) {
-            let mut c = [[0.0f32; LANES]; 8];
-            for l in 0..LANES {
-                let base = idx[l];
-                let corner = &block[base..base + s2 + side + 2];
-                for (k, &o) in offs.iter().enumerate() {
-                    c[k][l] = corner[o];
-                }
-            }
-            *val = interpolate8(&c.map(F8::from), f);
+            *val = interpolate8(&gather_corners(block, &idx, &self.offsets), f);
         }
         run8(self.prog, &vals[..self.nslots])
     }
