@@ -114,3 +114,44 @@ fn thin_sheet_is_partly_missed_by_fixed_sampling() {
         "fixed sampling was expected to miss parts of the sheet: {c:?}"
     );
 }
+
+/// Cameras looking exactly along the axes through the grid centre: many rays run along grid
+/// and split planes, and the middle one has two zero direction components.
+#[test]
+fn axis_aligned_views_match_exact_intersections() {
+    use glam::DVec3;
+    use isocast::scene::CameraSpec;
+    for name in [
+        "sphere",
+        "box-minus-sphere",
+        "drilled-blocks",
+        "sphere-minus-cylinders",
+    ] {
+        let scene = builtin(name);
+        let iso = build(&scene);
+        for (dir, up) in [
+            (DVec3::X, DVec3::Y),
+            (DVec3::NEG_Y, DVec3::Z),
+            (DVec3::Z, DVec3::Y),
+            (DVec3::NEG_X, DVec3::Y),
+        ] {
+            // 117.3 rather than a round distance: at 120 a whole row of rays meets the box's
+            // edges exactly, where hit or miss is a tie of the closed solid's boundary.
+            let spec = CameraSpec {
+                eye: DVec3::splat(32.0) - dir * 117.3,
+                target: DVec3::splat(32.0),
+                up,
+                fov_y: 40.0,
+            };
+            let cam = camera_for(&scene, Some(&spec), 33, 33);
+            for v in ["kd", "kd-packet", "kd-hybrid"] {
+                let c = compare(
+                    &scene,
+                    &cam,
+                    &render(&iso, &scene, &cam, &options(33, 33, v)),
+                );
+                check(&format!("{name} along {dir} with {v}"), &c);
+            }
+        }
+    }
+}

@@ -113,3 +113,28 @@ fn axis_aligned_views_agree() {
         }
     }
 }
+
+/// Tiles are gathered in order and each writes only its own pixels: every thread count gives
+/// the same image, depth and normals bit for bit.
+#[test]
+fn thread_count_does_not_change_the_image() {
+    let scene = builtin("sphere-minus-cylinders");
+    let iso = build(&scene);
+    let cam = camera_for(&scene, None, 70, 45);
+    for v in VARIANTS {
+        let mut o = options(70, 45, v.name);
+        o.shadows = true;
+        o.threads = 1;
+        let one = render(&iso, &scene, &cam, &o);
+        for threads in [2, 3, 7] {
+            o.threads = threads;
+            let many = render(&iso, &scene, &cam, &o);
+            assert_eq!(one.rgb, many.rgb, "{} with {threads} threads", v.name);
+            let bits = |f: &isocast::render::Frame| {
+                f.depth.iter().map(|d| d.to_bits()).collect::<Vec<_>>()
+            };
+            assert_eq!(bits(&one), bits(&many));
+            assert_eq!(one.normals, many.normals);
+        }
+    }
+}
