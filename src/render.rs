@@ -8,11 +8,12 @@ use glam::{DVec3, Vec3};
 use rayon::prelude::*;
 
 use crate::error::{Error, Result};
+use crate::ray::packet::{PrimaryRays, clip_box8, non_empty};
 use crate::ray::{Camera, Ray, clip_box, entry_face_normal};
 use crate::sample::{CellHit, GridRay, SampleSettings};
 use crate::scene::{Light, Material};
 use crate::shade::{NormalMethod, Phong, normal, to_srgb8};
-use crate::simd::LANES;
+use crate::simd::{LANES, arr, inverse, splat};
 use crate::stats::Counters;
 use crate::traverse::{Isosurface, Packet, Scratch, Variant};
 
@@ -131,54 +132,57 @@ impl<'a> Renderer<'a> {
         })
     }
 
-    /// Traces up to eight primary rays (`None` lanes are outside the image) as one packet.
+    /// Traces the primary rays of one 4×2 block (lanes with `cols[l] == u32::MAX` are outside
+    /// the image) as one packet; returns each lane's world direction and hit.
     pub fn trace_block(
         &self,
-        rays: &[Option<Ray>; LANES],
+        primary: &PrimaryRays,
+        cols: &[u32; LANES],
+        rows: &[u32; LANES],
         scratch: &mut Scratch,
-    ) -> [Option<PixelHit>; LANES] {
-        let grid = &self.iso.cells.grid;
-        let max = grid.grid_max().as_vec3();
-        let mut p = Packet {
-            rays: [GridRay {
-                origin: Vec3::ZERO,
-                dir: Vec3::X,
-            }; LANES],
-            t0: [0.0; LANES],
-            t1: [0.0; LANES],
-            valid: 0,
+    ) -> ([Vec3; LANES], [Option<PixelHit>; LANES]) {
+        let max = self.iso.cells.grid.grid_max().as_vec3();
+        let (world, soa) = primary.block(cols, rows);
+        let inv = soa.dir.map(inverse);
+        let (enter, exit) = clip_box8(&soa, &inv, Vec3::ZERO, max);
+        let t0 = enter.max(splat(0.0));
+        let in_image = cols
+            .iter()
+            .enumerate()
+            .fold(0u32, |m, (l, &c)| m | ((c != u32::MAX) as u32) << l);
+        let p = Packet {
+            rays: std::array::from_fn(|l| soa.lane(l)),
+            soa,
+            t0: arr(t0),
+            t1: arr(exit),
+            valid: non_empty(t0, exit) & in_image,
         };
-        let mut face = [None; LANES];
-        for (l, r) in rays.iter().enumerate() {
-            let Some(r) = r else { continue };
-            let g = r.to_grid(grid);
-            p.rays[l] = g;
-            if let Some((enter, exit, axis)) = clip_box(g.origin, g.dir, Vec3::ZERO, max) {
-                let t0 = enter.max(0.0);
-                if t0 <= exit {
-                    p.t0[l] = t0;
-                    p.t1[l] = exit;
-                    p.valid |= 1 << l;
-                    if let (Some(a), true) = (axis, enter >= 0.0) {
-                        face[l] = Some(entry_face_normal(g.dir, a));
-                    }
-                }
-            }
-        }
         let hits = self
             .opts
             .traversal
             .imp
             .trace_packet(self.iso, &p, &self.opts.settings, scratch);
-        std::array::from_fn(|l| {
+        let w = world.map(arr);
+        let dirs = std::array::from_fn(|l| Vec3::new(w[0][l], w[1][l], w[2][l]));
+        let out = std::array::from_fn(|l| {
             let hit = hits[l]?;
-            let face = face[l].filter(|_| hit.t <= p.t0[l]);
-            let n = normal(&self.iso.cells, &hit, &p.rays[l], face, self.opts.normals);
+            let ray = &p.rays[l];
+            // A hit at the box entry of a ray from outside the box is on a cut face.
+            let face = match clip_box(ray.origin, ray.dir, Vec3::ZERO, max) {
+                Some((enter, _, Some(a)))
+                    if hit.entered_inside && enter >= 0.0 && hit.t <= p.t0[l] =>
+                {
+                    Some(entry_face_normal(ray.dir, a))
+                }
+                _ => None,
+            };
+            let n = normal(&self.iso.cells, &hit, ray, face, self.opts.normals);
             Some(PixelHit {
                 t: hit.t,
                 normal: n,
             })
-        })
+        });
+        (dirs, out)
     }
 
     fn lit(&self, p: DVec3, n: Vec3, to_light: DVec3, dist: f64, scratch: &mut Scratch) -> bool {
@@ -226,29 +230,39 @@ impl<'a> Renderer<'a> {
             .flat_map(|ty| (0..w.div_ceil(TILE)).map(move |tx| (tx * TILE, ty * TILE)))
             .collect();
         let start = Instant::now();
+        let primary = PrimaryRays::new(self.camera, &self.iso.cells.grid);
         #[allow(clippy::type_complexity)]
         let done: Vec<(Vec<(Option<PixelHit>, Vec3)>, Counters)> = pool.install(|| {
             tiles
                 .par_iter()
                 .map_init(Scratch::default, |scratch, &(x0, y0)| {
                     let (tw, th) = ((x0 + TILE).min(w) - x0, (y0 + TILE).min(h) - y0);
-                    let mut out = vec![(None, Vec3::ZERO); (tw * th) as usize];
+                    let mut out = vec![(None, self.opts.background); (tw * th) as usize];
                     for by in (0..th).step_by(BLOCK_H as usize) {
                         for bx in (0..tw).step_by(BLOCK_W as usize) {
                             let px = |l: usize| (bx + l as u32 % BLOCK_W, by + l as u32 / BLOCK_W);
-                            let rays: [Option<Ray>; LANES] = std::array::from_fn(|l| {
-                                let (x, y) = px(l);
-                                (x < tw && y < th).then(|| self.camera.ray(x0 + x, y0 + y))
+                            let inside = |l: usize| px(l).0 < tw && px(l).1 < th;
+                            let cols = std::array::from_fn(|l| {
+                                if inside(l) { x0 + px(l).0 } else { u32::MAX }
                             });
-                            let hits = self.trace_block(&rays, scratch);
+                            let rows = std::array::from_fn(|l| {
+                                if inside(l) { y0 + px(l).1 } else { u32::MAX }
+                            });
+                            let (dirs, hits) = self.trace_block(&primary, &cols, &rows, scratch);
                             for l in 0..LANES {
-                                let Some(ray) = rays[l] else { continue };
+                                let Some(hit) = hits[l] else { continue };
                                 let (x, y) = px(l);
                                 let c = match self.opts.shade {
-                                    ShadeMode::Phong => self.shade_pixel(&ray, hits[l], scratch),
+                                    ShadeMode::Phong => {
+                                        let ray = Ray {
+                                            origin: self.camera.eye,
+                                            dir: dirs[l].as_dvec3(),
+                                        };
+                                        self.shade_pixel(&ray, Some(hit), scratch)
+                                    }
                                     ShadeMode::Depth => Vec3::ZERO,
                                 };
-                                out[(y * tw + x) as usize] = (hits[l], c);
+                                out[(y * tw + x) as usize] = (Some(hit), c);
                             }
                         }
                     }

@@ -5,6 +5,7 @@
 //! parameter `t` is unchanged by that map, so it stays the world distance from the eye.
 
 pub mod camera;
+pub mod packet;
 
 use glam::{DVec3, Vec3};
 

@@ -12,28 +12,7 @@ use crate::simd::{F8, LANES, arr, bits, gather_corners, le, mask, select, splat}
 
 use super::{BISECT_STEPS, CellSampler, GridRay, Refine, SECANT_STEPS, SampleSettings};
 
-/// Eight grid-space rays in structure-of-arrays form.
-#[derive(Clone, Copy, Debug)]
-pub struct Rays8 {
-    pub origin: [F8; 3],
-    pub dir: [F8; 3],
-}
-
-impl Rays8 {
-    pub fn new(rays: &[GridRay; LANES]) -> Rays8 {
-        let get = |f: &dyn Fn(&GridRay) -> f32| {
-            F8::from(std::array::from_fn::<f32, LANES, _>(|i| f(&rays[i])))
-        };
-        Rays8 {
-            origin: [
-                get(&|r| r.origin.x),
-                get(&|r| r.origin.y),
-                get(&|r| r.origin.z),
-            ],
-            dir: [get(&|r| r.dir.x), get(&|r| r.dir.y), get(&|r| r.dir.z)],
-        }
-    }
-}
+pub use crate::ray::packet::Rays8;
 
 /// What the lanes found in one cell.
 #[derive(Clone, Copy, Debug)]

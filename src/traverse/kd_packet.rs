@@ -15,9 +15,10 @@
 use super::kd::trace_range;
 use super::{Isosurface, Packet, Scratch, Traversal};
 use crate::kdtree::KdNode;
-use crate::sample::packet::{Rays8, first_hit_x8};
+use crate::ray::packet::clip_box8;
+use crate::sample::packet::first_hit_x8;
 use crate::sample::{CellHit, GridRay, SampleSettings};
-use crate::simd::{F8, LANES, arr, bits, eq, ge, inverse, le, lt, mask, select, splat};
+use crate::simd::{F8, LANES, arr, bits, eq, inverse, le, lt, mask, select, splat};
 
 pub struct KdPacket;
 
@@ -60,7 +61,7 @@ pub(super) fn trace_packet(
     if p.valid == 0 {
         return out;
     }
-    let rays = Rays8::new(&p.rays);
+    let rays = &p.soa;
     // All lanes must agree on the direction's sign on every axis to walk together.
     let mut neg = [false; 3];
     for (a, n) in neg.iter_mut().enumerate() {
@@ -167,7 +168,7 @@ pub(super) fn trace_packet(
         // A leaf: every cell for the lanes that pass it; each lane keeps its nearest hit.
         for &cell in iso.tree.leaf_run(node) {
             let c = cell as usize;
-            let (enter, exit) = slabs(&rays, &inv, iso.cells.lo[c], iso.cells.hi[c]);
+            let (enter, exit) = clip_box8(rays, &inv, iso.cells.lo[c], iso.cells.hi[c]);
             let a = enter.max(t0);
             let b = exit.min(t1);
             let want = live & bits(le(a, b)) & bits(le(a, best_enter));
@@ -176,7 +177,7 @@ pub(super) fn trace_packet(
             }
             crate::count!(scratch.counters.cells += want.count_ones());
             crate::count!(scratch.counters.samples += want.count_ones() * settings.samples);
-            let h = first_hit_x8(&iso.cells, cell, &rays, a, b, want, settings);
+            let h = first_hit_x8(&iso.cells, cell, rays, a, b, want, settings);
             if h.hit == 0 {
                 continue;
             }
@@ -242,26 +243,4 @@ fn single_rays(
         );
     }
     out
-}
-
-/// Per-lane entry and exit of the box `[lo, hi]`, the lane twin of `ray::clip_box`: a zero
-/// direction component keeps the whole line where the origin is inside the slab, else none.
-#[inline]
-fn slabs(rays: &Rays8, inv: &[F8; 3], lo: glam::Vec3, hi: glam::Vec3) -> (F8, F8) {
-    let inf = splat(f32::INFINITY);
-    let mut enter = -inf;
-    let mut exit = inf;
-    for a in 0..3 {
-        let (o, d) = (rays.origin[a], rays.dir[a]);
-        let (l, h) = (splat(lo[a]), splat(hi[a]));
-        let ta = (l - o) * inv[a];
-        let tb = (h - o) * inv[a];
-        let zero = eq(d, splat(0.0));
-        let inside = ge(o, l) & le(o, h);
-        let near = select(zero, select(inside, -inf, inf), ta.min(tb));
-        let far = select(zero, select(inside, inf, -inf), ta.max(tb));
-        enter = enter.max(near);
-        exit = exit.min(far);
-    }
-    (enter, exit)
 }

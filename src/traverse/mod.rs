@@ -33,13 +33,28 @@ pub struct Scratch {
     pub counters: Counters,
 }
 
-/// Eight rays for a packet variant: grid-space rays, their clipped ranges, and which lanes hold
-/// a ray that meets the grid box at all.
+/// Eight rays for a packet variant: grid-space rays (one by one and as lanes), their clipped
+/// ranges, and which lanes hold a ray that meets the grid box at all.
 pub struct Packet {
     pub rays: [GridRay; LANES],
+    /// The same rays as lanes.
+    pub soa: crate::ray::packet::Rays8,
     pub t0: [f32; LANES],
     pub t1: [f32; LANES],
     pub valid: u32,
+}
+
+impl Packet {
+    /// A packet of single rays with their ranges.
+    pub fn new(rays: [GridRay; LANES], t0: [f32; LANES], t1: [f32; LANES], valid: u32) -> Packet {
+        Packet {
+            soa: crate::ray::packet::Rays8::new(&rays),
+            rays,
+            t0,
+            t1,
+            valid,
+        }
+    }
 }
 
 pub trait Traversal: Sync {
