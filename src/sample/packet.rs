@@ -50,8 +50,9 @@ pub fn first_hit_x8(
     smp.first_hit(a, b, want, s)
 }
 
-/// The per-lane scalar fallback for cells with many fields.
-fn scalar_lanes(
+/// The lanes of `want` one by one with the scalar sampler: the fallback for cells with many
+/// fields, and for cells only a lane or two pass (the hybrid variant).
+pub fn scalar_lanes(
     cells: &CellGrid,
     cell: u32,
     rays: &Rays8,

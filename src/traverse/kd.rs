@@ -2,11 +2,14 @@
 //! (thesis 3.1.4; Havran's classification of the nine entry/exit cases reduces to three
 //! outcomes: near side only, far side only, or near then far).
 //!
-//! A direction component of exactly zero never crosses its planes: the ray stays on the side
-//! of its origin and nothing is divided by it. An origin exactly on a plane goes to the side
-//! the ray moves into.
+//! The near child of a split is the one the direction's sign points away from (below for a
+//! positive component), which handles planes behind the origin and an origin on the plane
+//! alike. A direction component of exactly zero never crosses its planes: the ray stays on its
+//! origin's side (below when it lies in the plane) and nothing is divided by it.
 
 use super::{Isosurface, Scratch, Traversal, consider, first_hit_in};
+use glam::Vec3;
+
 use crate::kdtree::KdNode;
 use crate::sample::{CellHit, GridRay, SampleSettings};
 
@@ -45,7 +48,8 @@ pub(super) fn trace_range(
     scratch: &mut Scratch,
 ) -> Option<CellHit> {
     let tree = &iso.tree;
-    let inv = ray.dir.recip();
+    // Zero components are never divided by; their planes are handled apart.
+    let inv = Vec3::select(ray.dir.cmpeq(Vec3::ZERO), Vec3::ZERO, ray.dir.recip());
     let mut stack = [(0u32, 0f32, 0f32); STACK];
     let mut sp = 0;
     let (mut index, mut t_min, mut t_max) = (0usize, from, to);
@@ -53,45 +57,64 @@ pub(super) fn trace_range(
         crate::count!(scratch.counters.nodes += 1);
         let node = tree.nodes[index];
         if !node.is_leaf() {
-            // Follow the ray through the split: near side first, far side on the stack.
+            // Follow the ray through the split: the near side (by the direction's sign) for
+            // `t` up to the plane, the far side after it, pushed on the stack.
             let axis = node.axis();
             let plane = node.split() as f32;
             let (o, d) = (ray.origin[axis], ray.dir[axis]);
-            let below_first = o < plane || (o == plane && d <= 0.0);
+            let neg = d.is_sign_negative();
             let below = KdNode::below(index);
-            let (near, far) = if below_first {
-                (below, below + 1)
-            } else {
+            let (near, far) = if neg {
                 (below + 1, below)
-            };
-            if d == 0.0 {
-                index = near;
-                continue;
-            }
-            let t_split = (plane - o) * inv[axis];
-            if t_split > t_max || t_split <= 0.0 {
-                index = near;
-            } else if t_split < t_min {
-                index = far;
             } else {
-                stack[sp] = (far as u32, t_split, t_max);
-                sp += 1;
-                index = near;
-                t_max = t_split;
+                (below, below + 1)
+            };
+            let t_split = if d == 0.0 {
+                // Never crosses: stay on the origin's side, below when lying in the plane.
+                let stays_below = o <= plane;
+                if stays_below != neg {
+                    f32::INFINITY
+                } else {
+                    f32::NEG_INFINITY
+                }
+            } else {
+                (plane - o) * inv[axis]
+            };
+            let go_near = t_min <= t_split;
+            let go_far = t_split <= t_max;
+            match (go_near, go_far) {
+                (true, true) => {
+                    stack[sp] = (far as u32, t_split.max(t_min), t_max);
+                    sp += 1;
+                    index = near;
+                    t_max = t_split.min(t_max);
+                    continue;
+                }
+                (true, false) => {
+                    index = near;
+                    t_max = t_split.min(t_max);
+                    continue;
+                }
+                (false, true) => {
+                    index = far;
+                    t_min = t_split.max(t_min);
+                    continue;
+                }
+                (false, false) => {}
             }
-            continue;
-        }
-        // A leaf: its cells in order of entry distance; the first hit is the answer.
-        let run = tree.leaf_run(node);
-        if !run.is_empty() {
-            let cand = &mut scratch.candidates;
-            cand.clear();
-            for &cell in run {
-                consider(&iso.cells, ray, cell, t0, t1, cand);
-            }
-            if let Some(hit) = first_hit_in(&iso.cells, ray, cand, settings, &mut scratch.counters)
-            {
-                return Some(hit);
+        } else {
+            // A leaf: its cells in order of entry distance; the first hit is the answer.
+            let run = tree.leaf_run(node);
+            if !run.is_empty() {
+                let cand = &mut scratch.candidates;
+                cand.clear();
+                for &cell in run {
+                    consider(&iso.cells, ray, cell, t0, t1, cand);
+                }
+                let counters = &mut scratch.counters;
+                if let Some(hit) = first_hit_in(&iso.cells, ray, cand, settings, counters) {
+                    return Some(hit);
+                }
             }
         }
         if sp == 0 {

@@ -10,13 +10,14 @@
 //! shared walk simple and exactly front to back for every lane.
 //!
 //! Zero direction components get an infinite inverse of their sign (`simd::inverse`), and a
-//! split `t` that comes out NaN (origin on the plane) counts as never crossing.
+//! split `t` that comes out NaN (a ray lying in the plane) keeps the lane below the plane, as
+//! the single-ray walk does; each lane visits exactly the nodes the single-ray walk visits.
 
 use super::kd::trace_range;
 use super::{Isosurface, Packet, Scratch, Traversal};
 use crate::kdtree::KdNode;
 use crate::ray::packet::clip_box8;
-use crate::sample::packet::first_hit_x8;
+use crate::sample::packet::{first_hit_x8, scalar_lanes};
 use crate::sample::{CellHit, GridRay, SampleSettings};
 use crate::simd::{F8, LANES, arr, bits, eq, inverse, le, lt, mask, select, splat};
 
@@ -49,7 +50,8 @@ impl Traversal for KdPacket {
 const STACK: usize = 64;
 
 /// The packet walk; lanes still alive are finished as single rays once no more than
-/// `single_at` remain (0: never).
+/// `single_at` remain, and a cell that no more than `single_at` lanes pass is sampled lane by
+/// lane (0: never).
 pub(super) fn trace_packet(
     iso: &Isosurface,
     p: &Packet,
@@ -133,8 +135,10 @@ pub(super) fn trace_packet(
         if !node.is_leaf() {
             let axis = node.axis();
             let plane = splat(node.split() as f32);
+            // Per lane the single-ray walk's choices: a lane lying in the plane (0 · ∞ = NaN)
+            // stays below it.
             let ts = (plane - rays.origin[axis]) * inv[axis];
-            let ts = select(ts.is_nan(), inf, ts);
+            let ts = select(ts.is_nan(), if neg[axis] { -inf } else { inf }, ts);
             let below = KdNode::below(index);
             let (near, far) = if neg[axis] {
                 (below + 1, below)
@@ -169,7 +173,7 @@ pub(super) fn trace_packet(
         for &cell in iso.tree.leaf_run(node) {
             let c = cell as usize;
             let (enter, exit) = clip_box8(rays, &inv, iso.cells.lo[c], iso.cells.hi[c]);
-            let a = enter.max(t0);
+            let a = enter.max(t0) + splat(0.0);
             let b = exit.min(t1);
             let want = live & bits(le(a, b)) & bits(le(a, best_enter));
             if want == 0 {
@@ -177,7 +181,11 @@ pub(super) fn trace_packet(
             }
             crate::count!(scratch.counters.cells += want.count_ones());
             crate::count!(scratch.counters.samples += want.count_ones() * settings.samples);
-            let h = first_hit_x8(&iso.cells, cell, rays, a, b, want, settings);
+            let h = if want.count_ones() <= single_at {
+                scalar_lanes(&iso.cells, cell, rays, a, b, want, settings)
+            } else {
+                first_hit_x8(&iso.cells, cell, rays, a, b, want, settings)
+            };
             if h.hit == 0 {
                 continue;
             }

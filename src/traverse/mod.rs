@@ -166,7 +166,8 @@ fn consider(
 ) {
     let c = cell as usize;
     if let Some((enter, exit, _)) = clip_box(ray.origin, ray.dir, cells.lo[c], cells.hi[c]) {
-        let (enter, exit) = (enter.max(t0), exit.min(t1));
+        // `+ 0.0` makes a −0 entry +0, so that every variant reports the same bits.
+        let (enter, exit) = (enter.max(t0) + 0.0, exit.min(t1));
         if enter <= exit {
             out.push((enter, exit, cell));
         }

@@ -1,0 +1,122 @@
+//! The hot kernels, each scalar twin against its 8-lane version on the same seeded input:
+//! trilinear interpolation of 8 points, a 4-field CSG program on 8 lanes, sampling one cell for
+//! 8 rays; and the two build stages, cells and tree, per built-in scene.
+
+mod support;
+
+use std::hint::black_box;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use glam::Vec3;
+use isocast::cells::CellGrid;
+use isocast::csg::{Op, run_value};
+use isocast::kdtree::{DEFAULT_LEAF_CELLS, KdTree};
+use isocast::sample::packet::{Rays8, first_hit_x8, interpolate8, run8};
+use isocast::sample::trilinear::interpolate;
+use isocast::sample::{CellSampler, SampleSettings};
+use isocast::scene::BUILTIN;
+use isocast::simd::{F8, LANES};
+use support::Rng;
+
+/// Interpolation at eight seeded points: eight scalar calls against one 8-lane call.
+fn trilinear(c: &mut Criterion) {
+    let mut rng = Rng::new(1);
+    let corners: [[f32; 8]; LANES] =
+        std::array::from_fn(|_| std::array::from_fn(|_| rng.range(-20.0, 20.0)));
+    let fracs: [Vec3; LANES] = std::array::from_fn(|_| Vec3::new(rng.f32(), rng.f32(), rng.f32()));
+    let c8: [F8; 8] = std::array::from_fn(|k| F8::from(corners.map(|c| c[k])));
+    let f8: [F8; 3] = std::array::from_fn(|a| F8::from(fracs.map(|f| f[a])));
+    let mut group = c.benchmark_group("trilinear");
+    group.bench_function("scalar", |b| {
+        b.iter(|| {
+            let (c, f) = black_box((&corners, &fracs));
+            std::array::from_fn::<f32, LANES, _>(|l| interpolate(&c[l], f[l]))
+        })
+    });
+    group.bench_function("x8", |b| {
+        b.iter(|| interpolate8(black_box(&c8), black_box(f8)))
+    });
+    group.finish();
+}
+
+/// The default scene's own program, `ball - (cx | cy | cz)`, over all four fields.
+fn csg(c: &mut Criterion) {
+    let scene = support::scene("sphere-minus-cylinders");
+    let mut slots = vec![];
+    scene.csg.fields(&mut slots);
+    assert_eq!(slots.len(), 4, "the program reads four fields");
+    let mut prog: Vec<Op> = vec![];
+    scene.csg.compile(&slots, &mut prog);
+    let mut rng = Rng::new(2);
+    let vals: [[f32; 4]; LANES] =
+        std::array::from_fn(|_| std::array::from_fn(|_| rng.range(-10.0, 10.0)));
+    let vals8: [F8; 4] = std::array::from_fn(|s| F8::from(vals.map(|v| v[s])));
+    let mut group = c.benchmark_group("csg");
+    group.bench_function("run_value", |b| {
+        b.iter(|| {
+            let (p, v) = black_box((&prog, &vals));
+            std::array::from_fn::<f32, LANES, _>(|l| run_value(p, &v[l]))
+        })
+    });
+    group.bench_function("run8", |b| {
+        b.iter(|| run8(black_box(&prog), black_box(&vals8)))
+    });
+    group.finish();
+}
+
+/// Eight rays through the default scene's busiest cell, default settings (10 samples, secant).
+fn cell_sample(c: &mut Criterion) {
+    let scene = support::scene("sphere-minus-cylinders");
+    let iso = support::isosurface(&scene);
+    let fx = support::busiest_cell_rays(&iso, 3);
+    let settings = SampleSettings::default();
+    let rays8 = Rays8::new(&fx.rays);
+    let (a, b) = (F8::from(fx.a), F8::from(fx.b));
+    let mut group = c.benchmark_group("cell-sample");
+    group.bench_function("scalar", |bench| {
+        bench.iter(|| {
+            let smp = CellSampler::new(&iso.cells, fx.cell);
+            std::array::from_fn::<_, LANES, _>(|l| {
+                (fx.want & (1 << l) != 0)
+                    .then(|| smp.first_hit(black_box(&fx.rays[l]), fx.a[l], fx.b[l], &settings))
+                    .flatten()
+            })
+        })
+    });
+    group.bench_function("x8", |bench| {
+        bench.iter(|| {
+            first_hit_x8(
+                &iso.cells,
+                fx.cell,
+                black_box(&rays8),
+                a,
+                b,
+                fx.want,
+                &settings,
+            )
+        })
+    });
+    group.finish();
+}
+
+/// Cells (sampling every field, on rayon's pool) and the tree over them, per built-in scene.
+fn build(c: &mut Criterion) {
+    let mut group = c.benchmark_group("build");
+    group.sample_size(20);
+    for s in BUILTIN {
+        let scene = support::scene(s.name);
+        let cells = CellGrid::build(&scene);
+        group.bench_function(format!("cells/{}", s.name), |b| {
+            b.iter(|| CellGrid::build(black_box(&scene)))
+        });
+        group.bench_function(format!("tree/{}", s.name), |b| {
+            b.iter(|| {
+                KdTree::build(black_box(&cells), DEFAULT_LEAF_CELLS).expect("built-in trees build")
+            })
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, trilinear, csg, cell_sample, build);
+criterion_main!(benches);

@@ -1,0 +1,146 @@
+//! Seeded fixtures shared by the benches: a built-in scene's `Isosurface`, its camera, the
+//! 4×2 packets of primary rays for an image size (`Camera::ray` per pixel, clipped to the grid
+//! box and started at `max(enter, 0)` as the renderer does), and one cell with eight rays
+//! through it for the kernels.
+//! Every fixture is a pure function of its arguments, so runs compare like with like.
+
+// Each bench binary compiles this module and uses only part of it.
+#![allow(dead_code)]
+
+use glam::{DVec3, Vec3};
+use isocast::kdtree::DEFAULT_LEAF_CELLS;
+use isocast::ray::{Camera, clip_box};
+use isocast::render::{BLOCK_H, BLOCK_W};
+use isocast::sample::GridRay;
+use isocast::scene::{LoadLimits, Scene};
+use isocast::simd::LANES;
+use isocast::traverse::{Isosurface, Packet};
+
+/// SplitMix64: small, seeded, reproducible.
+pub struct Rng(u64);
+
+impl Rng {
+    pub fn new(seed: u64) -> Rng {
+        Rng(seed ^ 0x9E37_79B9_7F4A_7C15)
+    }
+
+    pub fn u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in [0, 1).
+    pub fn f32(&mut self) -> f32 {
+        (self.u64() >> 40) as f32 / (1u64 << 24) as f32
+    }
+
+    pub fn range(&mut self, lo: f32, hi: f32) -> f32 {
+        lo + (hi - lo) * self.f32()
+    }
+
+    pub fn in_box(&mut self, lo: Vec3, hi: Vec3) -> Vec3 {
+        lo + (hi - lo) * Vec3::new(self.f32(), self.f32(), self.f32())
+    }
+}
+
+pub fn scene(name: &str) -> Scene {
+    Scene::load(name, &LoadLimits::default()).expect("built-in scenes load")
+}
+
+pub fn isosurface(scene: &Scene) -> Isosurface {
+    isocast::build(scene, DEFAULT_LEAF_CELLS)
+        .expect("built-in scenes build")
+        .0
+}
+
+/// The scene's own camera, or the one `render` frames the grid with.
+pub fn camera(scene: &Scene, size: u32) -> Camera {
+    let spec = scene
+        .camera
+        .clone()
+        .unwrap_or_else(|| Camera::framing(&scene.grid, 40.0));
+    Camera::new(&spec, size, size)
+}
+
+/// The primary rays of a `size`×`size` image in 4×2 blocks, row by row.
+pub fn primary_packets(iso: &Isosurface, camera: &Camera) -> Vec<Packet> {
+    let grid = &iso.cells.grid;
+    let max = grid.grid_max().as_vec3();
+    let (w, h) = (camera.width, camera.height);
+    let mut out = vec![];
+    for by in (0..h).step_by(BLOCK_H as usize) {
+        for bx in (0..w).step_by(BLOCK_W as usize) {
+            let mut rays = [GridRay {
+                origin: Vec3::ZERO,
+                dir: Vec3::X,
+            }; LANES];
+            let (mut t0, mut t1, mut valid) = ([0.0; LANES], [0.0; LANES], 0);
+            for l in 0..LANES {
+                let (x, y) = (bx + l as u32 % BLOCK_W, by + l as u32 / BLOCK_W);
+                if x >= w || y >= h {
+                    continue;
+                }
+                let g = camera.ray(x, y).to_grid(grid);
+                rays[l] = g;
+                if let Some((enter, exit, _)) = clip_box(g.origin, g.dir, Vec3::ZERO, max) {
+                    let start = enter.max(0.0);
+                    if start <= exit {
+                        t0[l] = start;
+                        t1[l] = exit;
+                        valid |= 1 << l;
+                    }
+                }
+            }
+            let p = Packet::new(rays, t0, t1, valid);
+            out.push(p);
+        }
+    }
+    out
+}
+
+/// Eight rays through one cell with their segments in it, for the sampling kernels.
+pub struct CellRays {
+    pub cell: u32,
+    pub rays: [GridRay; LANES],
+    pub a: [f32; LANES],
+    pub b: [f32; LANES],
+    pub want: u32,
+}
+
+/// The stored cell with the most slots (ties: the first), so the kernels run a real CSG
+/// program, and eight rays from one eye outside it aimed at random points inside, as a
+/// primary packet would cross it.
+pub fn busiest_cell_rays(iso: &Isosurface, seed: u64) -> CellRays {
+    let cells = &iso.cells;
+    let cell = (0..cells.len() as u32)
+        .max_by_key(|&c| (cells.cell_slots(c).len(), std::cmp::Reverse(c)))
+        .expect("the scene has stored cells");
+    let (lo, hi) = (cells.lo[cell as usize], cells.hi[cell as usize]);
+    let mut rng = Rng::new(seed);
+    let eye = (lo + hi) * 0.5 + (DVec3::new(0.9, 0.7, 1.3).normalize() * 40.0).as_vec3();
+    let rays = std::array::from_fn(|_| {
+        let target = rng.in_box(lo, hi);
+        GridRay {
+            origin: eye,
+            dir: (target - eye).normalize(),
+        }
+    });
+    let mut out = CellRays {
+        cell,
+        rays,
+        a: [0.0; LANES],
+        b: [0.0; LANES],
+        want: 0,
+    };
+    for (l, r) in rays.iter().enumerate() {
+        if let Some((enter, exit, _)) = clip_box(r.origin, r.dir, lo, hi) {
+            out.a[l] = enter;
+            out.b[l] = exit;
+            out.want |= 1 << l;
+        }
+    }
+    out
+}

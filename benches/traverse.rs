@@ -1,0 +1,60 @@
+//! Whole-frame primary tracing per traversal variant and built-in scene, one thread, no
+//! shading: every 4×2 packet of a 256×256 image through the variant's `trace_packet`, the call
+//! the renderer makes per block. Named `traverse/<variant>/<scene>/<size>`; throughput is
+//! in rays. `linear` tests every stored cell per ray, so it runs only at 64×64.
+
+mod support;
+
+use std::hint::black_box;
+use std::time::Duration;
+
+use criterion::{Criterion, SamplingMode, Throughput, criterion_group, criterion_main};
+use isocast::sample::SampleSettings;
+use isocast::scene::BUILTIN;
+use isocast::traverse::{Scratch, VARIANTS};
+
+const SIZE: u32 = 256;
+const LINEAR_SIZE: u32 = 64;
+
+fn traverse(c: &mut Criterion) {
+    let settings = SampleSettings::default();
+    let mut group = c.benchmark_group("traverse");
+    // A frame takes milliseconds: ten samples in two seconds are enough to rank variants and
+    // keep all 24 runs within a few minutes on two cores. Flat sampling (the same iteration
+    // count per sample) suits runs this long.
+    group
+        .sampling_mode(SamplingMode::Flat)
+        .sample_size(10)
+        .warm_up_time(Duration::from_millis(500))
+        .measurement_time(Duration::from_secs(2));
+    for b in BUILTIN {
+        let scene = support::scene(b.name);
+        let iso = support::isosurface(&scene);
+        for v in VARIANTS {
+            let size = if v.name == "linear" {
+                LINEAR_SIZE
+            } else {
+                SIZE
+            };
+            let packets = support::primary_packets(&iso, &support::camera(&scene, size));
+            group.throughput(Throughput::Elements((size * size) as u64));
+            let mut scratch = Scratch::default();
+            group.bench_function(format!("{}/{}/{size}", v.name, b.name), |bench| {
+                bench.iter(|| {
+                    let mut hits = 0u32;
+                    for p in &packets {
+                        let h = v
+                            .imp
+                            .trace_packet(&iso, black_box(p), &settings, &mut scratch);
+                        hits += h.iter().filter(|h| h.is_some()).count() as u32;
+                    }
+                    hits
+                })
+            });
+        }
+    }
+    group.finish();
+}
+
+criterion_group!(benches, traverse);
+criterion_main!(benches);
