@@ -10,7 +10,7 @@ use crate::simd::LANES;
 
 /// Lanes at or below which the packet splits into single rays (chosen by measurement; see
 /// docs/PERFORMANCE.md).
-pub const SINGLE_AT: u32 = 2;
+pub const SINGLE_AT: u32 = 1;
 
 pub struct KdHybrid;
 

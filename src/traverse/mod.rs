@@ -116,7 +116,7 @@ pub static VARIANTS: &[Variant] = &[
 ];
 
 /// The variant used when none is named: the fastest by measurement.
-pub const DEFAULT_TRAVERSAL: &str = "kd";
+pub const DEFAULT_TRAVERSAL: &str = "kd-packet";
 
 pub fn find(name: &str) -> Option<&'static Variant> {
     VARIANTS.iter().find(|v| v.name == name)
