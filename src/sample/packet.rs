@@ -133,7 +133,6 @@ impl<'a> Sampler8<'a> {
     /// The CSG value at `origin + dir * t` per lane, clamped into the cell.
     #[inline]
     fn value(&self, t: F8) -> F8 {
-        let mut idx = [0u32; LANES];
         let mut f = [splat(0.0); 3];
         let mut v = [splat(0.0); 3];
         for a in 0..3 {
@@ -142,11 +141,11 @@ impl<'a> Sampler8<'a> {
             v[a] = local.floor().max(splat(0.0)).min(self.last[a]);
             f[a] = local - v[a];
         }
-        let (vx, vy, vz) = (arr(v[0]), arr(v[1]), arr(v[2]));
-        let side = self.side as u32;
-        for l in 0..LANES {
-            idx[l] = vx[l] as u32 + side * (vy[l] as u32 + side * vz[l] as u32);
-        }
+        // The block index in f32 (exact: blocks hold far fewer than 2^24 samples), converted
+        // once on lanes.
+        let side = splat(self.side as f32);
+        let base = v[0] + side * (v[1] + side * v[2]);
+        let idx: [u32; LANES] = bytemuck::cast(base.trunc_int());
         let mut vals = [splat(0.0); SLOTS];
         for (val, block) in vals.iter_mut().zip(&self.blocks[..self.nslots]) {
             *val = interpolate8(&gather_corners(block, &idx, &self.offsets), f);
@@ -265,7 +264,17 @@ pub fn run8(prog: &[Op], slots: &[F8]) -> F8 {
     if let [Op(s)] = prog {
         return slots[*s as usize];
     }
-    let mut stack = [splat(0.0); MAX_STACK];
+    // A postfix program of n ops needs at most (n + 1) / 2 stack slots: short programs get a
+    // short stack, which is cheaper to set up per sample.
+    if prog.len() <= 15 {
+        return run8_with::<8>(prog, slots);
+    }
+    run8_with::<MAX_STACK>(prog, slots)
+}
+
+#[inline(always)]
+fn run8_with<const N: usize>(prog: &[Op], slots: &[F8]) -> F8 {
+    let mut stack = [splat(0.0); N];
     let mut sp = 0;
     for &op in prog {
         match op {
