@@ -46,16 +46,12 @@ pub fn bits(m: F8) -> u32 {
     m.to_bitmask()
 }
 
-/// The mask with the lanes of `bits` true.
+/// The mask with the lanes of `bits` true: each lane tests its own bit.
 #[inline(always)]
 pub fn mask(bits: u32) -> F8 {
-    let mut a = [0.0f32; LANES];
-    for (i, x) in a.iter_mut().enumerate() {
-        if bits & (1 << i) != 0 {
-            *x = f32::from_bits(u32::MAX);
-        }
-    }
-    F8::from(a)
+    let lane = wide::i32x8::from([1, 2, 4, 8, 16, 32, 64, 128]);
+    let m = (wide::i32x8::splat(bits as i32) & lane).simd_eq(lane);
+    bytemuck::cast(m)
 }
 
 #[inline(always)]
@@ -100,4 +96,20 @@ pub fn gather_corners(data: &[f32], base: &[u32; LANES], offsets: &[u32; 8]) -> 
         }
     }
     c.map(F8::from)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn masks_and_bits_round_trip() {
+        for b in 0..=255u32 {
+            let m = mask(b);
+            assert_eq!(bits(m), b);
+            for (l, x) in arr(m).iter().enumerate() {
+                assert_eq!(x.to_bits(), if b & (1 << l) != 0 { u32::MAX } else { 0 });
+            }
+        }
+    }
 }
