@@ -276,7 +276,15 @@ impl Op {
 /// (`true` where the program negated it): the field whose gradient is the normal there.
 #[inline]
 pub fn run(prog: &[Op], slots: &[f32]) -> (f32, u8, bool) {
-    let mut stack = [(0.0f32, 0u8, false); MAX_STACK];
+    if prog.len() <= 15 {
+        return run_with::<8>(prog, slots);
+    }
+    run_with::<MAX_STACK>(prog, slots)
+}
+
+#[inline(always)]
+fn run_with<const N: usize>(prog: &[Op], slots: &[f32]) -> (f32, u8, bool) {
+    let mut stack = [(0.0f32, 0u8, false); N];
     let mut sp = 0;
     for &op in prog {
         match op {
@@ -308,7 +316,17 @@ pub fn run_value(prog: &[Op], slots: &[f32]) -> f32 {
     if let [Op(s)] = prog {
         return slots[*s as usize];
     }
-    let mut stack = [0.0f32; MAX_STACK];
+    // A postfix program of n ops needs at most (n + 1) / 2 stack slots: short programs get a
+    // short stack, cheaper to set up per sample.
+    if prog.len() <= 15 {
+        return run_value_with::<8>(prog, slots);
+    }
+    run_value_with::<MAX_STACK>(prog, slots)
+}
+
+#[inline(always)]
+fn run_value_with<const N: usize>(prog: &[Op], slots: &[f32]) -> f32 {
+    let mut stack = [0.0f32; N];
     let mut sp = 0;
     for &op in prog {
         match op {
