@@ -15,7 +15,7 @@ use crate::scene::{Light, Material};
 use crate::shade::{NormalMethod, Phong, normal, to_srgb8};
 use crate::simd::{LANES, arr, inverse, splat};
 use crate::stats::Counters;
-use crate::traverse::{Isosurface, Packet, Scratch, Variant};
+use crate::traverse::{Isosurface, RayPacket, Scratch, Variant};
 
 pub const TILE: u32 = 16;
 /// Primary rays go in packets of 4×2 pixels.
@@ -150,7 +150,7 @@ impl<'a> Renderer<'a> {
             .iter()
             .enumerate()
             .fold(0u32, |m, (l, &c)| m | ((c != u32::MAX) as u32) << l);
-        let p = Packet {
+        let p = RayPacket {
             rays: std::array::from_fn(|l| soa.lane(l)),
             soa,
             t0: arr(t0),

@@ -22,7 +22,7 @@ use isocast::sample::trilinear::{corners, interpolate};
 use isocast::sample::{CellHit, CellSampler, GridRay, Refine, SampleSettings};
 use isocast::scene::{BUILTIN, CameraSpec, Scene};
 use isocast::simd::{F8, LANES, arr, gather_corners, inverse};
-use isocast::traverse::{self, Isosurface, Packet, Scratch};
+use isocast::traverse::{self, Isosurface, RayPacket, Scratch};
 use support::*;
 
 /// Equal bits, or both NaN: which NaN payload an operation returns is not part of any
@@ -815,12 +815,12 @@ fn first_hit_x8_matches_scalar_on_cells_with_many_slots() {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Packet traversal
+// RayPacket traversal
 
 /// A packet of grid-space rays (`None`: no ray in that lane), clipped to the grid box with
 /// `clip_box` and started at `t = max(enter, 0)`, as the single-ray `Renderer::first_hit` does
 /// (the renderer's lane clip `clip_box8` is held to `clip_box` above).
-fn packet(iso: &Isosurface, rays: &[Option<GridRay>; LANES]) -> Packet {
+fn packet(iso: &Isosurface, rays: &[Option<GridRay>; LANES]) -> RayPacket {
     let max = iso.cells.grid.grid_max().as_vec3();
     let mut lanes = [GridRay {
         origin: Vec3::ZERO,
@@ -839,7 +839,7 @@ fn packet(iso: &Isosurface, rays: &[Option<GridRay>; LANES]) -> Packet {
             }
         }
     }
-    Packet::new(lanes, t0s, t1s, valid)
+    RayPacket::new(lanes, t0s, t1s, valid)
 }
 
 fn same_hit(a: &Option<CellHit>, b: &Option<CellHit>) -> bool {
@@ -859,7 +859,7 @@ fn same_hit(a: &Option<CellHit>, b: &Option<CellHit>) -> bool {
 fn check_packet(
     label: &str,
     iso: &Isosurface,
-    p: &Packet,
+    p: &RayPacket,
     settings: &SampleSettings,
     scratch: &mut Scratch,
 ) -> usize {

@@ -14,7 +14,7 @@ use isocast::render::{BLOCK_H, BLOCK_W};
 use isocast::sample::GridRay;
 use isocast::scene::{LoadLimits, Scene};
 use isocast::simd::LANES;
-use isocast::traverse::{Isosurface, Packet};
+use isocast::traverse::{Isosurface, RayPacket};
 
 /// SplitMix64: small, seeded, reproducible.
 pub struct Rng(u64);
@@ -66,7 +66,7 @@ pub fn camera(scene: &Scene, size: u32) -> Camera {
 }
 
 /// The primary rays of a `size`×`size` image in 4×2 blocks, row by row.
-pub fn primary_packets(iso: &Isosurface, camera: &Camera) -> Vec<Packet> {
+pub fn primary_packets(iso: &Isosurface, camera: &Camera) -> Vec<RayPacket> {
     let grid = &iso.cells.grid;
     let max = grid.grid_max().as_vec3();
     let (w, h) = (camera.width, camera.height);
@@ -94,7 +94,7 @@ pub fn primary_packets(iso: &Isosurface, camera: &Camera) -> Vec<Packet> {
                     }
                 }
             }
-            let p = Packet::new(rays, t0, t1, valid);
+            let p = RayPacket::new(rays, t0, t1, valid);
             out.push(p);
         }
     }

@@ -517,6 +517,18 @@ fn render(a: RenderArgs) -> Result<()> {
             "normals": normals.name(),
             "shadows": a.shadows,
         });
+        let mut stats = stats;
+        if isocast::stats::Counters::ENABLED {
+            // Work per traced ray (rays that meet the grid box), with the `stats` feature.
+            let c = frame.counters;
+            let per = |x: u64| x as f64 / c.rays.max(1) as f64;
+            stats["traced_rays"] = c.rays.into();
+            stats["nodes_per_ray"] = per(c.nodes).into();
+            stats["cells_per_ray"] = per(c.cells).into();
+            stats["samples_per_ray"] = per(c.samples).into();
+            stats["lanes_per_packet_step"] =
+                (c.active_lanes as f64 / c.packet_steps.max(1) as f64).into();
+        }
         println!("{stats}");
     }
     Ok(())

@@ -4,7 +4,7 @@
 //! for one or two rays, which single rays do not.
 
 use super::kd_packet::trace_packet;
-use super::{Isosurface, Packet, Scratch, Traversal};
+use super::{Isosurface, RayPacket, Scratch, Traversal};
 use crate::sample::{CellHit, GridRay, SampleSettings};
 use crate::simd::LANES;
 
@@ -30,7 +30,7 @@ impl Traversal for KdHybrid {
     fn trace_packet(
         &self,
         iso: &Isosurface,
-        p: &Packet,
+        p: &RayPacket,
         settings: &SampleSettings,
         scratch: &mut Scratch,
     ) -> [Option<CellHit>; LANES] {

@@ -14,7 +14,7 @@
 //! the single-ray walk does; each lane visits exactly the nodes the single-ray walk visits.
 
 use super::kd::trace_range;
-use super::{Isosurface, Packet, Scratch, Traversal};
+use super::{Isosurface, RayPacket, Scratch, Traversal};
 use crate::kdtree::KdNode;
 use crate::ray::packet::clip_box8;
 use crate::sample::packet::{first_hit_x8, scalar_lanes};
@@ -39,7 +39,7 @@ impl Traversal for KdPacket {
     fn trace_packet(
         &self,
         iso: &Isosurface,
-        p: &Packet,
+        p: &RayPacket,
         settings: &SampleSettings,
         scratch: &mut Scratch,
     ) -> [Option<CellHit>; LANES] {
@@ -54,7 +54,7 @@ const STACK: usize = 64;
 /// lane (0: never).
 pub(super) fn trace_packet(
     iso: &Isosurface,
-    p: &Packet,
+    p: &RayPacket,
     settings: &SampleSettings,
     scratch: &mut Scratch,
     single_at: u32,
@@ -233,7 +233,7 @@ fn collect(
 /// Traces lanes `lanes` one by one from `from` (or their start), keeping hits already in `out`.
 fn single_rays(
     iso: &Isosurface,
-    p: &Packet,
+    p: &RayPacket,
     lanes: u32,
     from: &[f32; LANES],
     settings: &SampleSettings,

@@ -35,7 +35,7 @@ pub struct Scratch {
 
 /// Eight rays for a packet variant: grid-space rays (one by one and as lanes), their clipped
 /// ranges, and which lanes hold a ray that meets the grid box at all.
-pub struct Packet {
+pub struct RayPacket {
     pub rays: [GridRay; LANES],
     /// The same rays as lanes.
     pub soa: crate::ray::packet::Rays8,
@@ -44,10 +44,15 @@ pub struct Packet {
     pub valid: u32,
 }
 
-impl Packet {
+impl RayPacket {
     /// A packet of single rays with their ranges.
-    pub fn new(rays: [GridRay; LANES], t0: [f32; LANES], t1: [f32; LANES], valid: u32) -> Packet {
-        Packet {
+    pub fn new(
+        rays: [GridRay; LANES],
+        t0: [f32; LANES],
+        t1: [f32; LANES],
+        valid: u32,
+    ) -> RayPacket {
+        RayPacket {
             soa: crate::ray::packet::Rays8::new(&rays),
             rays,
             t0,
@@ -73,7 +78,7 @@ pub trait Traversal: Sync {
     fn trace_packet(
         &self,
         iso: &Isosurface,
-        p: &Packet,
+        p: &RayPacket,
         settings: &SampleSettings,
         scratch: &mut Scratch,
     ) -> [Option<CellHit>; LANES] {
