@@ -22,7 +22,7 @@ use support::Rng;
 fn trilinear(c: &mut Criterion) {
     let mut rng = Rng::new(1);
     let corners: [[f32; 8]; LANES] =
-        std::array::from_fn(|_| std::array::from_fn(|_| rng.range(-20.0, 20.0)));
+        std::array::from_fn(|_| std::array::from_fn(|_| rng.range_f32(-20.0, 20.0)));
     let fracs: [Vec3; LANES] = std::array::from_fn(|_| Vec3::new(rng.f32(), rng.f32(), rng.f32()));
     let c8: [F8; 8] = std::array::from_fn(|k| F8::from(corners.map(|c| c[k])));
     let f8: [F8; 3] = std::array::from_fn(|a| F8::from(fracs.map(|f| f[a])));
@@ -49,7 +49,7 @@ fn csg(c: &mut Criterion) {
     scene.csg.compile(&slots, &mut prog);
     let mut rng = Rng::new(2);
     let vals: [[f32; 4]; LANES] =
-        std::array::from_fn(|_| std::array::from_fn(|_| rng.range(-10.0, 10.0)));
+        std::array::from_fn(|_| std::array::from_fn(|_| rng.range_f32(-10.0, 10.0)));
     let vals8: [F8; 4] = std::array::from_fn(|s| F8::from(vals.map(|v| v[s])));
     let mut group = c.benchmark_group("csg");
     group.bench_function("run_value", |b| {
