@@ -151,7 +151,7 @@ impl<'a> Renderer<'a> {
             .enumerate()
             .fold(0u32, |m, (l, &c)| m | ((c != u32::MAX) as u32) << l);
         let p = RayPacket {
-            rays: std::array::from_fn(|l| soa.lane(l)),
+            rays: soa.lanes(),
             soa,
             t0: arr(t0),
             t1: arr(exit),

@@ -32,14 +32,14 @@ impl Rays8 {
         }
     }
 
-    /// Lane `l` as a single ray.
-    pub fn lane(&self, l: usize) -> GridRay {
+    /// The lanes as single rays.
+    pub fn lanes(&self) -> [GridRay; LANES] {
         let o = self.origin.map(arr);
         let d = self.dir.map(arr);
-        GridRay {
+        std::array::from_fn(|l| GridRay {
             origin: Vec3::new(o[0][l], o[1][l], o[2][l]),
             dir: Vec3::new(d[0][l], d[1][l], d[2][l]),
-        }
+        })
     }
 }
 

@@ -170,11 +170,26 @@ pub(super) fn trace_packet(
             continue;
         }
         // A leaf: every cell for the lanes that pass it; each lane keeps its nearest hit.
+        // Cells in order of their nearest lane entry, so that a lane that hits early skips
+        // the cells behind its hit.
+        let order = &mut scratch.packet_cells;
+        order.clear();
+        let lm = mask(live);
         for &cell in iso.tree.leaf_run(node) {
             let c = cell as usize;
             let (enter, exit) = clip_box8(rays, &inv, iso.cells.lo[c], iso.cells.hi[c]);
             let a = enter.max(t0) + splat(0.0);
             let b = exit.min(t1);
+            let key = arr(select(lm & le(a, b), a, inf))
+                .into_iter()
+                .fold(f32::INFINITY, f32::min);
+            if key < f32::INFINITY {
+                order.push((key, cell, a, b));
+            }
+        }
+        order.sort_unstable_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+        for i in 0..scratch.packet_cells.len() {
+            let (_, cell, a, b) = scratch.packet_cells[i];
             let want = live & bits(le(a, b)) & bits(le(a, best_enter));
             if want == 0 {
                 continue;

@@ -30,6 +30,8 @@ pub struct Isosurface {
 pub struct Scratch {
     /// Cells a ray passes in a leaf: entry, exit, cell.
     pub candidates: Vec<(f32, f32, u32)>,
+    /// Cells of a leaf for a packet: nearest lane entry, cell, per-lane segment.
+    pub packet_cells: Vec<(f32, u32, crate::simd::F8, crate::simd::F8)>,
     pub counters: Counters,
 }
 
