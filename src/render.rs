@@ -302,8 +302,10 @@ impl<'a> Renderer<'a> {
             depth_shade(&frame.depth, &mut colour, self.opts.background);
         }
         frame.render_ms = start.elapsed().as_secs_f64() * 1e3;
-        for (px, c) in frame.rgb.iter_mut().zip(&colour) {
-            *px = to_srgb8(*c);
+        // Most pixels are background: encode it once.
+        let bg = (self.opts.background, to_srgb8(self.opts.background));
+        for (px, &c) in frame.rgb.iter_mut().zip(&colour) {
+            *px = if c == bg.0 { bg.1 } else { to_srgb8(c) };
         }
         Ok(frame)
     }
