@@ -150,3 +150,109 @@ fn decode(body: &[u8], sample: SampleType, big: bool) -> Vec<f32> {
             .collect(),
     }
 }
+
+/// Largest INRIMAGE header read: headers are a multiple of 256 bytes and end with `##}\n`.
+const INR_MAX_HEADER: usize = 64 * 1024;
+
+impl Volume {
+    /// Reads an INRIMAGE-4 file (`.inr`, as CGAL writes it): a text header of `KEY=value` lines
+    /// (`XDIM`, `YDIM`, `ZDIM`, `VDIM`, `TYPE`, `PIXSIZE`, `CPU`, `VX`, `VY`, `VZ`) padded to a
+    /// multiple of 256 bytes, then the samples, x fastest. The voxel size is the file's spacing.
+    pub fn read_inr(path: &Path, max_bytes: u64) -> Result<Volume> {
+        let bad = |msg: String| Error::Usage(format!("{}: {msg}", path.display()));
+        let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
+        if meta.is_dir() {
+            return Err(bad("is a directory, expected an .inr file".into()));
+        }
+        let mut file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+        let mut head = Vec::new();
+        std::io::Read::read_to_end(
+            &mut std::io::Read::take(&mut file, INR_MAX_HEADER as u64),
+            &mut head,
+        )
+        .map_err(|e| Error::io(path, e))?;
+        if !head.starts_with(b"#INRIMAGE-4#{") {
+            return Err(bad(
+                "not an INRIMAGE-4 file (no #INRIMAGE-4#{ header)".into()
+            ));
+        }
+        let end = head
+            .windows(4)
+            .position(|w| w == b"##}\n")
+            .map(|p| p + 4)
+            .ok_or_else(|| bad("the header does not end with ##} within 64 KiB".into()))?;
+        let text = String::from_utf8_lossy(&head[..end]);
+        let mut keys = std::collections::HashMap::new();
+        for line in text.lines().skip(1) {
+            if let Some((k, v)) = line.split_once('=') {
+                keys.insert(k.trim().to_string(), v.trim().to_string());
+            }
+        }
+        let int = |k: &str| -> Result<u32> {
+            let v = keys
+                .get(k)
+                .ok_or_else(|| bad(format!("the header has no {k}")))?;
+            v.parse::<u32>()
+                .ok()
+                .filter(|&n| n >= 1)
+                .ok_or_else(|| bad(format!("{k}={v} is not a positive whole number")))
+        };
+        let dims = UVec3::new(int("XDIM")?, int("YDIM")?, int("ZDIM")?);
+        if dims.min_element() < 2 {
+            return Err(bad(format!(
+                "dims {:?}: every axis needs at least 2 nodes",
+                dims.to_array()
+            )));
+        }
+        if keys.get("VDIM").is_some_and(|v| v != "1") {
+            return Err(bad(format!(
+                "VDIM={}: only scalar volumes (VDIM=1) are read",
+                keys["VDIM"]
+            )));
+        }
+        let ty = keys.get("TYPE").map(String::as_str).unwrap_or("");
+        let bits = keys
+            .get("PIXSIZE")
+            .and_then(|p| p.split_whitespace().next())
+            .and_then(|n| n.parse::<u32>().ok())
+            .ok_or_else(|| bad("the header has no PIXSIZE (for example PIXSIZE=32 bits)".into()))?;
+        let sample = match (ty, bits) {
+            ("float", 32) => SampleType::F32,
+            ("unsigned fixed", 8) => SampleType::U8,
+            ("unsigned fixed", 16) => SampleType::U16,
+            ("signed fixed", 16) => SampleType::I16,
+            _ => {
+                return Err(bad(format!(
+                    "TYPE={ty} with PIXSIZE={bits} bits is not supported (float 32, unsigned fixed 8 or 16, signed fixed 16)"
+                )));
+            }
+        };
+        let big_endian = match keys.get("CPU").map(String::as_str) {
+            None | Some("decm") | Some("alpha") | Some("pc") => false,
+            Some("sun") | Some("sgi") => true,
+            Some(other) => {
+                return Err(bad(format!(
+                    "CPU={other}: expected decm, alpha, pc, sun or sgi"
+                )));
+            }
+        };
+        let mut spacing = DVec3::ONE;
+        for (a, k) in ["VX", "VY", "VZ"].iter().enumerate() {
+            if let Some(v) = keys.get(*k) {
+                spacing[a] = v
+                    .parse::<f64>()
+                    .ok()
+                    .filter(|s| s.is_finite() && *s > 0.0)
+                    .ok_or_else(|| bad(format!("{k}={v} is not a positive voxel size")))?;
+            }
+        }
+        let layout = RawLayout {
+            dims,
+            sample,
+            big_endian,
+            offset: end as u64,
+            spacing,
+        };
+        Volume::read_raw(path, &layout, max_bytes)
+    }
+}

@@ -468,11 +468,48 @@ fn read_file_field(
     limits: &LoadLimits,
 ) -> Result<(Volume, Grid)> {
     let key = |k: &str| format!("fields.{name}.{k}");
+    let wrap = |e: Error| match e {
+        Error::Io { path, source } => cx.err(
+            span.clone(),
+            format!("{}: {}: {source}", key("file"), path.display()),
+        ),
+        other => cx.err(span.clone(), format!("{}: {other}", key("file"))),
+    };
+    if path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("inr"))
+    {
+        for (k, present) in [
+            ("dims", fd.dims.is_some()),
+            ("type", fd.sample_type.is_some()),
+            ("endian", fd.endian.is_some()),
+            ("offset", fd.offset.is_some()),
+            ("spacing", fd.spacing.is_some()),
+        ] {
+            if present {
+                return Err(cx.err(
+                    span.clone(),
+                    format!(
+                        "{}: an .inr file carries its own layout; remove this key",
+                        key(k)
+                    ),
+                ));
+            }
+        }
+        let vol = Volume::read_inr(path, limits.max_memory).map_err(wrap)?;
+        let grid = Grid {
+            dims: vol.dims,
+            origin: vol.origin,
+            spacing: vol.spacing,
+            cell: 4,
+        };
+        return Ok((vol, grid));
+    }
     let (Some(d), Some(t)) = (fd.dims, fd.sample_type.as_deref()) else {
         return Err(cx.err(
             span.clone(),
             format!(
-                "fields.{name}: a raw file needs dims and type (u8, u16, i16, f32) in the field"
+                "fields.{name}: a raw file needs dims and type (u8, u16, i16, f32) in the field (.inr files carry their own)"
             ),
         ));
     };
@@ -514,13 +551,7 @@ fn read_file_field(
         offset: offset as u64,
         spacing,
     };
-    let vol = Volume::read_raw(path, &layout, limits.max_memory).map_err(|e| match e {
-        Error::Io { path, source } => cx.err(
-            span.clone(),
-            format!("{}: {}: {source}", key("file"), path.display()),
-        ),
-        other => cx.err(span.clone(), format!("{}: {other}", key("file"))),
-    })?;
+    let vol = Volume::read_raw(path, &layout, limits.max_memory).map_err(wrap)?;
     let grid = Grid {
         dims,
         origin: vol.origin,

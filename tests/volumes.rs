@@ -1,0 +1,224 @@
+//! Volume files: raw and INRIMAGE-4 volumes render exactly what the same field gives as a
+//! primitive, broken files are refused with status 2, and the real CT scan renders when the
+//! data directory is there (`ISOCAST_DATA`, default `../shared/data`; skipped otherwise).
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn isocast(args: &[&str], dir: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_isocast"))
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("the binary runs")
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("isocast-vol-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// The distance to a sphere of radius 9 around (12, 11, 10) on a 24 × 22 × 20 grid with
+/// spacing (1, 1.25, 0.8), in f32 as the primitive path samples it.
+fn sphere_samples() -> Vec<f32> {
+    let mut v = vec![];
+    for k in 0..20 {
+        for j in 0..22 {
+            for i in 0..24 {
+                let p = glam::DVec3::new(i as f64, j as f64 * 1.25, k as f64 * 0.8);
+                v.push(((p - glam::DVec3::new(12.0, 11.0, 10.0)).length() - 9.0) as f32);
+            }
+        }
+    }
+    v
+}
+
+fn inr_header(extra: &str) -> Vec<u8> {
+    let mut h = format!(
+        "#INRIMAGE-4#{{\nXDIM=24\nYDIM=22\nZDIM=20\nVDIM=1\nTYPE=float\nPIXSIZE=32 bits\nCPU=decm\nVX=1\nVY=1.25\nVZ=0.8\n{extra}"
+    )
+    .into_bytes();
+    h.resize(252, b'\n');
+    h.extend_from_slice(b"##}\n");
+    h
+}
+
+const PRIMITIVE: &str = "[grid]\ndims = [24, 22, 20]\nspacing = [1, 1.25, 0.8]\n[fields]\nball = { sphere = { center = [12, 11, 10], radius = 9 } }\n";
+const CAMERA: &[&str] = &[
+    "--width", "40", "--height", "30", "--eye", "50,40,35", "--target", "12,11,10",
+];
+
+fn depth_of(dir: &Path, scene: &str) -> Vec<u32> {
+    let o = isocast(
+        &[
+            &["render", scene, "--depth", "d.pfm", "--out", "x.png"][..],
+            CAMERA,
+        ]
+        .concat(),
+        dir,
+    );
+    assert!(
+        o.status.success(),
+        "{scene}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let (_, _, _, d) = isocast::image::read_pfm(&dir.join("d.pfm")).unwrap();
+    d.iter().map(|x| x.to_bits()).collect()
+}
+
+#[test]
+fn volumes_render_what_the_primitive_renders() {
+    let d = tmp("same");
+    let samples = sphere_samples();
+    let le: Vec<u8> = samples.iter().flat_map(|v| v.to_le_bytes()).collect();
+    let be: Vec<u8> = samples.iter().flat_map(|v| v.to_be_bytes()).collect();
+    let mut inr = inr_header("");
+    inr.extend_from_slice(&le);
+    std::fs::write(d.join("ball.inr"), &inr).unwrap();
+    std::fs::write(d.join("ball.raw"), &be).unwrap();
+    std::fs::write(d.join("prim.toml"), PRIMITIVE).unwrap();
+    std::fs::write(
+        d.join("inr.toml"),
+        "[fields]\nball = { file = \"ball.inr\" }\n",
+    )
+    .unwrap();
+    std::fs::write(
+        d.join("raw.toml"),
+        "[fields]\nball = { file = \"ball.raw\", dims = [24, 22, 20], type = \"f32\", endian = \"big\", spacing = [1, 1.25, 0.8] }\n",
+    )
+    .unwrap();
+    let want = depth_of(&d, "prim.toml");
+    assert!(
+        want.iter().any(|&b| f32::from_bits(b).is_finite()),
+        "the sphere is seen"
+    );
+    assert_eq!(depth_of(&d, "inr.toml"), want, "INR volume");
+    assert_eq!(depth_of(&d, "raw.toml"), want, "big-endian raw volume");
+    // `inside = "above"` with iso flips the field: the complement seen from outside is the box
+    // with a spherical hole, so the first hits move to the grid box's faces.
+    std::fs::write(
+        d.join("flip.toml"),
+        "[fields]\nball = { file = \"ball.inr\", inside = \"above\" }\n",
+    )
+    .unwrap();
+    assert_ne!(depth_of(&d, "flip.toml"), want);
+}
+
+#[test]
+fn broken_volume_files_exit_2_with_a_message() {
+    let d = tmp("broken");
+    let body: Vec<u8> = sphere_samples()
+        .iter()
+        .flat_map(|v| v.to_le_bytes())
+        .collect();
+    let mut truncated = inr_header("");
+    truncated.extend_from_slice(&body[..body.len() - 7]);
+    let mut vdim = String::from_utf8(inr_header(""))
+        .unwrap()
+        .replace("VDIM=1", "VDIM=3")
+        .into_bytes();
+    vdim.extend_from_slice(&body);
+    let mut nan = inr_header("");
+    let mut bad = body.clone();
+    bad[400..404].copy_from_slice(&f32::NAN.to_le_bytes());
+    nan.extend_from_slice(&bad);
+    let mut no_end = b"#INRIMAGE-4#{\nXDIM=2\n".to_vec();
+    no_end.resize(70_000, b'\n');
+    let huge = {
+        let mut h =
+            b"#INRIMAGE-4#{\nXDIM=65536\nYDIM=65536\nZDIM=65536\nTYPE=float\nPIXSIZE=32 bits\n"
+                .to_vec();
+        h.resize(252, b'\n');
+        h.extend_from_slice(b"##}\n");
+        h
+    };
+    let cases: Vec<(&str, Vec<u8>, &str)> = vec![
+        ("truncated.inr", truncated, "bytes"),
+        ("vdim.inr", vdim, "VDIM"),
+        ("nan.inr", nan, "finite"),
+        ("noend.inr", no_end, "##}"),
+        ("huge.inr", huge, "memory"),
+        ("empty.inr", vec![], "INRIMAGE"),
+        (
+            "garbage.inr",
+            b"P6\n1 1\n255\n\x00\x00\x00".to_vec(),
+            "INRIMAGE",
+        ),
+    ];
+    for (name, bytes, word) in &cases {
+        std::fs::write(d.join(name), bytes).unwrap();
+        let scene = format!("{name}.toml");
+        std::fs::write(
+            d.join(&scene),
+            format!("[fields]\nv = {{ file = \"{name}\" }}\n"),
+        )
+        .unwrap();
+        let start = std::time::Instant::now();
+        let o = isocast(&["render", &scene, "--width", "8", "--height", "8"], &d);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{name}: {err}");
+        assert!(
+            err.contains(name) && err.contains(word),
+            "{name}: the message names the file and says '{word}': {err}"
+        );
+        assert!(!err.contains("panicked"), "{name}: {err}");
+        assert!(start.elapsed().as_secs() < 5, "{name} is refused quickly");
+    }
+    std::fs::create_dir_all(d.join("dir.inr")).unwrap();
+    std::fs::write(d.join("dir.toml"), "[fields]\nv = { file = \"dir.inr\" }\n").unwrap();
+    let o = isocast(&["render", "dir.toml"], &d);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("directory"));
+}
+
+#[test]
+fn the_skull_ct_scan_renders() {
+    let data = std::env::var("ISOCAST_DATA")
+        .map(PathBuf::from)
+        .unwrap_or_else(|_| PathBuf::from("../shared/data"));
+    let skull = data.join("skull.inr");
+    if !skull.exists() {
+        eprintln!(
+            "skipped: {} is not there (set ISOCAST_DATA to the data directory)",
+            skull.display()
+        );
+        return;
+    }
+    let d = tmp("skull");
+    let skull = skull.canonicalize().unwrap();
+    std::fs::write(
+        d.join("skull.toml"),
+        format!(
+            "[fields]\nscan = {{ file = \"{}\", iso = 2.9, inside = \"above\" }}\n",
+            skull.display()
+        ),
+    )
+    .unwrap();
+    let o = isocast(
+        &[
+            "render",
+            "skull.toml",
+            "--width",
+            "64",
+            "--height",
+            "64",
+            "--stats",
+            "--out",
+            "s.png",
+        ],
+        &d,
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value =
+        serde_json::from_str(String::from_utf8(o.stdout).unwrap().trim()).unwrap();
+    assert_eq!(v["fields"], 1);
+    let hits = v["hits"].as_u64().unwrap();
+    assert!(
+        hits > 400 && hits < 64 * 64,
+        "the skull fills part of the frame: {hits} hits"
+    );
+    // The bone surface is a shell: far fewer cells than the 16³ in the grid.
+    assert!(v["cells"].as_u64().unwrap() < 2000);
+}
