@@ -222,3 +222,27 @@ fn the_skull_ct_scan_renders() {
     // The bone surface is a shell: far fewer cells than the 16³ in the grid.
     assert!(v["cells"].as_u64().unwrap() < 2000);
 }
+
+/// A file keeps its own geometry: `[grid]` may add `cell` and restate dims, not contradict it.
+#[test]
+fn a_file_keeps_its_geometry_under_a_grid_table() {
+    let d = tmp("geometry");
+    let mut inr = inr_header("");
+    inr.extend(sphere_samples().iter().flat_map(|v| v.to_le_bytes()));
+    std::fs::write(d.join("ball.inr"), &inr).unwrap();
+    std::fs::write(d.join("prim.toml"), PRIMITIVE).unwrap();
+    std::fs::write(
+        d.join("cell.toml"),
+        "[grid]\ndims = [24, 22, 20]\ncell = 4\n[fields]\nball = { file = \"ball.inr\" }\n",
+    )
+    .unwrap();
+    assert_eq!(depth_of(&d, "cell.toml"), depth_of(&d, "prim.toml"));
+    std::fs::write(
+        d.join("clash.toml"),
+        "[grid]\ndims = [24, 22, 20]\nspacing = 2\n[fields]\nball = { file = \"ball.inr\" }\n",
+    )
+    .unwrap();
+    let o = isocast(&["render", "clash.toml"], &d);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("spacing"));
+}

@@ -249,6 +249,32 @@ pub fn parse(text: &str, file: &str, dir: &Path, limits: &LoadLimits) -> Result<
                         ),
                     ));
                 }
+                Some(g) if g.origin != vgrid.origin || g.spacing != vgrid.spacing => {
+                    // A file keeps its own geometry (SPEC 2); [grid] may restate it, or leave
+                    // origin and spacing out, but not contradict it.
+                    let stated = doc.grid.as_ref().map(|d| {
+                        let d = d.get_ref();
+                        d.origin.is_some() || d.spacing.is_some()
+                    });
+                    if fields
+                        .iter()
+                        .any(|f: &Field| matches!(f.source, Source::Volume(_)))
+                        || stated == Some(true)
+                    {
+                        return Err(cx.err(
+                            span,
+                            format!(
+                                "fields.{name}: the file's origin {:?} and spacing {:?} differ from the scene grid's {:?} and {:?}",
+                                vgrid.origin.to_array(),
+                                vgrid.spacing.to_array(),
+                                g.origin.to_array(),
+                                g.spacing.to_array()
+                            ),
+                        ));
+                    }
+                    let cell = g.cell;
+                    grid = Some(Grid { cell, ..vgrid });
+                }
                 Some(_) => {}
             }
             Source::Volume(vol)
