@@ -2,23 +2,11 @@
 //! primitive, broken files are refused with status 2, and the real CT scan renders when the
 //! data directory is there (`ISOCAST_DATA`, default `../shared/data`; skipped otherwise).
 
+mod support;
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
-fn isocast(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_isocast"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("the binary runs")
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("isocast-vol-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+use support::{isocast, tmp};
 
 /// The distance to a sphere of radius 9 around (12, 11, 10) on a 24 × 22 × 20 grid with
 /// spacing (1, 1.25, 0.8), in f32 as the primitive path samples it.

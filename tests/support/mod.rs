@@ -312,3 +312,20 @@ pub fn compare(scene: &Scene, camera: &Camera, frame: &Frame) -> Comparison {
 pub fn grid_dims(scene: &Scene) -> UVec3 {
     scene.grid.dims
 }
+
+/// Runs the real binary in `dir`.
+pub fn isocast(args: &[&str], dir: &Path) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_isocast"))
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("the binary runs")
+}
+
+/// A fresh scratch directory for one test.
+pub fn tmp(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("isocast-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
