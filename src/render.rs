@@ -121,17 +121,6 @@ impl<'a> Renderer<'a> {
         Some((hit, face))
     }
 
-    /// Traces one world ray: depth along the ray and the outward normal.
-    pub fn trace(&self, ray: &Ray, scratch: &mut Scratch) -> Option<PixelHit> {
-        let g = ray.to_grid(&self.iso.cells.grid);
-        let (hit, face) = self.first_hit(&g, scratch)?;
-        let n = normal(&self.iso.cells, &hit, &g, face, self.opts.normals);
-        Some(PixelHit {
-            t: hit.t,
-            normal: n,
-        })
-    }
-
     /// Traces the primary rays of one 4×2 block (lanes with `cols[l] == u32::MAX` are outside
     /// the image) as one packet; returns each lane's world direction and hit.
     pub fn trace_block(

@@ -48,10 +48,6 @@ impl Grid {
         let voxels = self.dims - UVec3::ONE;
         (voxels + UVec3::splat(self.cell - 1)) / self.cell
     }
-
-    pub fn node_count(&self) -> u64 {
-        self.dims.x as u64 * self.dims.y as u64 * self.dims.z as u64
-    }
 }
 
 /// Where a field's values come from.

@@ -78,6 +78,24 @@ struct FieldDoc {
     band: Option<f64>,
 }
 
+impl FieldDoc {
+    /// The first of the layout keys `names` that the field sets, if any.
+    fn layout_key(&self, names: &[&'static str]) -> Option<&'static str> {
+        let set = [
+            ("dims", self.dims.is_some()),
+            ("type", self.sample_type.is_some()),
+            ("endian", self.endian.is_some()),
+            ("offset", self.offset.is_some()),
+            ("spacing", self.spacing.is_some()),
+            ("resolution", self.resolution.is_some()),
+            ("band", self.band.is_some()),
+        ];
+        set.into_iter()
+            .find(|&(k, present)| present && names.contains(&k))
+            .map(|(k, _)| k)
+    }
+}
+
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct SphereDoc {
@@ -284,21 +302,19 @@ pub fn parse(text: &str, file: &str, dir: &Path, limits: &LoadLimits) -> Result<
                 format!("fields.{name}.mesh: mesh fields are not supported by this build yet"),
             ));
         } else {
-            for (k, present) in [
-                ("dims", fd.dims.is_some()),
-                ("type", fd.sample_type.is_some()),
-                ("endian", fd.endian.is_some()),
-                ("offset", fd.offset.is_some()),
-                ("spacing", fd.spacing.is_some()),
-                ("resolution", fd.resolution.is_some()),
-                ("band", fd.band.is_some()),
-            ] {
-                if present {
-                    return Err(cx.err(
-                        span.clone(),
-                        format!("{}: only file or mesh fields take this key", key(k)),
-                    ));
-                }
+            if let Some(k) = fd.layout_key(&[
+                "dims",
+                "type",
+                "endian",
+                "offset",
+                "spacing",
+                "resolution",
+                "band",
+            ]) {
+                return Err(cx.err(
+                    span.clone(),
+                    format!("{}: only file or mesh fields take this key", key(k)),
+                ));
             }
             Source::Primitive(primitive(&cx, &span, name, fd)?)
         };
@@ -505,22 +521,14 @@ fn read_file_field(
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("inr"))
     {
-        for (k, present) in [
-            ("dims", fd.dims.is_some()),
-            ("type", fd.sample_type.is_some()),
-            ("endian", fd.endian.is_some()),
-            ("offset", fd.offset.is_some()),
-            ("spacing", fd.spacing.is_some()),
-        ] {
-            if present {
-                return Err(cx.err(
-                    span.clone(),
-                    format!(
-                        "{}: an .inr file carries its own layout; remove this key",
-                        key(k)
-                    ),
-                ));
-            }
+        if let Some(k) = fd.layout_key(&["dims", "type", "endian", "offset", "spacing"]) {
+            return Err(cx.err(
+                span.clone(),
+                format!(
+                    "{}: an .inr file carries its own layout; remove this key",
+                    key(k)
+                ),
+            ));
         }
         let vol = Volume::read_inr(path, limits.max_memory).map_err(wrap)?;
         let grid = Grid {

@@ -9,7 +9,7 @@ pub use rng::Rng;
 
 use std::path::Path;
 
-use glam::{DVec3, UVec3};
+use glam::DVec3;
 use isocast::csg::Expr;
 use isocast::field::{Primitive, Source};
 use isocast::kdtree::DEFAULT_LEAF_CELLS;
@@ -307,10 +307,6 @@ pub fn compare(scene: &Scene, camera: &Camera, frame: &Frame) -> Comparison {
         normal_median_deg: percentile(&mut normal_err.clone(), 0.5),
         normal_p95_deg: percentile(&mut normal_err, 0.95),
     }
-}
-
-pub fn grid_dims(scene: &Scene) -> UVec3 {
-    scene.grid.dims
 }
 
 /// Runs the real binary in `dir`.
