@@ -134,17 +134,12 @@ impl Sweep {
                                 };
                                 let r =
                                     Renderer::new(&iso, &camera, &lights, &scene.material, &opts);
-                                r.render()?; // warm-up
-                                let mut times = vec![];
-                                let mut last = None;
-                                for _ in 0..self.repeat {
-                                    let f = r.render()?;
-                                    times.push(f.render_ms);
-                                    last = Some(f);
-                                }
-                                let f = last.expect("repeat >= 1");
-                                times.sort_by(|a, b| a.total_cmp(b));
-                                let median = times[times.len() / 2];
+                                let Timed {
+                                    frame: f,
+                                    median_ms: median,
+                                    min_ms,
+                                    max_ms,
+                                } = time_render(&r, self.repeat)?;
                                 let rays = (self.width as u64 * self.height as u64) as f64;
                                 let c = f.counters;
                                 let per_ray = |x: u64| {
@@ -165,8 +160,8 @@ impl Sweep {
                                     tree_nodes: iso.tree.nodes.len(),
                                     hits: f.hits,
                                     render_ms: median,
-                                    render_ms_min: times[0],
-                                    render_ms_max: times[times.len() - 1],
+                                    render_ms_min: min_ms,
+                                    render_ms_max: max_ms,
                                     mrays_per_s: rays / (median * 1e3),
                                     nodes_per_ray: per_ray(c.nodes),
                                     cells_per_ray: per_ray(c.cells),
@@ -185,6 +180,35 @@ impl Sweep {
         }
         Ok(rows)
     }
+}
+
+/// A frame rendered once to warm up and then `repeat` times: the last frame and the times.
+pub struct Timed {
+    pub frame: crate::render::Frame,
+    pub median_ms: f64,
+    pub min_ms: f64,
+    pub max_ms: f64,
+}
+
+pub fn time_render(r: &Renderer, repeat: usize) -> Result<Timed> {
+    if repeat == 0 {
+        return Err(Error::Usage("--repeat must be at least 1".into()));
+    }
+    r.render()?; // warm-up
+    let mut times = vec![];
+    let mut last = None;
+    for _ in 0..repeat {
+        let f = r.render()?;
+        times.push(f.render_ms);
+        last = Some(f);
+    }
+    times.sort_by(|a, b| a.total_cmp(b));
+    Ok(Timed {
+        frame: last.expect("repeat >= 1"),
+        median_ms: times[times.len() / 2],
+        min_ms: times[0],
+        max_ms: times[times.len() - 1],
+    })
 }
 
 /// The rows as a markdown table, with the machine on top.

@@ -12,6 +12,11 @@
 //! - per cell, parallel arrays: `coord` (cell coordinate), `lo`/`hi` (grid-space bounds),
 //!   `slots[slot_start[c]..slot_start[c+1]]` (field and slab offset of each slot),
 //!   `ops[prog_start[c]..prog_start[c+1]]` (the postfix program; empty means solid inside).
+//! - `gradient_bound`: per cell, the largest difference between neighbouring nodes along each
+//!   axis over all its fields, which bounds the trilinear CSG field's gradient in the cell
+//!   (the adaptive search's safe step).
+//! - `interior`: one bit per grid cell, set where an unstored cell is wholly inside the solid,
+//!   so that an eye there knows it is inside.
 //! - `map`: cell coordinate → cell index, for neighbours (central differences across cells).
 //!
 //! Invariant: every slot of a cell is read by its program; every program is non-constant
@@ -50,6 +55,9 @@ pub struct CellGrid {
     pub prog_start: Vec<u32>,
     pub ops: Vec<Op>,
     pub slabs: Vec<Vec<f32>>,
+    pub gradient_bound: Vec<Vec3>,
+    /// One bit per cell of the grid: set for the unstored cells that are wholly inside.
+    pub interior: Vec<u64>,
     pub map: FxHashMap<u64, u32>,
 }
 
@@ -71,10 +79,11 @@ impl CellGrid {
 
         // Each z-layer of cells is independent; layers are concatenated in order, so the cell
         // order (z, then y, then x) does not depend on the thread count.
-        let layers: Vec<Vec<Built>> = (0..n.z)
+        let layers: Vec<(Vec<Built>, Vec<UVec3>)> = (0..n.z)
             .into_par_iter()
             .map(|cz| {
                 let mut out = vec![];
+                let mut interior = vec![];
                 let mut blocks = vec![0.0f32; nf * block_len];
                 let mut bounds = vec![(0.0f32, 0.0f32); nf];
                 let mut sampled = vec![false; nf];
@@ -109,6 +118,8 @@ impl CellGrid {
                                         ops: vec![],
                                         blocks: vec![],
                                     });
+                                } else {
+                                    interior.push(coord);
                                 }
                             }
                             Simplified::Expr(e) => {
@@ -133,11 +144,11 @@ impl CellGrid {
                         }
                     }
                 }
-                out
+                (out, interior)
             })
             .collect();
 
-        let count: usize = layers.iter().map(Vec::len).sum();
+        let count: usize = layers.iter().map(|l| l.0.len()).sum();
         let mut cg = CellGrid {
             cells_per_axis: n,
             side,
@@ -150,12 +161,18 @@ impl CellGrid {
             prog_start: Vec::with_capacity(count + 1),
             ops: vec![],
             slabs: vec![vec![]; nf],
+            gradient_bound: Vec::with_capacity(count),
+            interior: vec![0; (n.x as usize * n.y as usize * n.z as usize).div_ceil(64)],
             map: FxHashMap::default(),
             grid,
         };
         cg.slot_start.push(0);
         cg.prog_start.push(0);
-        for b in layers.into_iter().flatten() {
+        for &c in layers.iter().flat_map(|l| &l.1) {
+            let k = cg.key(c) as usize;
+            cg.interior[k / 64] |= 1 << (k % 64);
+        }
+        for b in layers.into_iter().flat_map(|l| l.0) {
             let index = cg.coord.len() as u32;
             let lo = b.coord * cg.grid.cell;
             let hi = (lo + UVec3::splat(cg.grid.cell)).min(cg.grid.dims - UVec3::ONE);
@@ -172,6 +189,12 @@ impl CellGrid {
                     offset,
                 });
             }
+            cg.gradient_bound.push(
+                b.blocks
+                    .chunks_exact(block_len)
+                    .map(|blk| edge_bound(blk, side))
+                    .fold(Vec3::ZERO, Vec3::max),
+            );
             cg.ops.extend_from_slice(&b.ops);
             cg.slot_start.push(cg.slots.len() as u32);
             cg.prog_start.push(cg.ops.len() as u32);
@@ -208,6 +231,20 @@ impl CellGrid {
         self.map.get(&self.key(c)).copied()
     }
 
+    /// Whether grid point `p` lies in an unstored cell that is wholly inside the solid.
+    pub fn in_interior(&self, p: Vec3) -> bool {
+        let max = self.grid.grid_max().as_vec3();
+        if !(p.cmpge(Vec3::ZERO).all() && p.cmple(max).all()) {
+            return false;
+        }
+        let c = (p / self.grid.cell as f32)
+            .floor()
+            .as_uvec3()
+            .min(self.cells_per_axis - UVec3::ONE);
+        let k = self.key(c) as usize;
+        self.interior[k / 64] & (1 << (k % 64)) != 0
+    }
+
     #[inline]
     pub fn program(&self, cell: u32) -> &[Op] {
         let c = cell as usize;
@@ -231,11 +268,11 @@ impl CellGrid {
     pub fn memory_bytes(&self) -> usize {
         let n = self.len();
         let samples: usize = self.slabs.iter().map(|s| s.len() * 4).sum();
-        let records = n * (12 + 12 + 12 + 4 + 4)
+        let records = n * (12 + 12 + 12 + 12 + 4 + 4)
             + self.slots.len() * std::mem::size_of::<Slot>()
             + self.ops.len();
         let map = self.map.capacity() * (8 + 4 + 1);
-        samples + records + map
+        samples + records + map + self.interior.len() * 8
     }
 
     /// The CSG value at grid point `p` in cell `cell` (clamped into the cell), with the
@@ -257,6 +294,30 @@ impl CellGrid {
         let (v, slot, neg) = crate::csg::run(prog, &vals[..self.cell_slots(cell).len()]);
         (v, Some((slot, neg)))
     }
+}
+
+/// The largest absolute difference between neighbouring nodes of a block along each axis: the
+/// trilinear gradient along an axis interpolates those differences, so it never exceeds them.
+fn edge_bound(block: &[f32], side: usize) -> Vec3 {
+    let mut m = Vec3::ZERO;
+    let at = |x: usize, y: usize, z: usize| block[x + side * (y + side * z)];
+    for z in 0..side {
+        for y in 0..side {
+            for x in 0..side {
+                let v = at(x, y, z);
+                if x + 1 < side {
+                    m.x = m.x.max((at(x + 1, y, z) - v).abs());
+                }
+                if y + 1 < side {
+                    m.y = m.y.max((at(x, y + 1, z) - v).abs());
+                }
+                if z + 1 < side {
+                    m.z = m.z.max((at(x, y, z + 1) - v).abs());
+                }
+            }
+        }
+    }
+    m
 }
 
 /// Samples a field's nodes `lo..=hi` into a `side³` block, repeating the last node past a thin

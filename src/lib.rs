@@ -7,6 +7,7 @@
 //! the cells, [`sample`] finds the surface inside a cell, [`shade`] computes normals and Phong
 //! colour, [`render`] runs tiles on all cores and [`image`] writes the files.
 
+pub mod accuracy;
 pub mod bench;
 pub mod cells;
 pub mod csg;
@@ -15,6 +16,7 @@ pub mod field;
 pub mod image;
 pub mod kdtree;
 pub mod ray;
+pub mod reference;
 pub mod render;
 pub mod sample;
 pub mod scene;

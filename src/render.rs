@@ -75,6 +75,8 @@ pub struct Renderer<'a> {
     pub camera: &'a Camera,
     pub phong: Phong<'a>,
     pub opts: &'a RenderOptions,
+    /// The eye is in an unstored cell wholly inside the solid: every primary ray hits at 0.
+    eye_in_interior: bool,
 }
 
 impl<'a> Renderer<'a> {
@@ -87,11 +89,13 @@ impl<'a> Renderer<'a> {
     ) -> Self {
         let g = &iso.cells.grid;
         let centre = (g.world_min() + g.world_max()) * 0.5;
+        let eye = ((camera.eye - g.origin) / g.spacing).as_vec3();
         Renderer {
             iso,
             camera,
             phong: Phong::new(lights, material, centre),
             opts,
+            eye_in_interior: iso.cells.in_interior(eye),
         }
     }
 
@@ -132,6 +136,19 @@ impl<'a> Renderer<'a> {
     ) -> ([Vec3; LANES], [Option<PixelHit>; LANES]) {
         let max = self.iso.cells.grid.grid_max().as_vec3();
         let (world, soa) = primary.block(cols, rows);
+        if self.eye_in_interior {
+            // No stored cell holds the eye, so no cell would report it; the surface is all
+            // around, at distance 0 (an eye inside the solid sees a hit at depth 0).
+            let w = world.map(arr);
+            let dirs: [Vec3; LANES] = std::array::from_fn(|l| Vec3::new(w[0][l], w[1][l], w[2][l]));
+            let out = std::array::from_fn(|l| {
+                (cols[l] != u32::MAX).then(|| PixelHit {
+                    t: 0.0,
+                    normal: -dirs[l],
+                })
+            });
+            return (dirs, out);
+        }
         let inv = soa.dir.map(inverse);
         let (enter, exit) = clip_box8(&soa, &inv, Vec3::ZERO, max);
         let t0 = enter.max(splat(0.0));

@@ -4,7 +4,8 @@
 //! Normals point out of the solid, in world space. `gradient` is the analytic gradient of the
 //! trilinear interpolant of the field that decides the CSG result at the hit (negated where
 //! the CSG negates it); `central` takes central differences of the interpolated CSG field,
-//! reaching into neighbour cells through the cell map. A hit on a face of the grid box, where
+//! reaching into neighbour cells through the cell map; `central-cell` does the same with the
+//! points clamped into the hit's cell. A hit on a face of the grid box, where
 //! the solid is cut (SPEC 1), has that face's outward normal.
 
 use glam::{DVec3, Vec3};
@@ -17,6 +18,7 @@ use crate::scene::{Light, Material};
 pub enum NormalMethod {
     Gradient,
     Central,
+    CentralCell,
 }
 
 pub struct NormalInfo {
@@ -35,6 +37,11 @@ pub static NORMALS: &[NormalInfo] = &[
         method: NormalMethod::Central,
         name: "central",
         about: "central differences of the CSG field, across cell borders via the cell map",
+    },
+    NormalInfo {
+        method: NormalMethod::CentralCell,
+        name: "central-cell",
+        about: "central differences clamped inside the hit's cell (the thesis's; seams at cell borders)",
     },
 ];
 
@@ -70,7 +77,10 @@ pub fn normal(
     let p = ray.origin + ray.dir * hit.t;
     let grad_grid = match method {
         NormalMethod::Gradient => gradient(cells, hit.cell, p),
-        NormalMethod::Central => central(cells, hit.cell, p),
+        NormalMethod::Central => central(cells, hit.cell, p, value_near),
+        NormalMethod::CentralCell => {
+            central(cells, hit.cell, p, |cells, home, p| cells.eval(home, p).0)
+        }
     };
     // d/dx_world = d/dx_grid / spacing.
     let g = grad_grid / cells.grid.spacing.as_vec3();
@@ -104,13 +114,21 @@ fn value_near(cells: &CellGrid, home: u32, p: Vec3) -> f32 {
     cells.eval(cell, p).0
 }
 
-fn central(cells: &CellGrid, cell: u32, p: Vec3) -> Vec3 {
+/// Central differences of `value(cells, cell, point)`. With `CellGrid::eval` itself the
+/// points are clamped into the hit's cell, so near a border the difference spans less than
+/// two steps and is still divided by two: the thesis's version, whose normals jump at cell
+/// borders.
+fn central(
+    cells: &CellGrid,
+    cell: u32,
+    p: Vec3,
+    value: impl Fn(&CellGrid, u32, Vec3) -> f32,
+) -> Vec3 {
     let mut g = Vec3::ZERO;
     for a in 0..3 {
         let mut e = Vec3::ZERO;
         e[a] = CENTRAL_STEP;
-        g[a] = (value_near(cells, cell, p + e) - value_near(cells, cell, p - e))
-            / (2.0 * CENTRAL_STEP);
+        g[a] = (value(cells, cell, p + e) - value(cells, cell, p - e)) / (2.0 * CENTRAL_STEP);
     }
     g
 }

@@ -155,3 +155,47 @@ fn axis_aligned_views_match_exact_intersections() {
         }
     }
 }
+
+/// The float64 reference (`isocast::reference`) holds to the same bounds as the renderer
+/// against the analytic answers: it solves the same sampled field, so it differs from them
+/// only by the grid's discretisation.
+#[test]
+fn float64_reference_matches_exact_intersections() {
+    let as_frame = |r: isocast::reference::RefFrame| isocast::render::Frame {
+        width: r.width,
+        height: r.height,
+        depth: r.depth.iter().map(|&d| d as f32).collect(),
+        normals: r.normals.iter().map(|n| n.as_vec3().to_array()).collect(),
+        rgb: vec![],
+        hits: 0,
+        render_ms: 0.0,
+        counters: Default::default(),
+    };
+    let mut rng = Rng::new(31);
+    for name in [
+        "sphere",
+        "box-minus-sphere",
+        "drilled-blocks",
+        "sphere-minus-cylinders",
+        "diagonal",
+    ] {
+        let scene = builtin(name);
+        let cam = camera_for(&scene, None, 40, 30);
+        let frame = as_frame(isocast::reference::render(&scene, &cam));
+        check(
+            &format!("{name}, float64 reference"),
+            &compare(&scene, &cam, &frame),
+        );
+    }
+    for k in 0..8 {
+        let text = random_scene_toml(&mut rng);
+        let scene = parse(&text);
+        let spec = random_camera(&mut rng, &scene);
+        let cam = camera_for(&scene, Some(&spec), 40, 30);
+        let frame = as_frame(isocast::reference::render(&scene, &cam));
+        check(
+            &format!("random scene {k}, float64 reference:\n{text}"),
+            &compare(&scene, &cam, &frame),
+        );
+    }
+}

@@ -532,7 +532,14 @@ fn clip_box8_matches_clip_box() {
 // Cell sampling
 
 const SETTINGS_SAMPLES: [u32; 3] = [2, 3, 10];
-const REFINES: [Refine; 3] = [Refine::None, Refine::Bisect, Refine::Secant];
+const REFINES: [Refine; 6] = [
+    Refine::None,
+    Refine::Bisect,
+    Refine::Secant,
+    Refine::Neubauer,
+    Refine::Adaptive,
+    Refine::Exact,
+];
 
 fn all_settings() -> Vec<SampleSettings> {
     let mut out = vec![];
@@ -854,6 +861,33 @@ fn same_hit(a: &Option<CellHit>, b: &Option<CellHit>) -> bool {
     }
 }
 
+/// The one allowed difference: a ray lying in a face shared by two cells belongs to both, and
+/// the packet walk may test the other one first. Fixed steps give the same bits in either
+/// cell, but the adaptive and exact searches step by each cell's own data (its gradient
+/// bound, its voxel walk), so the two cells can place the same hit a few ulps apart.
+fn cell_dependent_tie(
+    iso: &Isosurface,
+    ray: &GridRay,
+    a: &Option<CellHit>,
+    b: &Option<CellHit>,
+    settings: &SampleSettings,
+) -> bool {
+    let (Some(a), Some(b)) = (a, b) else {
+        return false;
+    };
+    if !matches!(settings.refine, Refine::Adaptive | Refine::Exact) || a.cell == b.cell {
+        return false;
+    }
+    let on_both = |t: f32| {
+        let p = ray.origin + ray.dir * t;
+        [a.cell, b.cell].iter().all(|&c| {
+            let (lo, hi) = (iso.cells.lo[c as usize], iso.cells.hi[c as usize]);
+            p.cmpge(lo - 1e-4).all() && p.cmple(hi + 1e-4).all()
+        })
+    };
+    on_both(a.t) && on_both(b.t) && (a.t - b.t).abs() <= 1e-4 * a.t.abs().max(1.0)
+}
+
 /// Traces the packet with `kd-packet` and `kd-hybrid` and every lane with the single-ray `kd`;
 /// returns the number of lanes that hit.
 fn check_packet(
@@ -874,7 +908,9 @@ fn check_packet(
         let v = traverse::find(name).expect("packet variants are registered");
         let got = v.imp.trace_packet(iso, p, settings, scratch);
         for l in 0..LANES {
-            if same_hit(&got[l], &want[l]) {
+            if same_hit(&got[l], &want[l])
+                || cell_dependent_tie(iso, &p.rays[l], &got[l], &want[l], settings)
+            {
                 continue;
             }
             // The brute-force list as a third opinion, for the report.
@@ -932,8 +968,8 @@ fn check_frame(
 
 fn settings_for(k: usize) -> SampleSettings {
     SampleSettings {
-        samples: SETTINGS_SAMPLES[(k / 3) % 3],
-        refine: REFINES[k % 3],
+        samples: SETTINGS_SAMPLES[(k / REFINES.len()) % SETTINGS_SAMPLES.len()],
+        refine: REFINES[k % REFINES.len()],
     }
 }
 

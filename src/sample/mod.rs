@@ -1,11 +1,15 @@
 //! Finding the surface inside one cell (thesis 3.1.5): sample the CSG program on the
 //! trilinear fields at evenly spaced points of the ray's segment in the cell, take the first
-//! sign change, and refine it. Scalar reference path; the packet path mirrors it per lane.
+//! sign change, and refine it. Two searches replace the fixed steps: `adaptive` steps by a
+//! safe bound from the cell's gradient bound (sphere tracing on the trilinear field), and
+//! `exact` walks the cell voxel by voxel and solves the cubics (see [`exact`]). Scalar
+//! reference path; the packet path mirrors it per lane.
 //!
 //! A sample counts as inside when the CSG value is `<= 0`. A segment whose first sample is
 //! already inside reports its entry point, flagged, so that shading can give a box face
 //! its flat normal (SPEC 1).
 
+pub mod exact;
 pub mod packet;
 pub mod trilinear;
 
@@ -23,6 +27,16 @@ pub enum Refine {
     Bisect,
     /// Secant steps from the bracket's ends, each kept inside the bracket.
     Secant,
+    /// Repeated linear interpolation between the bracket's ends (Neubauer et al. 2002),
+    /// always replacing the end of the same sign: regula falsi.
+    Neubauer,
+    /// Steps by the largest distance the cell's gradient bound proves free of surface, then
+    /// refines the bracket by secant steps. `samples` is not used.
+    Adaptive,
+    /// Voxel by voxel, the trilinear cubic along the ray split into monotone pieces and
+    /// solved to float precision (Marmitt et al. 2004), CSG resolved at the fields' roots.
+    /// `samples` is not used.
+    Exact,
 }
 
 pub struct RefineInfo {
@@ -47,6 +61,21 @@ pub static REFINE: &[RefineInfo] = &[
         name: "secant",
         about: "secant steps between the bracketing samples (SECANT_STEPS steps, kept in the bracket)",
     },
+    RefineInfo {
+        refine: Refine::Neubauer,
+        name: "neubauer",
+        about: "repeated linear interpolation between the bracketing samples (NEUBAUER_STEPS steps)",
+    },
+    RefineInfo {
+        refine: Refine::Adaptive,
+        name: "adaptive",
+        about: "safe steps from the cell's gradient bound instead of fixed samples, then secant",
+    },
+    RefineInfo {
+        refine: Refine::Exact,
+        name: "exact",
+        about: "voxel walk, cubic split into monotone pieces, roots to float precision; misses nothing",
+    },
 ];
 
 impl Refine {
@@ -65,6 +94,11 @@ impl Refine {
 
 pub const BISECT_STEPS: u32 = 12;
 pub const SECANT_STEPS: u32 = 4;
+pub const NEUBAUER_STEPS: u32 = 4;
+/// The smallest step of the adaptive search, in voxels along the ray: where the safe step
+/// would be shorter (the ray passes close to the surface without meeting it), this is taken
+/// instead, so features thinner than it can be stepped over.
+pub const ADAPTIVE_MIN_STEP: f32 = 1.0 / 32.0;
 
 /// Sampling settings shared by every traversal variant.
 #[derive(Clone, Copy, Debug)]
@@ -104,6 +138,7 @@ pub struct CellSampler<'a> {
     cells: &'a CellGrid,
     cell: u32,
     prog: &'a [Op],
+    slots: &'a [crate::cells::Slot],
     blocks: [&'a [f32]; 8],
     nslots: usize,
     lo: Vec3,
@@ -127,6 +162,7 @@ impl<'a> CellSampler<'a> {
             cells,
             cell,
             prog: cells.program(cell),
+            slots,
             blocks,
             nslots: slots.len(),
             lo: cells.lo[c],
@@ -161,6 +197,11 @@ impl<'a> CellSampler<'a> {
         t1: f32,
         s: &SampleSettings,
     ) -> Option<CellHit> {
+        match s.refine {
+            Refine::Exact => return self.exact_hit(ray, t0, t1),
+            Refine::Adaptive => return self.adaptive_hit(ray, t0, t1),
+            _ => {}
+        }
         let at = |t: f32| self.value(ray.origin + ray.dir * t);
         let n = s.samples.max(2);
         let step = (t1 - t0) / (n - 1) as f32;
@@ -191,6 +232,42 @@ impl<'a> CellSampler<'a> {
     }
 }
 
+impl CellSampler<'_> {
+    /// Sphere tracing on the cell's trilinear CSG field: from a point outside at value `v`,
+    /// no surface is nearer than `v / rate`, where `rate` bounds `|dv/dt|` from the cell's
+    /// per-axis gradient bound (min, max and negation keep the largest operand bound).
+    fn adaptive_hit(&self, ray: &GridRay, t0: f32, t1: f32) -> Option<CellHit> {
+        let at = |t: f32| self.value(ray.origin + ray.dir * t);
+        let hit = |t, entered_inside| {
+            Some(CellHit {
+                t,
+                cell: self.cell,
+                entered_inside,
+            })
+        };
+        let mut t = t0;
+        let mut v = at(t);
+        if v <= 0.0 {
+            return hit(t0, true);
+        }
+        let rate = self.cells.gradient_bound[self.cell as usize].dot(ray.dir.abs());
+        if rate <= 0.0 {
+            // The field is constant along the ray in this cell, and outside.
+            return None;
+        }
+        let min_step = ADAPTIVE_MIN_STEP / ray.dir.length();
+        while t < t1 {
+            let tn = (t + (v / rate).max(min_step)).min(t1);
+            let vn = at(tn);
+            if vn <= 0.0 {
+                return hit(refine(&at, t, v, tn, vn, Refine::Secant), false);
+            }
+            (t, v) = (tn, vn);
+        }
+        None
+    }
+}
+
 /// Narrows a bracket with `f(a) > 0 >= f(b)`.
 pub fn refine(
     f: &impl Fn(f32) -> f32,
@@ -202,6 +279,21 @@ pub fn refine(
 ) -> f32 {
     match how {
         Refine::None => b,
+        Refine::Neubauer => {
+            for _ in 0..NEUBAUER_STEPS {
+                // fa > 0 >= fb, so the denominator is positive.
+                let x = a + (b - a) * (fa / (fa - fb));
+                let fx = f(x);
+                if fx <= 0.0 {
+                    b = x;
+                    fb = fx;
+                } else {
+                    a = x;
+                    fa = fx;
+                }
+            }
+            a + (b - a) * (fa / (fa - fb))
+        }
         Refine::Bisect => {
             for _ in 0..BISECT_STEPS {
                 let m = 0.5 * (a + b);
@@ -214,7 +306,8 @@ pub fn refine(
             }
             0.5 * (a + b)
         }
-        Refine::Secant => {
+        // The searches refine with secant steps of their own.
+        Refine::Secant | Refine::Adaptive | Refine::Exact => {
             // Secant through the last two iterates, clamped into the bracket, which each step
             // also narrows so that a bad step cannot leave the root behind.
             let (mut x0, mut f0, mut x1, mut f1) = (a, fa, b, fb);

@@ -10,7 +10,9 @@ use crate::cells::CellGrid;
 use crate::csg::{MAX_STACK, Op};
 use crate::simd::{F8, LANES, arr, bits, gather_corners, le, mask, select, splat};
 
-use super::{BISECT_STEPS, CellSampler, GridRay, Refine, SECANT_STEPS, SampleSettings};
+use super::{
+    BISECT_STEPS, CellSampler, GridRay, NEUBAUER_STEPS, Refine, SECANT_STEPS, SampleSettings,
+};
 
 pub use crate::ray::packet::Rays8;
 
@@ -43,7 +45,9 @@ pub fn first_hit_x8(
         };
     }
     let slots = cells.cell_slots(cell);
-    if slots.len() > SLOTS {
+    // The adaptive and exact searches branch per lane (step lengths, voxel walks, root counts),
+    // which lanes cannot share: their lanes run the scalar search one by one.
+    if slots.len() > SLOTS || matches!(s.refine, Refine::Adaptive | Refine::Exact) {
         return scalar_lanes(cells, cell, rays, a, b, want, s);
     }
     let smp = Sampler8::new(cells, cell, prog, rays);
@@ -214,7 +218,25 @@ impl<'a> Sampler8<'a> {
                 }
                 splat(0.5) * (a + b)
             }
-            Refine::Secant => {
+            Refine::Neubauer => {
+                // Lanes without a bracket (a == b) get a harmless denominator; bracketed
+                // lanes have fa > 0 >= fb, as in the scalar twin.
+                let ratio = |fa: F8, fb: F8| {
+                    let d = fa - fb;
+                    fa / select(crate::simd::lt(zero, d), d, splat(1.0))
+                };
+                for _ in 0..NEUBAUER_STEPS {
+                    let x = a + (b - a) * ratio(fa, fb);
+                    let fx = self.value(x);
+                    let inside = le(fx, zero);
+                    b = select(inside, x, b);
+                    fb = select(inside, fx, fb);
+                    a = select(inside, a, x);
+                    fa = select(inside, fa, fx);
+                }
+                a + (b - a) * ratio(fa, fb)
+            }
+            Refine::Secant | Refine::Adaptive | Refine::Exact => {
                 let (mut x0, mut f0, mut x1, mut f1) = (a, fa, b, fb);
                 let mut running = splat(f32::from_bits(u32::MAX));
                 for _ in 0..SECANT_STEPS {
