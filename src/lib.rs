@@ -10,6 +10,7 @@
 pub mod accuracy;
 pub mod bench;
 pub mod cells;
+pub mod chart;
 pub mod csg;
 pub mod error;
 pub mod field;

@@ -208,6 +208,10 @@ fn listing_commands_work() {
         "normal-method",
         "gradient",
         "central",
+        "neubauer",
+        "adaptive",
+        "exact",
+        "central-cell",
     ] {
         assert!(s.contains(want), "variants lists {want}");
     }
@@ -351,4 +355,45 @@ fn bad_input_exits_2_with_a_message() {
     for (args, words) in cases {
         refused(&isocast(args, &d), words);
     }
+}
+
+#[test]
+fn accuracy_writes_the_table_the_chart_and_the_rows() {
+    let d = tmp("accuracy");
+    for chart in ["chart.png", "chart.svg"] {
+        let o = isocast(
+            &[
+                "accuracy",
+                "thin-sheet",
+                "--refine",
+                "secant,exact",
+                "--samples",
+                "4,10",
+                "--width",
+                "24",
+                "--height",
+                "16",
+                "--repeat",
+                "1",
+                "--out",
+                chart,
+                "--csv",
+                "rows.csv",
+            ],
+            &d,
+        );
+        assert!(o.status.success(), "{}", stderr(&o));
+        let table = String::from_utf8(o.stdout).unwrap();
+        assert!(table.contains("exact gradient") && table.contains("secant 4 gradient"));
+        let meta = std::fs::metadata(d.join(chart)).expect("the chart is written");
+        assert!(meta.len() > 1000, "{chart} is {} bytes", meta.len());
+        // secant at 4 and 10 samples, exact once: three rows and a header.
+        let csv = std::fs::read_to_string(d.join("rows.csv")).unwrap();
+        assert_eq!(csv.lines().count(), 4, "{csv}");
+        assert!(csv.lines().next().unwrap().contains("depth_p99"));
+    }
+    let png = std::fs::read(d.join("chart.png")).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+    let o = isocast(&["accuracy", "sphere", "--refine", "magic"], &d);
+    refused(&o, &["--refine", "magic"]);
 }

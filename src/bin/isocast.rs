@@ -40,6 +40,42 @@ enum Command {
     Info(SceneArgs),
     /// Throughput sweeps: every combination, median render time and Mrays/s.
     Bench(BenchArgs),
+    /// Speed against accuracy: every method timed and compared with the float64 reference,
+    /// as a table and a chart.
+    Accuracy(AccuracyArgs),
+}
+
+#[derive(Args)]
+struct AccuracyArgs {
+    /// Scenes (.toml files or built-in names); default: every built-in scene.
+    scenes: Vec<String>,
+    /// Refine methods, comma separated; default: every method.
+    #[arg(long, value_delimiter = ',')]
+    refine: Vec<String>,
+    /// Sample counts for the fixed-step methods (adaptive and exact run once).
+    #[arg(long, value_delimiter = ',', default_value = "4,10,20")]
+    samples: Vec<u32>,
+    /// Normal methods, comma separated.
+    #[arg(long, value_delimiter = ',', default_value = "gradient")]
+    normal_method: Vec<String>,
+    #[arg(long, default_value = DEFAULT_TRAVERSAL)]
+    traversal: String,
+    /// Threads for the timed renders; default: all cores.
+    #[arg(long)]
+    threads: Option<usize>,
+    #[arg(long, default_value_t = 256)]
+    width: u32,
+    #[arg(long, default_value_t = 256)]
+    height: u32,
+    /// Timed runs per combination after one warm-up; the median is reported.
+    #[arg(long, default_value_t = 3)]
+    repeat: usize,
+    /// The chart: PNG, or SVG by the extension.
+    #[arg(long, default_value = "accuracy.png")]
+    out: PathBuf,
+    /// Write every row as CSV.
+    #[arg(long)]
+    csv: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -183,6 +219,7 @@ fn main() -> ExitCode {
         }
         Command::Info(a) => info(a),
         Command::Bench(a) => bench(a),
+        Command::Accuracy(a) => accuracy(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -309,11 +346,7 @@ fn bench(a: BenchArgs) -> Result<()> {
     if sweep.samples.iter().any(|&s| !(2..=1_000_000).contains(&s)) {
         return Err(Error::Usage("--samples must be from 2 to 1000000".into()));
     }
-    if a.width == 0 || a.height == 0 || a.width as u64 * a.height as u64 > 1 << 28 {
-        return Err(Error::Usage(
-            "--width and --height must be at least 1 and at most 2^28 pixels together".into(),
-        ));
-    }
+    check_size(a.width, a.height)?;
     let bar = indicatif::ProgressBar::new(sweep.combinations() as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} {msg} (eta {eta})")
@@ -332,6 +365,96 @@ fn bench(a: BenchArgs) -> Result<()> {
     }
     if let Some(p) = &a.csv {
         isocast::bench::write_csv(p, &rows)?;
+    }
+    Ok(())
+}
+
+fn normal_method(name: &str) -> Result<NormalMethod> {
+    NormalMethod::from_name(name).ok_or_else(|| {
+        let names: Vec<_> = NORMALS.iter().map(|n| n.name).collect();
+        Error::Usage(format!(
+            "--normal-method: unknown '{name}' (known: {})",
+            names.join(", ")
+        ))
+    })
+}
+
+fn check_size(width: u32, height: u32) -> Result<()> {
+    if width == 0 || height == 0 || width as u64 * height as u64 > 1 << 28 {
+        return Err(Error::Usage(
+            "--width and --height must be at least 1 and at most 2^28 pixels together".into(),
+        ));
+    }
+    Ok(())
+}
+
+fn accuracy(a: AccuracyArgs) -> Result<()> {
+    let sweep = isocast::accuracy::Sweep {
+        scenes: if a.scenes.is_empty() {
+            BUILTIN.iter().map(|b| b.name.to_string()).collect()
+        } else {
+            a.scenes.clone()
+        },
+        refines: if a.refine.is_empty() {
+            REFINE.iter().map(|r| r.refine).collect()
+        } else {
+            a.refine
+                .iter()
+                .map(|n| refine_method(n))
+                .collect::<Result<_>>()?
+        },
+        samples: a.samples.clone(),
+        normals: a
+            .normal_method
+            .iter()
+            .map(|n| normal_method(n))
+            .collect::<Result<_>>()?,
+        traversal: variant(&a.traversal)?,
+        threads: a.threads.unwrap_or_else(|| {
+            std::thread::available_parallelism()
+                .map(|n| n.get())
+                .unwrap_or(1)
+        }),
+        width: a.width,
+        height: a.height,
+        repeat: a.repeat,
+    };
+    if sweep.threads == 0 {
+        return Err(Error::Usage("--threads must be at least 1".into()));
+    }
+    if sweep.samples.iter().any(|&s| !(2..=1_000_000).contains(&s)) {
+        return Err(Error::Usage("--samples must be from 2 to 1000000".into()));
+    }
+    check_size(a.width, a.height)?;
+    let bar = indicatif::ProgressBar::new(sweep.combinations() as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} {msg} (eta {eta})")
+            .expect("a valid template"),
+    );
+    let rows = sweep.run(&LoadLimits::default(), |_, row| {
+        bar.set_message(format!("{} {}", row.scene, row.method()));
+        bar.inc(1);
+    });
+    bar.finish_and_clear();
+    let rows = rows?;
+    let machine = isocast::bench::Machine::here();
+    let summary = isocast::accuracy::summarise(&rows);
+    print!("{}", isocast::accuracy::markdown(&machine, &rows));
+    println!(
+        "\nOver all scenes (rays per second over the summed times; the worst scene's errors):\n"
+    );
+    print!("{}", isocast::accuracy::summary_markdown(&summary));
+    let title = format!(
+        "isocast: speed against accuracy, {} scene(s), {}x{}, {} thread(s), {}",
+        sweep.scenes.len(),
+        a.width,
+        a.height,
+        sweep.threads,
+        machine.cpu
+    );
+    isocast::chart::draw(&a.out, &summary, &title)?;
+    if let Some(p) = &a.csv {
+        isocast::accuracy::write_csv(p, &rows)?;
     }
     Ok(())
 }
@@ -400,14 +523,7 @@ fn render(a: RenderArgs) -> Result<()> {
     let (scene, load_ms) = load(&a.scene)?;
     let traversal = variant(&a.traversal)?;
     let refine = refine_method(&a.refine)?;
-    let normals = NormalMethod::from_name(&a.normal_method).ok_or_else(|| {
-        let names: Vec<_> = NORMALS.iter().map(|n| n.name).collect();
-        Error::Usage(format!(
-            "--normal-method: unknown '{}' (known: {})",
-            a.normal_method,
-            names.join(", ")
-        ))
-    })?;
+    let normals = normal_method(&a.normal_method)?;
     let shade = match a.shade.as_str() {
         "phong" => ShadeMode::Phong,
         "depth" => ShadeMode::Depth,
