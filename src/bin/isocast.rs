@@ -426,6 +426,10 @@ fn accuracy(a: AccuracyArgs) -> Result<()> {
         return Err(Error::Usage("--samples must be from 2 to 1000000".into()));
     }
     check_size(a.width, a.height)?;
+    // Fail on an unwritable chart or CSV path now, not after the sweep.
+    for p in std::iter::once(&a.out).chain(&a.csv) {
+        std::fs::File::create(p).map_err(|e| Error::io(p, e))?;
+    }
     let bar = indicatif::ProgressBar::new(sweep.combinations() as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} {msg} (eta {eta})")
