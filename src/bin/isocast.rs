@@ -355,6 +355,14 @@ fn info(a: SceneArgs) -> Result<()> {
         let kind = match &f.source {
             isocast::field::Source::Primitive(p) => p.kind().to_string(),
             isocast::field::Source::Volume(v) => format!("volume {:?}", v.dims.to_array()),
+            isocast::field::Source::Vdb(v) => format!(
+                "vdb grid \"{}\" ({}), {} leaves, {} active voxels, background {}",
+                v.tree.name,
+                v.tree.class,
+                v.tree.leaf_count(),
+                v.tree.active_voxels,
+                v.tree.background
+            ),
         };
         println!("field        {:<10} {kind}, iso {}", f.name, f.iso);
     }

@@ -1,17 +1,20 @@
 //! Sources of scalar fields and the grid they are sampled on (SPEC 1).
 //!
 //! A field is anything that gives a value at each grid node: an exact signed distance of a
-//! primitive, or a volume read from a file. Every field is normalised so that its surface is 0
+//! primitive, a dense volume read from a file, or a sparse OpenVDB tree. Every field is normalised so that its surface is 0
 //! and inside is negative; [`Field::node_value`] returns the normalised value. Nothing here is
-//! dense unless the source itself is (a volume file): primitives are evaluated at the nodes on
-//! demand, and only the cells that the surface passes keep their samples (see `cells`).
+//! dense unless the source itself is (a raw or INR volume file): primitives are evaluated at the
+//! nodes on demand, OpenVDB trees stay sparse, and only the cells that the surface passes keep
+//! their samples (see `cells`).
 
 pub mod primitive;
+pub mod vdb;
 pub mod volume;
 
 use glam::{DVec3, UVec3};
 
 pub use primitive::Primitive;
+pub use vdb::Vdb;
 pub use volume::Volume;
 
 /// The scene grid: `dims` nodes along each axis, node (i, j, k) at `origin + (i, j, k) * spacing`.
@@ -55,6 +58,7 @@ impl Grid {
 pub enum Source {
     Primitive(Primitive),
     Volume(Volume),
+    Vdb(Vdb),
 }
 
 /// One named field of a scene, with its normalisation: the stored value is
@@ -78,25 +82,37 @@ impl Field {
         match &self.source {
             Source::Primitive(p) => self.normalise(p.distance(grid.node_world(i, j, k))),
             Source::Volume(v) => self.normalise(v.value(i, j, k) as f64),
+            Source::Vdb(v) => self.normalise(v.value(i, j, k) as f64),
         }
     }
 
     /// A cheap bound on the normalised field over the grid-space box `[lo, hi]`, when the
-    /// source has one: exact distances are 1-Lipschitz in world units, so the value at the box
-    /// centre ± the half diagonal bounds every node in the box. Volumes have no such bound.
-    pub fn lipschitz_bound(&self, grid: &Grid, lo: UVec3, hi: UVec3) -> Option<(f32, f32)> {
-        let Source::Primitive(p) = &self.source else {
-            return None;
-        };
-        let wlo = grid.origin + lo.as_dvec3() * grid.spacing;
-        let whi = grid.origin + hi.as_dvec3() * grid.spacing;
-        let centre = (wlo + whi) * 0.5;
-        let radius = (whi - wlo).length() * 0.5;
-        let d = p.distance(centre) - self.iso;
-        let d = if self.inside_above { -d } else { d };
-        // A margin so that rounding of the f32 node values can never flip a sign the bound
-        // declared constant.
-        let slack = radius * (1.0 + 1e-6) + 1e-6 * (1.0 + d.abs());
-        Some(((d - slack) as f32, (d + slack) as f32))
+    /// source has one. Exact distances are 1-Lipschitz in world units, so the value at the box
+    /// centre ± the half diagonal bounds every node in the box. An OpenVDB tree bounds the box
+    /// by the value ranges of the leaves and tiles it meets, so a box away from the active
+    /// voxels is settled without reading a node. Dense volumes have no such bound.
+    pub fn bound(&self, grid: &Grid, lo: UVec3, hi: UVec3) -> Option<(f32, f32)> {
+        match &self.source {
+            Source::Primitive(p) => {
+                let wlo = grid.origin + lo.as_dvec3() * grid.spacing;
+                let whi = grid.origin + hi.as_dvec3() * grid.spacing;
+                let centre = (wlo + whi) * 0.5;
+                let radius = (whi - wlo).length() * 0.5;
+                let d = p.distance(centre) - self.iso;
+                let d = if self.inside_above { -d } else { d };
+                // A margin so that rounding of the f32 node values can never flip a sign the
+                // bound declared constant.
+                let slack = radius * (1.0 + 1e-6) + 1e-6 * (1.0 + d.abs());
+                Some(((d - slack) as f32, (d + slack) as f32))
+            }
+            Source::Vdb(v) => {
+                // The node values are normalised by the same monotone map, so the normalised
+                // range is exactly the range of the normalised values: no slack is needed.
+                let (a, b) = v.range(lo, hi);
+                let (a, b) = (self.normalise(a as f64), self.normalise(b as f64));
+                Some((a.min(b), a.max(b)))
+            }
+            Source::Volume(_) => None,
+        }
     }
 }

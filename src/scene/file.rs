@@ -14,7 +14,7 @@ use super::{CameraSpec, Light, LoadLimits, Material, Scene};
 use crate::csg::{Expr, MAX_STACK, Op};
 use crate::error::{Error, Result};
 use crate::field::volume::{RawLayout, SampleType};
-use crate::field::{Field, Grid, Primitive, Source, Volume};
+use crate::field::{Field, Grid, Primitive, Source, Vdb, Volume};
 
 /// Largest grid dimension; keeps node indices and split planes far inside their bit fields.
 pub const MAX_DIM: u32 = 1 << 16;
@@ -76,6 +76,8 @@ struct FieldDoc {
     spacing: Option<SpacingDoc>,
     resolution: Option<i64>,
     band: Option<f64>,
+    /// The grid to read from a `.vdb` file (OpenVDB's grid name).
+    grid: Option<String>,
 }
 
 impl FieldDoc {
@@ -89,6 +91,7 @@ impl FieldDoc {
             ("spacing", self.spacing.is_some()),
             ("resolution", self.resolution.is_some()),
             ("band", self.band.is_some()),
+            ("grid", self.grid.is_some()),
         ];
         set.into_iter()
             .find(|&(k, present)| present && names.contains(&k))
@@ -254,7 +257,7 @@ pub fn parse(text: &str, file: &str, dir: &Path, limits: &LoadLimits) -> Result<
         let iso = fd.iso.unwrap_or(0.0);
         finite(&cx, &span, &key("iso"), &[iso])?;
         let source = if let Some(path) = &fd.file {
-            let (vol, vgrid) = read_file_field(&cx, &span, name, fd, &dir.join(path), limits)?;
+            let (source, vgrid) = read_file_field(&cx, &span, name, fd, &dir.join(path), limits)?;
             match &grid {
                 None => grid = Some(vgrid),
                 Some(g) if g.dims != vgrid.dims => {
@@ -276,7 +279,7 @@ pub fn parse(text: &str, file: &str, dir: &Path, limits: &LoadLimits) -> Result<
                     });
                     if fields
                         .iter()
-                        .any(|f: &Field| matches!(f.source, Source::Volume(_)))
+                        .any(|f: &Field| matches!(f.source, Source::Volume(_) | Source::Vdb(_)))
                         || stated == Some(true)
                     {
                         return Err(cx.err(
@@ -295,7 +298,7 @@ pub fn parse(text: &str, file: &str, dir: &Path, limits: &LoadLimits) -> Result<
                 }
                 Some(_) => {}
             }
-            Source::Volume(vol)
+            source
         } else if fd.mesh.is_some() {
             return Err(cx.err(
                 span,
@@ -310,6 +313,7 @@ pub fn parse(text: &str, file: &str, dir: &Path, limits: &LoadLimits) -> Result<
                 "spacing",
                 "resolution",
                 "band",
+                "grid",
             ]) {
                 return Err(cx.err(
                     span.clone(),
@@ -508,7 +512,7 @@ fn read_file_field(
     fd: &FieldDoc,
     path: &Path,
     limits: &LoadLimits,
-) -> Result<(Volume, Grid)> {
+) -> Result<(Source, Grid)> {
     let key = |k: &str| format!("fields.{name}.{k}");
     let wrap = |e: Error| match e {
         Error::Io { path, source } => cx.err(
@@ -517,10 +521,28 @@ fn read_file_field(
         ),
         other => cx.err(span.clone(), format!("{}: {other}", key("file"))),
     };
-    if path
-        .extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("inr"))
-    {
+    let extension = |x: &str| path.extension().is_some_and(|e| e.eq_ignore_ascii_case(x));
+    if extension("vdb") {
+        if let Some(k) = fd.layout_key(&["dims", "type", "endian", "offset", "spacing"]) {
+            return Err(cx.err(
+                span.clone(),
+                format!(
+                    "{}: a .vdb file carries its own layout and transform; remove this key",
+                    key(k)
+                ),
+            ));
+        }
+        let vdb = Vdb::read(path, fd.grid.as_deref(), limits.max_memory).map_err(wrap)?;
+        let grid = vdb.grid();
+        return Ok((Source::Vdb(vdb), grid));
+    }
+    if let Some(k) = fd.layout_key(&["grid"]) {
+        return Err(cx.err(
+            span.clone(),
+            format!("{}: only .vdb files hold named grids", key(k)),
+        ));
+    }
+    if extension("inr") {
         if let Some(k) = fd.layout_key(&["dims", "type", "endian", "offset", "spacing"]) {
             return Err(cx.err(
                 span.clone(),
@@ -537,7 +559,7 @@ fn read_file_field(
             spacing: vol.spacing,
             cell: 4,
         };
-        return Ok((vol, grid));
+        return Ok((Source::Volume(vol), grid));
     }
     let (Some(d), Some(t)) = (fd.dims, fd.sample_type.as_deref()) else {
         return Err(cx.err(
@@ -592,7 +614,7 @@ fn read_file_field(
         spacing: vol.spacing,
         cell: 4,
     };
-    Ok((vol, grid))
+    Ok((Source::Volume(vol), grid))
 }
 
 fn camera(cx: &Ctx, c: &Spanned<CameraDoc>) -> Result<CameraSpec> {

@@ -16,6 +16,7 @@ use crate::error::{Error, Result};
 use crate::field::{Field, Grid};
 
 pub use builtin::{BUILTIN, Builtin, DEFAULT_SCENE};
+pub use file::MAX_DIM;
 
 #[derive(Clone, Debug)]
 pub struct Scene {

@@ -152,7 +152,7 @@ pub fn to_exact(scene: &Scene) -> (Vec<exact::Prim>, exact::Csg) {
                         minor,
                     },
                 },
-                Source::Volume(_) => panic!("the reference has no volumes"),
+                Source::Volume(_) | Source::Vdb(_) => panic!("the reference has no volumes"),
             }
         })
         .collect();

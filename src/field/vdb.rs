@@ -1,0 +1,231 @@
+//! OpenVDB level sets and fog volumes (`.vdb` files) as fields, kept sparse.
+//!
+//! The tree stays as the file has it: each 8³ leaf's values in one block, found by the leaf's
+//! origin in a hash map, and for every region without a leaf the value of the tile that covers
+//! it (a 16³ or 32³ internal node's tile, a root tile, or the background). Inactive voxels and
+//! tiles keep the values OpenVDB gives them, so the inside of a level set stays negative
+//! without any dense grid: a 512³ level set costs its narrow band, not 512³ floats.
+//!
+//! Index space is OpenVDB's: voxel (i, j, k) of the tree sits at `translation + (i, j, k) ·
+//! voxel` in the world. The scene grid is the index box of the active voxels and tiles grown
+//! by [`MARGIN`] voxels on each side; its node 0 is index `offset`.
+//!
+//! Invariants: `leaf_values` holds `LEAF_LEN` values per leaf in OpenVDB order (x slowest,
+//! z fastest), `leaf_range[l]` their minimum and maximum; `node4_values` / `node5_values`
+//! hold `N4_LEN` / `N5_LEN` tile values per internal node, valid where the node has no child;
+//! every value is finite.
+
+mod read;
+
+use std::path::Path;
+use std::sync::Arc;
+
+use glam::{DVec3, IVec3, UVec3};
+use rustc_hash::FxHashMap;
+
+use super::Grid;
+use crate::error::{Error, Result};
+
+/// Values in a leaf (8³), a lower internal node (16³ tiles) and an upper one (32³ tiles).
+pub const LEAF_LEN: usize = 512;
+pub const N4_LEN: usize = 4096;
+pub const N5_LEN: usize = 32768;
+
+/// Voxels of background around the active voxels in the scene grid, so that the surface
+/// closes inside the grid and the central-difference normals see past it.
+pub const MARGIN: i32 = 2;
+
+/// A float grid's tree in index space.
+#[derive(Debug)]
+pub struct Tree {
+    pub name: String,
+    /// The grid's `class` metadata: "level set", "fog volume" or "unknown".
+    pub class: String,
+    pub background: f32,
+    pub voxel: DVec3,
+    pub translation: DVec3,
+    leaves: FxHashMap<IVec3, u32>,
+    leaf_values: Vec<f32>,
+    leaf_range: Vec<(f32, f32)>,
+    node4: FxHashMap<IVec3, u32>,
+    node4_values: Vec<f32>,
+    node5: FxHashMap<IVec3, u32>,
+    node5_values: Vec<f32>,
+    root_tiles: FxHashMap<IVec3, f32>,
+    active_min: IVec3,
+    active_max: IVec3,
+    pub active_voxels: u64,
+}
+
+impl Tree {
+    /// Grows the active box by the cube of `size` voxels at `origin`.
+    fn extend_active(&mut self, origin: IVec3, size: i32) {
+        self.active_min = self.active_min.min(origin);
+        self.active_max = self.active_max.max(origin + IVec3::splat(size - 1));
+    }
+
+    pub fn leaf_count(&self) -> usize {
+        self.leaf_range.len()
+    }
+
+    /// The value at index `c`.
+    #[inline]
+    pub fn value(&self, c: IVec3) -> f32 {
+        match self.leaves.get(&(c & IVec3::splat(!7))) {
+            Some(&l) => {
+                let n = ((c.x & 7) << 6 | (c.y & 7) << 3 | (c.z & 7)) as usize;
+                self.leaf_values[l as usize * LEAF_LEN + n]
+            }
+            None => self.tile_value(c),
+        }
+    }
+
+    /// The value at index `c` from the nodes above the leaves: right wherever `c` has no leaf.
+    fn tile_value(&self, c: IVec3) -> f32 {
+        if let Some(&n) = self.node4.get(&(c & IVec3::splat(!127))) {
+            let i = (((c.x & 127) >> 3) << 8 | ((c.y & 127) >> 3) << 4 | (c.z & 127) >> 3) as usize;
+            return self.node4_values[n as usize * N4_LEN + i];
+        }
+        let root = c & IVec3::splat(!4095);
+        if let Some(&n) = self.node5.get(&root) {
+            let i =
+                (((c.x & 4095) >> 7) << 10 | ((c.y & 4095) >> 7) << 5 | (c.z & 4095) >> 7) as usize;
+            return self.node5_values[n as usize * N5_LEN + i];
+        }
+        self.root_tiles
+            .get(&root)
+            .copied()
+            .unwrap_or(self.background)
+    }
+
+    /// The minimum and maximum over the index box `lo..=hi`, from whole leaves and tiles: a
+    /// box that meets no leaf is settled by its tiles alone, without reading a voxel.
+    pub fn range(&self, lo: IVec3, hi: IVec3) -> (f32, f32) {
+        let (b0, b1) = (lo >> 3i32, hi >> 3i32);
+        let (mut min, mut max) = (f32::INFINITY, f32::NEG_INFINITY);
+        for z in b0.z..=b1.z {
+            for y in b0.y..=b1.y {
+                for x in b0.x..=b1.x {
+                    let origin = IVec3::new(x, y, z) << 3i32;
+                    let (a, b) = match self.leaves.get(&origin) {
+                        Some(&l) => self.leaf_range[l as usize],
+                        None => {
+                            let v = self.tile_value(origin);
+                            (v, v)
+                        }
+                    };
+                    min = min.min(a);
+                    max = max.max(b);
+                }
+            }
+        }
+        (min, max)
+    }
+}
+
+/// A `.vdb` field: one float grid's tree and where the scene grid sits in its index space.
+#[derive(Clone, Debug)]
+pub struct Vdb {
+    pub tree: Arc<Tree>,
+    /// Index coordinate of scene grid node 0.
+    pub offset: IVec3,
+    pub dims: UVec3,
+}
+
+impl Vdb {
+    /// Reads the grid named `grid` (OpenVDB's grid name), or the first float grid, from an
+    /// OpenVDB file. The file may take at most `max_bytes`, and so may the decoded tree.
+    pub fn read(path: &Path, grid: Option<&str>, max_bytes: u64) -> Result<Vdb> {
+        let bad = |msg: String| Error::Usage(format!("{}: {msg}", path.display()));
+        let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
+        if meta.is_dir() {
+            return Err(bad("is a directory, expected a .vdb file".into()));
+        }
+        if meta.len() == 0 {
+            return Err(bad("is empty, expected an OpenVDB file".into()));
+        }
+        if meta.len() > max_bytes {
+            return Err(bad(format!(
+                "has {} MiB, more than the memory budget of {} MiB",
+                meta.len() >> 20,
+                max_bytes >> 20
+            )));
+        }
+        let data = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+        let (version, grids) = read::descriptors(&data).map_err(bad)?;
+        let listing = || {
+            grids
+                .iter()
+                .map(|g| format!("\"{}\" ({})", g.plain_name(), g.type_name))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        let chosen = match grid {
+            Some(name) => grids
+                .iter()
+                .find(|g| g.plain_name() == name || g.name == name)
+                .ok_or_else(|| {
+                    bad(format!(
+                        "has no grid named \"{name}\" (it has {})",
+                        if grids.is_empty() {
+                            "none".into()
+                        } else {
+                            listing()
+                        }
+                    ))
+                })?,
+            None => grids.iter().find(|g| g.is_scalar()).ok_or_else(|| {
+                bad(if grids.is_empty() {
+                    "holds no grids".into()
+                } else {
+                    format!("has no float grid (it has {})", listing())
+                })
+            })?,
+        };
+        let tree = read::grid(&data, version, chosen, max_bytes - meta.len()).map_err(bad)?;
+        if tree.active_voxels == 0 && tree.active_min.x > tree.active_max.x {
+            return Err(bad(format!(
+                "grid \"{}\" has no active voxels: there is no surface to render",
+                tree.name
+            )));
+        }
+        let lo = tree.active_min.as_i64vec3() - MARGIN as i64;
+        let span = tree.active_max.as_i64vec3() + MARGIN as i64 - lo + 1;
+        let max = crate::scene::MAX_DIM as i64;
+        if span.max_element() > max {
+            return Err(bad(format!(
+                "the active voxels of grid \"{}\" span {:?} voxels; the grid may have at most {max} nodes a side",
+                tree.name,
+                span.to_array()
+            )));
+        }
+        Ok(Vdb {
+            offset: lo.as_ivec3(),
+            dims: span.as_uvec3(),
+            tree: Arc::new(tree),
+        })
+    }
+
+    /// The scene grid: the active box plus the margin, in the file's world coordinates.
+    pub fn grid(&self) -> Grid {
+        Grid {
+            dims: self.dims,
+            origin: self.tree.translation + self.offset.as_dvec3() * self.tree.voxel,
+            spacing: self.tree.voxel,
+            cell: 4,
+        }
+    }
+
+    /// The raw value at scene grid node (i, j, k).
+    #[inline]
+    pub fn value(&self, i: u32, j: u32, k: u32) -> f32 {
+        self.tree
+            .value(self.offset + UVec3::new(i, j, k).as_ivec3())
+    }
+
+    /// The raw minimum and maximum over scene grid nodes `lo..=hi`.
+    pub fn range(&self, lo: UVec3, hi: UVec3) -> (f32, f32) {
+        self.tree
+            .range(self.offset + lo.as_ivec3(), self.offset + hi.as_ivec3())
+    }
+}

@@ -1,0 +1,752 @@
+//! The OpenVDB file format (file versions 222 to 224, as OpenVDB 3 to 12 write it), for
+//! float and double grids with the standard 5-4-3 tree: archive header, grid descriptors,
+//! per-grid metadata and transform, tree topology (root tiles, internal node masks and tile
+//! values, leaf masks) and leaf buffers, with none, zlib or Blosc (LZ4) compression, with or
+//! without active-mask compression and half-float storage.
+//!
+//! Invariants: the whole file is in memory and every read is bounds-checked, so corrupt or
+//! truncated input is an error, never a panic; every allocation is either a fixed node size
+//! or bounded by the bytes left in the file, and decoded nodes are counted against the memory
+//! budget as they are made. Inactive values are restored as OpenVDB restores them (from the
+//! background, its negation or the stored inactive values), which is what keeps the inside of
+//! a level set negative.
+
+use glam::{DVec3, IVec3};
+use rustc_hash::FxHashMap;
+
+use super::{LEAF_LEN, N4_LEN, N5_LEN, Tree};
+
+const MAGIC: i64 = 0x5644_4220;
+/// The first version with per-node metadata for mask compression; older files are refused.
+const VERSION_NODE_MASK_COMPRESSION: u32 = 222;
+const VERSION_MAX: u32 = 224;
+
+const COMPRESS_ZIP: u32 = 0x1;
+const COMPRESS_ACTIVE_MASK: u32 = 0x2;
+const COMPRESS_BLOSC: u32 = 0x4;
+
+/// What an error says, without the file name (the caller adds it).
+pub type Msg = String;
+
+/// A grid as listed in the file.
+#[derive(Clone, Debug)]
+pub struct Descriptor {
+    pub name: String,
+    pub type_name: String,
+    instance_parent: String,
+    grid_pos: u64,
+    block_pos: u64,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Scalar {
+    F32,
+    F64,
+}
+
+impl Descriptor {
+    /// The scalar type of a float or double grid with the standard tree, and whether its
+    /// buffers are stored as half floats; `None` for every other grid type.
+    fn scalar(&self) -> Option<(Scalar, bool)> {
+        let (base, half) = match self.type_name.strip_suffix("_HalfFloat") {
+            Some(b) => (b, true),
+            None => (self.type_name.as_str(), false),
+        };
+        match base {
+            "Tree_float_5_4_3" => Some((Scalar::F32, half)),
+            "Tree_double_5_4_3" => Some((Scalar::F64, half)),
+            _ => None,
+        }
+    }
+
+    pub fn is_scalar(&self) -> bool {
+        self.scalar().is_some()
+    }
+
+    /// The grid's name without the suffix OpenVDB adds to tell apart grids of the same name.
+    pub fn plain_name(&self) -> &str {
+        self.name.split('\u{1e}').next().unwrap_or(&self.name)
+    }
+}
+
+/// A cursor over the file's bytes; every read checks the length first.
+struct Bytes<'a> {
+    data: &'a [u8],
+    pos: usize,
+}
+
+impl<'a> Bytes<'a> {
+    fn take(&mut self, n: usize, what: &str) -> Result<&'a [u8], Msg> {
+        let end = self.pos.checked_add(n).filter(|&e| e <= self.data.len());
+        match end {
+            Some(end) => {
+                let s = &self.data[self.pos..end];
+                self.pos = end;
+                Ok(s)
+            }
+            None => Err(format!(
+                "truncated: {what} needs {n} bytes at byte {}, the file has {}",
+                self.pos,
+                self.data.len()
+            )),
+        }
+    }
+
+    fn seek(&mut self, pos: u64, what: &str) -> Result<(), Msg> {
+        if pos > self.data.len() as u64 {
+            return Err(format!(
+                "{what} is at byte {pos}, past the end of the file ({} bytes)",
+                self.data.len()
+            ));
+        }
+        self.pos = pos as usize;
+        Ok(())
+    }
+
+    fn u8(&mut self, what: &str) -> Result<u8, Msg> {
+        Ok(self.take(1, what)?[0])
+    }
+
+    fn u32(&mut self, what: &str) -> Result<u32, Msg> {
+        let b = self.take(4, what)?;
+        Ok(u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+    }
+
+    fn i32(&mut self, what: &str) -> Result<i32, Msg> {
+        Ok(self.u32(what)? as i32)
+    }
+
+    fn i64(&mut self, what: &str) -> Result<i64, Msg> {
+        let b = self.take(8, what)?;
+        Ok(i64::from_le_bytes(b.try_into().expect("8 bytes")))
+    }
+
+    fn f64(&mut self, what: &str) -> Result<f64, Msg> {
+        Ok(f64::from_bits(self.i64(what)? as u64))
+    }
+
+    fn dvec3(&mut self, what: &str) -> Result<DVec3, Msg> {
+        Ok(DVec3::new(
+            self.f64(what)?,
+            self.f64(what)?,
+            self.f64(what)?,
+        ))
+    }
+
+    fn ivec3(&mut self, what: &str) -> Result<IVec3, Msg> {
+        Ok(IVec3::new(
+            self.i32(what)?,
+            self.i32(what)?,
+            self.i32(what)?,
+        ))
+    }
+
+    /// A length-prefixed string; the length is checked against the bytes left.
+    fn string(&mut self, what: &str) -> Result<String, Msg> {
+        let n = self.u32(what)? as usize;
+        Ok(String::from_utf8_lossy(self.take(n, what)?).into_owned())
+    }
+
+    /// One value of the grid's scalar type, as f32.
+    fn scalar(&mut self, s: Scalar, what: &str) -> Result<f32, Msg> {
+        Ok(match s {
+            Scalar::F32 => f32::from_bits(self.u32(what)?),
+            Scalar::F64 => self.f64(what)? as f32,
+        })
+    }
+
+    /// A node mask of `words` 64-bit words.
+    fn mask(&mut self, words: usize, what: &str) -> Result<Vec<u64>, Msg> {
+        let b = self.take(words * 8, what)?;
+        Ok(b.chunks_exact(8)
+            .map(|c| u64::from_le_bytes(c.try_into().expect("8 bytes")))
+            .collect())
+    }
+}
+
+#[inline]
+fn bit(mask: &[u64], i: usize) -> bool {
+    mask[i >> 6] >> (i & 63) & 1 != 0
+}
+
+/// Reads the archive header and the grid descriptors.
+pub fn descriptors(data: &[u8]) -> Result<(u32, Vec<Descriptor>), Msg> {
+    let mut b = Bytes { data, pos: 0 };
+    if data.len() < 8 || b.i64("the magic number")? != MAGIC {
+        return Err("not an OpenVDB file (no VDB magic number at the start)".into());
+    }
+    let version = b.u32("the file version")?;
+    if !(VERSION_NODE_MASK_COMPRESSION..=VERSION_MAX).contains(&version) {
+        return Err(format!(
+            "file format version {version} is not supported (versions {VERSION_NODE_MASK_COMPRESSION} to {VERSION_MAX}, OpenVDB 3 and later)"
+        ));
+    }
+    b.take(8, "the library version")?;
+    if b.u8("the grid offsets flag")? != 1 {
+        return Err("the file has no grid offsets (streamed files are not supported)".into());
+    }
+    b.take(36, "the file's UUID")?;
+    skip_metadata(&mut b)?;
+    let count = b.u32("the grid count")?;
+    let mut grids = vec![];
+    for g in 0..count {
+        let what = format!("grid descriptor {g}");
+        let name = b.string(&what)?;
+        let type_name = b.string(&what)?;
+        let instance_parent = b.string(&what)?;
+        let grid_pos = b.i64(&what)?;
+        let block_pos = b.i64(&what)?;
+        let end_pos = b.i64(&what)?;
+        let pos = |v: i64| u64::try_from(v).map_err(|_| format!("{what}: negative offset {v}"));
+        let (grid_pos, block_pos, end_pos) = (pos(grid_pos)?, pos(block_pos)?, pos(end_pos)?);
+        if !(grid_pos <= block_pos && block_pos <= end_pos && grid_pos >= b.pos as u64) {
+            return Err(format!(
+                "{what}: offsets {grid_pos}, {block_pos}, {end_pos} are out of order"
+            ));
+        }
+        b.seek(end_pos, &format!("the end of grid \"{name}\""))?;
+        grids.push(Descriptor {
+            name,
+            type_name,
+            instance_parent,
+            grid_pos,
+            block_pos,
+        });
+    }
+    Ok((version, grids))
+}
+
+/// Skips a metadata table, keeping nothing.
+fn skip_metadata(b: &mut Bytes) -> Result<(), Msg> {
+    read_metadata(b, |_, _, _| {})
+}
+
+/// Walks a metadata table: `seen(name, type, value bytes)` for each entry.
+fn read_metadata(b: &mut Bytes, mut seen: impl FnMut(&str, &str, &[u8])) -> Result<(), Msg> {
+    let count = b.u32("the metadata count")?;
+    for _ in 0..count {
+        let name = b.string("a metadata name")?;
+        let ty = b.string("a metadata type")?;
+        let n = b.u32("a metadata size")? as usize;
+        let value = b.take(n, &format!("metadata \"{name}\""))?;
+        seen(&name, &ty, value);
+    }
+    Ok(())
+}
+
+/// Counts decoded bytes against the budget.
+struct Budget {
+    left: u64,
+}
+
+impl Budget {
+    fn spend(&mut self, bytes: u64) -> Result<(), Msg> {
+        if bytes > self.left {
+            return Err(
+                "the decoded tree needs more than the memory budget (see --max-memory)".into(),
+            );
+        }
+        self.left -= bytes;
+        Ok(())
+    }
+}
+
+/// How the values of one grid are stored.
+struct Codec {
+    version: u32,
+    compression: u32,
+    scalar: Scalar,
+    half: bool,
+    background: f32,
+}
+
+/// Reads grid `gd` into a [`Tree`]; `budget` bounds the bytes of decoded nodes.
+pub fn grid(data: &[u8], version: u32, gd: &Descriptor, budget: u64) -> Result<Tree, Msg> {
+    let Some((scalar, half)) = gd.scalar() else {
+        return Err(format!(
+            "grid \"{}\" has type {}, not a float grid",
+            gd.plain_name(),
+            gd.type_name
+        ));
+    };
+    if !gd.instance_parent.is_empty() {
+        return Err(format!(
+            "grid \"{}\" shares the tree of grid \"{}\"; instanced grids are not supported",
+            gd.plain_name(),
+            gd.instance_parent
+        ));
+    }
+    let mut budget = Budget { left: budget };
+    let mut b = Bytes { data, pos: 0 };
+    b.seek(gd.grid_pos, "the grid")?;
+    let compression = b.u32("the grid compression")?;
+    if compression & !(COMPRESS_ZIP | COMPRESS_ACTIVE_MASK | COMPRESS_BLOSC) != 0 {
+        return Err(format!("unknown compression flags {compression:#x}"));
+    }
+    let mut class = String::from("unknown");
+    read_metadata(&mut b, |name, ty, value| {
+        if name == "class" && ty == "string" {
+            class = String::from_utf8_lossy(value).into_owned();
+        }
+    })?;
+    let (voxel, translation) = transform(&mut b)?;
+
+    let buffers = b.u32("the buffer count")?;
+    if buffers != 1 {
+        return Err(format!(
+            "the tree has {buffers} buffers per node; only 1 is supported"
+        ));
+    }
+    let background = b.scalar(scalar, "the background value")?;
+    if !background.is_finite() {
+        return Err(format!("the background value {background} is not finite"));
+    }
+    let codec = Codec {
+        version,
+        compression,
+        scalar,
+        half,
+        background,
+    };
+    let mut tree = Tree {
+        name: gd.plain_name().to_string(),
+        class,
+        background,
+        voxel,
+        translation,
+        leaves: FxHashMap::default(),
+        leaf_values: vec![],
+        leaf_range: vec![],
+        node4: FxHashMap::default(),
+        node4_values: vec![],
+        node5: FxHashMap::default(),
+        node5_values: vec![],
+        root_tiles: FxHashMap::default(),
+        active_min: IVec3::MAX,
+        active_max: IVec3::MIN,
+        active_voxels: 0,
+    };
+    let tiles = b.u32("the root tile count")?;
+    let children = b.u32("the root child count")?;
+    for _ in 0..tiles {
+        let origin = b.ivec3("a root tile")?;
+        let value = b.scalar(scalar, "a root tile")?;
+        let active = b.u8("a root tile")? != 0;
+        check_origin(origin, 4096, "a root tile")?;
+        budget.spend(16)?;
+        if tree.root_tiles.insert(origin, value).is_some() {
+            return Err(format!("two root tiles at {:?}", origin.to_array()));
+        }
+        if active {
+            tree.extend_active(origin, 4096);
+        }
+    }
+    // Leaves in the order their buffers follow the topology.
+    let mut leaf_order = vec![];
+    for _ in 0..children {
+        let origin = b.ivec3("a root child")?;
+        check_origin(origin, 4096, "a root child")?;
+        if tree.node5.contains_key(&origin) || tree.root_tiles.contains_key(&origin) {
+            return Err(format!("two root entries at {:?}", origin.to_array()));
+        }
+        let children4 = internal(&mut b, &codec, &mut budget, &mut tree, origin, 5)?;
+        for o4 in children4 {
+            let leaves = internal(&mut b, &codec, &mut budget, &mut tree, o4, 4)?;
+            for o3 in leaves {
+                b.take(64, "a leaf mask")?;
+                budget.spend(LEAF_LEN as u64 * 4 + 32)?;
+                leaf_order.push(o3);
+            }
+        }
+    }
+
+    b.seek(gd.block_pos, "the grid's leaf buffers")?;
+    tree.leaf_values.reserve_exact(leaf_order.len() * LEAF_LEN);
+    for origin in leaf_order {
+        let mask = b.mask(LEAF_LEN / 64, "a leaf mask")?;
+        let start = tree.leaf_values.len();
+        tree.leaf_values.resize(start + LEAF_LEN, 0.0);
+        values(
+            &mut b,
+            &codec,
+            &mask,
+            &mut tree.leaf_values[start..],
+            "a leaf",
+        )?;
+        let vals = &tree.leaf_values[start..];
+        if let Some(v) = vals.iter().find(|v| !v.is_finite()) {
+            return Err(format!(
+                "the leaf at {:?} holds {v}, not a finite number",
+                origin.to_array()
+            ));
+        }
+        let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+        for &v in vals {
+            lo = lo.min(v);
+            hi = hi.max(v);
+        }
+        for (w, &word) in mask.iter().enumerate() {
+            let mut m = word;
+            while m != 0 {
+                let n = w * 64 + m.trailing_zeros() as usize;
+                m &= m - 1;
+                tree.extend_active(origin + leaf_coord(n), 1);
+                tree.active_voxels += 1;
+            }
+        }
+        tree.leaves.insert(origin, tree.leaf_range.len() as u32);
+        tree.leaf_range.push((lo, hi));
+    }
+    Ok(tree)
+}
+
+/// The map from index to world space: per-axis scale and a translation. Maps that rotate,
+/// shear or project are refused.
+fn transform(b: &mut Bytes) -> Result<(DVec3, DVec3), Msg> {
+    let ty = b.string("the transform type")?;
+    // A scale map stores its scale, then four vectors derived from it (voxel size, inverse,
+    // inverse square, inverse twice), which are skipped.
+    let scale = |b: &mut Bytes| -> Result<DVec3, Msg> {
+        let s = b.dvec3("the transform")?;
+        b.take(4 * 24, "the transform")?;
+        Ok(s)
+    };
+    let (scale, translation) = match ty.as_str() {
+        "UniformScaleMap" | "ScaleMap" => (scale(b)?, DVec3::ZERO),
+        "UniformScaleTranslateMap" | "ScaleTranslateMap" => {
+            let t = b.dvec3("the transform")?;
+            (scale(b)?, t)
+        }
+        "TranslationMap" => (DVec3::ONE, b.dvec3("the transform")?),
+        other => {
+            return Err(format!(
+                "the grid's transform is a {other}; only scale and translation maps are supported"
+            ));
+        }
+    };
+    if !(scale.is_finite() && scale.min_element() > 0.0 && translation.is_finite()) {
+        return Err(format!(
+            "the transform's voxel size {:?} and translation {:?} must be finite, the size positive",
+            scale.to_array(),
+            translation.to_array()
+        ));
+    }
+    Ok((scale, translation))
+}
+
+fn check_origin(o: IVec3, size: i32, what: &str) -> Result<(), Msg> {
+    if (o & IVec3::splat(size - 1)) != IVec3::ZERO {
+        return Err(format!(
+            "{what} at {:?} is not on the {size}-voxel lattice",
+            o.to_array()
+        ));
+    }
+    Ok(())
+}
+
+/// Local coordinate of offset `n` in a node of `2^log2` voxels a side (x slowest, as OpenVDB).
+#[inline]
+fn local(n: usize, log2: u32) -> IVec3 {
+    let m = (1usize << log2) - 1;
+    IVec3::new(
+        (n >> (2 * log2)) as i32,
+        ((n >> log2) & m) as i32,
+        (n & m) as i32,
+    )
+}
+
+#[inline]
+fn leaf_coord(n: usize) -> IVec3 {
+    local(n, 3)
+}
+
+/// Reads the topology of one internal node (`level` 5: 32³ children of 128³ voxels, level 4:
+/// 16³ children of 8³ voxels), keeps its tile values, and returns its children's origins in
+/// file order; the caller reads the children, which follow in that order.
+fn internal(
+    b: &mut Bytes,
+    codec: &Codec,
+    budget: &mut Budget,
+    tree: &mut Tree,
+    origin: IVec3,
+    level: u32,
+) -> Result<Vec<IVec3>, Msg> {
+    let (log2, child_size, len, what) = match level {
+        5 => (5, 128, N5_LEN, "an internal node (32³)"),
+        _ => (4, 8, N4_LEN, "an internal node (16³)"),
+    };
+    let child_mask = b.mask(len / 64, what)?;
+    let value_mask = b.mask(len / 64, what)?;
+    budget.spend(len as u64 * 4 + 32)?;
+    let table = if level == 5 {
+        &mut tree.node5_values
+    } else {
+        &mut tree.node4_values
+    };
+    let start = table.len();
+    table.resize(start + len, 0.0);
+    values(b, codec, &value_mask, &mut table[start..], what)?;
+    let index = (start / len) as u32;
+    let mut children = vec![];
+    for n in 0..len {
+        let at = origin + local(n, log2) * child_size;
+        if bit(&child_mask, n) {
+            children.push(at);
+        } else if bit(&value_mask, n) {
+            let v = if level == 5 {
+                tree.node5_values[start + n]
+            } else {
+                tree.node4_values[start + n]
+            };
+            if !v.is_finite() {
+                return Err(format!(
+                    "{what} at {:?} has a tile value {v}",
+                    origin.to_array()
+                ));
+            }
+            tree.extend_active(at, child_size);
+        }
+    }
+    if level == 5 {
+        tree.node5.insert(origin, index);
+    } else {
+        tree.node4.insert(origin, index);
+    }
+    Ok(children)
+}
+
+/// OpenVDB's per-node metadata byte: which inactive values a node has and how they are saved
+/// (1, not named here, is "all inactive values are −background", the default case below).
+const NO_MASK_OR_INACTIVE_VALS: u8 = 0;
+const NO_MASK_AND_ONE_INACTIVE_VAL: u8 = 2;
+const MASK_AND_NO_INACTIVE_VALS: u8 = 3;
+const MASK_AND_ONE_INACTIVE_VAL: u8 = 4;
+const MASK_AND_TWO_INACTIVE_VALS: u8 = 5;
+const NO_MASK_AND_ALL_VALS: u8 = 6;
+
+/// Reads a node's values into `out` (one per voxel or tile), restoring the inactive ones that
+/// mask compression left out.
+fn values(
+    b: &mut Bytes,
+    codec: &Codec,
+    value_mask: &[u64],
+    out: &mut [f32],
+    what: &str,
+) -> Result<(), Msg> {
+    let meta = if codec.version >= VERSION_NODE_MASK_COMPRESSION {
+        b.u8(what)?
+    } else {
+        NO_MASK_AND_ALL_VALS
+    };
+    if meta > NO_MASK_AND_ALL_VALS {
+        return Err(format!("{what} has an unknown value layout {meta}"));
+    }
+    let bg = codec.background;
+    let mut inactive1 = bg;
+    let mut inactive0 = if meta == NO_MASK_OR_INACTIVE_VALS {
+        bg
+    } else {
+        -bg
+    };
+    if matches!(
+        meta,
+        NO_MASK_AND_ONE_INACTIVE_VAL | MASK_AND_ONE_INACTIVE_VAL | MASK_AND_TWO_INACTIVE_VALS
+    ) {
+        inactive0 = b.scalar(codec.scalar, what)?;
+        if meta == MASK_AND_TWO_INACTIVE_VALS {
+            inactive1 = b.scalar(codec.scalar, what)?;
+        }
+    }
+    let selection = if matches!(
+        meta,
+        MASK_AND_NO_INACTIVE_VALS | MASK_AND_ONE_INACTIVE_VAL | MASK_AND_TWO_INACTIVE_VALS
+    ) {
+        Some(b.mask(out.len() / 64, what)?)
+    } else {
+        None
+    };
+    let active: usize = value_mask.iter().map(|w| w.count_ones() as usize).sum();
+    let sparse = codec.compression & COMPRESS_ACTIVE_MASK != 0 && meta != NO_MASK_AND_ALL_VALS;
+    let count = if sparse { active } else { out.len() };
+    let stored = stored_values(b, codec, count, what)?;
+    if count == out.len() {
+        out.copy_from_slice(&stored);
+        return Ok(());
+    }
+    let mut next = stored.iter();
+    for (i, slot) in out.iter_mut().enumerate() {
+        *slot = if bit(value_mask, i) {
+            *next.next().expect("one stored value per active bit")
+        } else if selection.as_ref().is_some_and(|s| bit(s, i)) {
+            inactive1
+        } else {
+            inactive0
+        };
+    }
+    Ok(())
+}
+
+/// Reads `count` stored values, decompressing as the grid says.
+fn stored_values(b: &mut Bytes, codec: &Codec, count: usize, what: &str) -> Result<Vec<f32>, Msg> {
+    let size = match (codec.half, codec.scalar) {
+        (true, _) => 2,
+        (false, Scalar::F32) => 4,
+        (false, Scalar::F64) => 8,
+    };
+    let bytes = count * size;
+    let raw: std::borrow::Cow<[u8]> = if codec.compression & (COMPRESS_BLOSC | COMPRESS_ZIP) != 0 {
+        let n = b.i64(what)?;
+        if n <= 0 {
+            let stored = n.unsigned_abs();
+            if stored != bytes as u64 {
+                return Err(format!(
+                    "{what} stores {stored} uncompressed bytes, expected {bytes}"
+                ));
+            }
+            b.take(bytes, what)?.into()
+        } else {
+            let packed = b.take(usize::try_from(n).unwrap_or(usize::MAX), what)?;
+            if codec.compression & COMPRESS_BLOSC != 0 {
+                blosc(packed, bytes).map_err(|e| format!("{what}: {e}"))?
+            } else {
+                unzip(packed, bytes).map_err(|e| format!("{what}: {e}"))?
+            }
+            .into()
+        }
+    } else {
+        b.take(bytes, what)?.into()
+    };
+    Ok(match (codec.half, codec.scalar) {
+        (true, _) => raw
+            .chunks_exact(2)
+            .map(|c| half::f16::from_le_bytes([c[0], c[1]]).to_f32())
+            .collect(),
+        (false, Scalar::F32) => raw
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
+            .collect(),
+        (false, Scalar::F64) => raw
+            .chunks_exact(8)
+            .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")) as f32)
+            .collect(),
+    })
+}
+
+fn unzip(packed: &[u8], bytes: usize) -> Result<Vec<u8>, Msg> {
+    use std::io::Read;
+    let mut out = Vec::with_capacity(bytes);
+    flate2::read::ZlibDecoder::new(packed)
+        .take(bytes as u64 + 1)
+        .read_to_end(&mut out)
+        .map_err(|e| format!("corrupt zlib data ({e})"))?;
+    if out.len() != bytes {
+        return Err(format!(
+            "zlib data holds {} bytes, expected {bytes}",
+            out.len()
+        ));
+    }
+    Ok(out)
+}
+
+/// Decodes a Blosc 1 buffer (the format c-blosc 1.x writes): a 16-byte header, then either
+/// the bytes as they are or blocks, each split into streams compressed with LZ4 or zlib and
+/// byte-shuffled by the type size. OpenVDB writes LZ4 with byte shuffle.
+fn blosc(src: &[u8], bytes: usize) -> Result<Vec<u8>, Msg> {
+    const SHUFFLE: u8 = 0x1;
+    const MEMCPYED: u8 = 0x2;
+    const BITSHUFFLE: u8 = 0x4;
+    const DONT_SPLIT: u8 = 0x10;
+    let bad = |m: &str| Err(format!("corrupt Blosc data ({m})"));
+    if src.len() < 16 {
+        return bad("shorter than its header");
+    }
+    let le = |at: usize| u32::from_le_bytes(src[at..at + 4].try_into().expect("4 bytes")) as usize;
+    let (flags, typesize) = (src[2], src[3] as usize);
+    let (nbytes, blocksize, cbytes) = (le(4), le(8), le(12));
+    if nbytes != bytes {
+        return Err(format!("Blosc data holds {nbytes} bytes, expected {bytes}"));
+    }
+    if cbytes > src.len() {
+        return bad("its size is past the end of the data");
+    }
+    let src = &src[..cbytes];
+    if flags & MEMCPYED != 0 {
+        return match src.get(16..16 + nbytes) {
+            Some(s) => Ok(s.to_vec()),
+            None => bad("stored bytes are missing"),
+        };
+    }
+    if flags & BITSHUFFLE != 0 {
+        return Err("Blosc bit-shuffled data is not supported".into());
+    }
+    let codec = flags >> 5;
+    if codec != 1 && codec != 3 {
+        return Err(format!(
+            "Blosc codec {codec} is not supported (LZ4 and zlib are)"
+        ));
+    }
+    if blocksize == 0 || typesize == 0 {
+        return bad("zero block or type size");
+    }
+    let nblocks = nbytes.div_ceil(blocksize);
+    if src.len() < 16 + 4 * nblocks {
+        return bad("block offsets are missing");
+    }
+    let shuffle = flags & SHUFFLE != 0 && typesize > 1;
+    let mut out = vec![0u8; nbytes];
+    let mut tmp = vec![0u8; blocksize];
+    for blk in 0..nblocks {
+        let start = blk * blocksize;
+        let bsize = blocksize.min(nbytes - start);
+        let leftover = bsize < blocksize;
+        let nsplits = if flags & DONT_SPLIT == 0 && !leftover {
+            typesize
+        } else {
+            1
+        };
+        let neblock = bsize / nsplits;
+        if neblock * nsplits != bsize {
+            return bad("a block does not split evenly");
+        }
+        let mut at = le(16 + 4 * blk);
+        let dest = if shuffle {
+            &mut tmp[..bsize]
+        } else {
+            &mut out[start..start + bsize]
+        };
+        for s in 0..nsplits {
+            let Some(cb) = src.get(at..at + 4) else {
+                return bad("a stream header is past the end");
+            };
+            let cb = u32::from_le_bytes(cb.try_into().expect("4 bytes")) as usize;
+            at += 4;
+            let Some(stream) = src.get(at..at.saturating_add(cb)) else {
+                return bad("a stream is past the end");
+            };
+            at += cb;
+            let d = &mut dest[s * neblock..(s + 1) * neblock];
+            if cb == neblock {
+                d.copy_from_slice(stream);
+            } else if codec == 1 {
+                match lz4_flex::block::decompress_into(stream, d) {
+                    Ok(n) if n == neblock => {}
+                    _ => return bad("an LZ4 stream does not decode"),
+                }
+            } else {
+                let v = unzip(stream, neblock)?;
+                d.copy_from_slice(&v);
+            }
+        }
+        if shuffle {
+            let n = bsize / typesize;
+            let o = &mut out[start..start + bsize];
+            for j in 0..n {
+                for i in 0..typesize {
+                    o[j * typesize + i] = tmp[i * n + j];
+                }
+            }
+            o[n * typesize..].copy_from_slice(&tmp[n * typesize..bsize]);
+        }
+    }
+    Ok(out)
+}
