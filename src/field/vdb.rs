@@ -152,7 +152,17 @@ impl Vdb {
             )));
         }
         let data = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-        let (version, grids) = read::descriptors(&data).map_err(bad)?;
+        Vdb::from_bytes(&data, grid, max_bytes - meta.len()).map_err(bad)
+    }
+
+    /// Reads a grid from the bytes of an OpenVDB file, as [`Vdb::read`] does; the decoded tree
+    /// may take at most `max_bytes`. The error says what is wrong, without a file name.
+    pub fn from_bytes(
+        data: &[u8],
+        grid: Option<&str>,
+        max_bytes: u64,
+    ) -> std::result::Result<Vdb, String> {
+        let (version, grids) = read::descriptors(data)?;
         let listing = || {
             grids
                 .iter()
@@ -165,39 +175,39 @@ impl Vdb {
                 .iter()
                 .find(|g| g.plain_name() == name || g.name == name)
                 .ok_or_else(|| {
-                    bad(format!(
+                    format!(
                         "has no grid named \"{name}\" (it has {})",
                         if grids.is_empty() {
                             "none".into()
                         } else {
                             listing()
                         }
-                    ))
+                    )
                 })?,
             None => grids.iter().find(|g| g.is_scalar()).ok_or_else(|| {
-                bad(if grids.is_empty() {
-                    "holds no grids".into()
+                if grids.is_empty() {
+                    "holds no grids".to_string()
                 } else {
                     format!("has no float grid (it has {})", listing())
-                })
+                }
             })?,
         };
-        let tree = read::grid(&data, version, chosen, max_bytes - meta.len()).map_err(bad)?;
-        if tree.active_voxels == 0 && tree.active_min.x > tree.active_max.x {
-            return Err(bad(format!(
+        let tree = read::grid(data, version, chosen, max_bytes)?;
+        if tree.active_min.x > tree.active_max.x {
+            return Err(format!(
                 "grid \"{}\" has no active voxels: there is no surface to render",
                 tree.name
-            )));
+            ));
         }
         let lo = tree.active_min.as_i64vec3() - MARGIN as i64;
         let span = tree.active_max.as_i64vec3() + MARGIN as i64 - lo + 1;
         let max = crate::scene::MAX_DIM as i64;
         if span.max_element() > max {
-            return Err(bad(format!(
+            return Err(format!(
                 "the active voxels of grid \"{}\" span {:?} voxels; the grid may have at most {max} nodes a side",
                 tree.name,
                 span.to_array()
-            )));
+            ));
         }
         Ok(Vdb {
             offset: lo.as_ivec3(),

@@ -1,0 +1,573 @@
+//! OpenVDB files: level sets and fog volumes written by OpenVDB itself (`tests/data`, see its
+//! README) render the analytic sphere they were made from, the tree stays sparse and its cell
+//! bounds are sound, broken files are refused with status 2 and never panic the reader, and
+//! the bunny converted by OpenVDB's mesh-to-volume renders the mesh's own surface (when the
+//! data directory and OpenVDB's Python module are there; skipped otherwise).
+
+mod support;
+
+use std::path::{Path, PathBuf};
+
+use glam::DVec3;
+use isocast::cells::CellGrid;
+use isocast::csg::Class;
+use isocast::field::{Source, Vdb};
+use isocast::ray::Camera;
+use isocast::scene::{CameraSpec, LoadLimits, Scene};
+use support::{isocast, tmp};
+
+fn data(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data")
+        .join(name)
+        .canonicalize()
+        .expect("the test data is in the repository")
+}
+
+/// The sphere of `tests/data/sphere.vdb`: OpenVDB's createLevelSetSphere around index
+/// (16, 16, 16), voxel 0.25, then translated by (−7, 2, 1.5).
+const CENTRE: DVec3 = DVec3::new(-3.0, 6.0, 5.5);
+const RADIUS: f64 = 2.0;
+const VOXEL: f64 = 0.25;
+const SIZE: u32 = 64;
+
+fn scene_with(dir: &Path, field: &str) -> PathBuf {
+    let p = dir.join("scene.toml");
+    std::fs::write(&p, format!("[fields]\nv = {{ {field} }}\n")).unwrap();
+    p
+}
+
+fn camera_spec() -> CameraSpec {
+    CameraSpec {
+        eye: CENTRE + DVec3::new(5.0, 3.5, 7.0),
+        target: CENTRE + DVec3::new(0.1, -0.2, 0.0),
+        up: DVec3::Y,
+        fov_y: 40.0,
+    }
+}
+
+/// Renders `scene` with the test camera and returns the depth image.
+fn depths(dir: &Path, scene: &Path) -> Vec<f32> {
+    let s = camera_spec();
+    let v = |d: DVec3| format!("{},{},{}", d.x, d.y, d.z);
+    let size = SIZE.to_string();
+    let o = isocast(
+        &[
+            "render",
+            scene.to_str().unwrap(),
+            "--width",
+            &size,
+            "--height",
+            &size,
+            "--eye",
+            &v(s.eye),
+            "--target",
+            &v(s.target),
+            "--depth",
+            "d.pfm",
+            "--out",
+            "x.png",
+        ],
+        dir,
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (w, h, _, d) = isocast::image::read_pfm(&dir.join("d.pfm")).unwrap();
+    assert_eq!((w, h), (SIZE, SIZE));
+    d
+}
+
+/// Whether the test camera's pixel rays hit a sphere.
+fn sphere_hits(centre: DVec3, radius: f64) -> Vec<bool> {
+    let cam = Camera::new(&camera_spec(), SIZE, SIZE);
+    let mut out = vec![];
+    for row in 0..SIZE {
+        for col in 0..SIZE {
+            let r = cam.ray(col, row);
+            let oc = r.origin - centre;
+            let b = oc.dot(r.dir);
+            out.push(b * b - (oc.length_squared() - radius * radius) >= 0.0);
+        }
+    }
+    out
+}
+
+/// For the pixels where both hit: how far (in voxels) the rendered hit point is from the
+/// sphere's surface. Also the pixels where only one hits that are not next to the sphere's
+/// silhouette, and the number of hits.
+fn compare(ours: &[f32], centre: DVec3, radius: f64) -> (Vec<f64>, usize, usize) {
+    let want = sphere_hits(centre, radius);
+    let cam = Camera::new(&camera_spec(), SIZE, SIZE);
+    let n = SIZE as usize;
+    let (mut err, mut off_silhouette, mut hits) = (vec![], 0, 0);
+    for row in 0..n {
+        for col in 0..n {
+            let i = row * n + col;
+            match (ours[i].is_finite(), want[i]) {
+                (true, true) => {
+                    hits += 1;
+                    let r = cam.ray(col as u32, row as u32);
+                    let p = r.origin + r.dir * ours[i] as f64;
+                    err.push(((p - centre).length() - radius).abs() / VOXEL);
+                }
+                (false, false) => {}
+                _ => {
+                    let mut kinds = [false; 2];
+                    for dy in -1i64..=1 {
+                        for dx in -1i64..=1 {
+                            let (x, y) = (col as i64 + dx, row as i64 + dy);
+                            if (0..n as i64).contains(&x) && (0..n as i64).contains(&y) {
+                                kinds[want[y as usize * n + x as usize] as usize] = true;
+                            }
+                        }
+                    }
+                    if !(kinds[0] && kinds[1]) {
+                        off_silhouette += 1;
+                    }
+                }
+            }
+        }
+    }
+    (err, off_silhouette, hits)
+}
+
+fn max(v: &[f64]) -> f64 {
+    v.iter().copied().fold(0.0, f64::max)
+}
+
+#[test]
+fn a_level_set_from_openvdb_renders_its_analytic_sphere() {
+    let d = tmp("vdb-sphere");
+    for (file, tol) in [("sphere.vdb", 0.05), ("sphere-half.vdb", 0.06)] {
+        let scene = scene_with(&d, &format!("file = \"{}\"", data(file).display()));
+        let (err, off, hits) = compare(&depths(&d, &scene), CENTRE, RADIUS);
+        assert!(
+            hits > 400,
+            "{file}: the sphere fills part of the frame: {hits}"
+        );
+        eprintln!("{file}: {hits} hits, largest error {:.3} voxels", max(&err));
+        assert_eq!(off, 0, "{file}: hits and misses differ off the silhouette");
+        // The level set holds exact distances at the voxels; trilinear interpolation between
+        // them is off by far less than a voxel on a sphere 8 voxels across.
+        assert!(max(&err) < tol, "{file}: depth error {} voxels", max(&err));
+    }
+}
+
+#[test]
+fn a_fog_volume_renders_with_iso_and_inside_above() {
+    // OpenVDB's sdfToFogVolume maps the inner half of the band linearly to 0..1 (0 on the
+    // surface, 1 at 3 voxels = 0.75 deep), so its isosurface `iso` is the sphere of radius
+    // 2 − 0.75·iso. Outside, the inactive values are the background 0.
+    let d = tmp("vdb-fog");
+    for iso in [0.25, 0.5] {
+        let scene = scene_with(
+            &d,
+            &format!(
+                "file = \"{}\", iso = {iso}, inside = \"above\"",
+                data("fog.vdb").display()
+            ),
+        );
+        let (err, off, hits) = compare(&depths(&d, &scene), CENTRE, RADIUS - iso * 3.0 * VOXEL);
+        eprintln!(
+            "fog iso {iso}: {hits} hits, largest error {:.3} voxels",
+            max(&err)
+        );
+        assert!(hits > 300, "{hits}");
+        assert_eq!(off, 0, "iso {iso}");
+        assert!(max(&err) < 0.1, "iso {iso}: error {} voxels", max(&err));
+    }
+}
+
+#[test]
+fn the_tree_keeps_its_geometry_signs_and_sparse_bounds() {
+    let scene = Scene::load(
+        scene_with(
+            &tmp("vdb-tree"),
+            &format!("file = \"{}\"", data("sphere.vdb").display()),
+        )
+        .to_str()
+        .unwrap(),
+        &LoadLimits::default(),
+    )
+    .unwrap();
+    let g = &scene.grid;
+    // Active voxels span index 6..=26; two voxels of margin each side.
+    assert_eq!(g.dims.to_array(), [25, 25, 25]);
+    assert_eq!(g.spacing, DVec3::splat(VOXEL));
+    assert_eq!(g.origin, DVec3::new(-6.0, 3.0, 2.5));
+    let f = &scene.fields[0];
+    let Source::Vdb(v) = &f.source else {
+        panic!("a .vdb file is a vdb source")
+    };
+    assert_eq!(v.tree.background, 0.75);
+    assert_eq!(v.tree.active_voxels, 4982);
+    // Deep inside, the inactive values are the negated background; outside, the background.
+    let centre = ((CENTRE - g.origin) / g.spacing).round().as_uvec3();
+    assert_eq!(f.node_value(g, centre.x, centre.y, centre.z), -0.75);
+    assert_eq!(f.node_value(g, 0, 0, 0), 0.75);
+    // Every node value is the distance to the sphere within the band, and clamped outside it.
+    for (i, j, k) in [
+        (12, 12, 4),
+        (4, 12, 12),
+        (12, 20, 12),
+        (9, 9, 9),
+        (14, 10, 17),
+    ] {
+        let dist = (g.node_world(i, j, k) - CENTRE).length() - RADIUS;
+        let val = f.node_value(g, i, j, k) as f64;
+        if dist.abs() < 2.5 * VOXEL {
+            assert!(
+                (val - dist).abs() < 1e-3 * VOXEL,
+                "{i} {j} {k}: {val} vs {dist}"
+            );
+        } else {
+            assert_eq!(val.signum(), dist.signum());
+        }
+    }
+    // The bound of every cell contains its node values, and settles many cells unread.
+    let n = g.cells_per_axis();
+    let mut settled = 0;
+    for cz in 0..n.z {
+        for cy in 0..n.y {
+            for cx in 0..n.x {
+                let lo = glam::UVec3::new(cx, cy, cz) * g.cell;
+                let hi = (lo + g.cell).min(g.dims - 1);
+                let (a, b) = f.bound(g, lo, hi).expect("a vdb field has a bound");
+                let (mut min, mut max) = (f32::INFINITY, f32::NEG_INFINITY);
+                for k in lo.z..=hi.z {
+                    for j in lo.y..=hi.y {
+                        for i in lo.x..=hi.x {
+                            let v = f.node_value(g, i, j, k);
+                            min = min.min(v);
+                            max = max.max(v);
+                        }
+                    }
+                }
+                assert!(
+                    a <= min && max <= b,
+                    "cell {cx} {cy} {cz}: {a}..{b} vs {min}..{max}"
+                );
+                settled += (Class::of(a, b) != Class::Mixed) as u32;
+            }
+        }
+    }
+    assert!(
+        settled > 0,
+        "some cells are settled by their tiles and leaves"
+    );
+    // The stored cells are the ones the surface passes: a shell, not the whole box.
+    let cells = CellGrid::build(&scene);
+    assert!(cells.len() > 20 && cells.len() < (n.x * n.y * n.z) as usize);
+}
+
+#[test]
+fn grids_are_chosen_by_name() {
+    let d = tmp("vdb-names");
+    let file = data("sphere.vdb");
+    let scene = scene_with(
+        &d,
+        &format!("file = \"{}\", grid = \"sphere\"", file.display()),
+    );
+    assert!(depths(&d, &scene).iter().any(|v| v.is_finite()));
+    let scene = scene_with(
+        &d,
+        &format!("file = \"{}\", grid = \"density\"", file.display()),
+    );
+    let o = isocast(&["render", scene.to_str().unwrap()], &d);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        err.contains("sphere.vdb") && err.contains("\"density\"") && err.contains("\"sphere\""),
+        "{err}"
+    );
+    // Other files have no named grids; .vdb files have no raw layout.
+    for field in [
+        "sphere = { center = [0, 0, 0], radius = 1 }, grid = \"a\"".to_string(),
+        format!("file = \"{}\", dims = [4, 4, 4]", file.display()),
+    ] {
+        let scene = scene_with(&d, &field);
+        let o = isocast(&["render", scene.to_str().unwrap()], &d);
+        assert_eq!(o.status.code(), Some(2), "{field}");
+    }
+}
+
+/// The bytes of an OpenVDB file header listing grids of the given types, without trees.
+fn header_with_grids(types: &[&str]) -> Vec<u8> {
+    let mut b = vec![];
+    b.extend_from_slice(&0x5644_4220i64.to_le_bytes());
+    b.extend_from_slice(&224u32.to_le_bytes());
+    b.extend_from_slice(&10u32.to_le_bytes());
+    b.extend_from_slice(&0u32.to_le_bytes());
+    b.push(1);
+    b.extend_from_slice(b"00000000-0000-0000-0000-000000000000");
+    b.extend_from_slice(&0u32.to_le_bytes());
+    b.extend_from_slice(&(types.len() as u32).to_le_bytes());
+    let string = |b: &mut Vec<u8>, s: &str| {
+        b.extend_from_slice(&(s.len() as u32).to_le_bytes());
+        b.extend_from_slice(s.as_bytes());
+    };
+    for (i, t) in types.iter().enumerate() {
+        string(&mut b, &format!("g{i}"));
+        string(&mut b, t);
+        string(&mut b, "");
+        let end = (b.len() + 24) as i64;
+        for _ in 0..3 {
+            b.extend_from_slice(&end.to_le_bytes());
+        }
+    }
+    b
+}
+
+#[test]
+fn broken_vdb_files_exit_2_with_a_message() {
+    let d = tmp("vdb-broken");
+    let good = std::fs::read(data("sphere.vdb")).unwrap();
+    let mut flipped = good.clone();
+    flipped[8..12].copy_from_slice(&999u32.to_le_bytes());
+    let cases: Vec<(&str, Vec<u8>, &str)> = vec![
+        ("empty.vdb", vec![], "empty"),
+        (
+            "garbage.vdb",
+            b"P6\n1 1\n255\n\x00\x00\x00".to_vec(),
+            "magic",
+        ),
+        (
+            "truncated.vdb",
+            good[..good.len() / 2].to_vec(),
+            "truncated",
+        ),
+        ("header.vdb", good[..60].to_vec(), "truncated"),
+        ("version.vdb", flipped, "version 999"),
+        (
+            "vectors.vdb",
+            header_with_grids(&["Tree_vec3s_5_4_3", "Tree_bool_5_4_3"]),
+            "no float grid",
+        ),
+        ("nogrids.vdb", header_with_grids(&[]), "no grids"),
+    ];
+    for (name, bytes, word) in &cases {
+        std::fs::write(d.join(name), bytes).unwrap();
+        let scene = format!("{name}.toml");
+        std::fs::write(
+            d.join(&scene),
+            format!("[fields]\nv = {{ file = \"{name}\" }}\n"),
+        )
+        .unwrap();
+        let start = std::time::Instant::now();
+        let o = isocast(&["render", &scene, "--width", "8", "--height", "8"], &d);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{name}: {err}");
+        assert!(
+            err.contains(name) && err.contains(word),
+            "{name}: the message names the file and says '{word}': {err}"
+        );
+        assert!(!err.contains("panicked"), "{name}: {err}");
+        assert!(start.elapsed().as_secs() < 5, "{name} is refused quickly");
+    }
+    std::fs::create_dir_all(d.join("dir.vdb")).unwrap();
+    std::fs::write(d.join("dir.toml"), "[fields]\nv = { file = \"dir.vdb\" }\n").unwrap();
+    let o = isocast(&["render", "dir.toml"], &d);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("directory"));
+    // The file is checked against the memory budget before it is read.
+    std::fs::copy(data("sphere.vdb"), d.join("big.vdb")).unwrap();
+    std::fs::write(d.join("big.toml"), "[fields]\nv = { file = \"big.vdb\" }\n").unwrap();
+    let o = isocast(&["info", "big.toml", "--max-memory", "0"], &d);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        err.contains("big.vdb") && err.contains("memory budget"),
+        "{err}"
+    );
+}
+
+/// Every prefix and many single-byte corruptions of real files are read without a panic:
+/// either refused or read as some tree.
+#[test]
+fn corrupt_vdb_bytes_never_panic_the_reader() {
+    let mut rng = support::Rng::new(0x5d_b0);
+    for file in ["sphere.vdb", "sphere-half.vdb", "fog.vdb"] {
+        let good = std::fs::read(data(file)).unwrap();
+        assert!(
+            Vdb::from_bytes(&good, None, 1 << 30).is_ok(),
+            "{file} reads"
+        );
+        let step = (good.len() / 400).max(1);
+        for len in (0..good.len()).step_by(step) {
+            let r = std::panic::catch_unwind(|| Vdb::from_bytes(&good[..len], None, 1 << 30));
+            assert!(
+                matches!(r, Ok(Err(_))),
+                "{file}: a prefix of {len} bytes is refused"
+            );
+        }
+        for _ in 0..600 {
+            let mut bad = good.clone();
+            let at = rng.below(bad.len());
+            bad[at] ^= 1 << rng.below(8);
+            let r = std::panic::catch_unwind(|| Vdb::from_bytes(&bad, None, 1 << 28).map(|_| ()));
+            assert!(
+                r.is_ok(),
+                "{file}: flipping a bit of byte {at} panics the reader"
+            );
+        }
+    }
+}
+
+/// The bunny made into a level set by OpenVDB's mesh-to-volume (`scripts/make-vdb.py mesh`)
+/// renders the mesh's own surface: depths within a voxel of the exact ray-triangle hits.
+#[test]
+fn the_bunny_from_openvdb_renders_the_mesh_surface() {
+    let dir = std::env::var("ISOCAST_DATA")
+        .map(PathBuf::from)
+        .unwrap_or_else(|_| Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"));
+    let off = dir.join("bunny.off");
+    if !off.exists() {
+        eprintln!(
+            "skipped: {} is not there (set ISOCAST_DATA to the data directory)",
+            off.display()
+        );
+        return;
+    }
+    let python = "/usr/bin/python3";
+    let has_openvdb = std::process::Command::new(python)
+        .args(["-c", "import pyopenvdb"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !has_openvdb {
+        eprintln!("skipped: OpenVDB's Python module is not installed (Debian: python3-openvdb)");
+        return;
+    }
+    let d = tmp("vdb-bunny");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/make-vdb.py");
+    let o = std::process::Command::new(python)
+        .arg(&script)
+        .args([
+            "mesh",
+            off.to_str().unwrap(),
+            "bunny.vdb",
+            "--resolution",
+            "128",
+        ])
+        .current_dir(&d)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    std::fs::write(
+        d.join("bunny.toml"),
+        "[fields]\nb = { file = \"bunny.vdb\" }\n",
+    )
+    .unwrap();
+
+    let (verts, tris) = read_off(&off);
+    let lo = verts.iter().copied().fold(DVec3::INFINITY, DVec3::min);
+    let hi = verts.iter().copied().fold(DVec3::NEG_INFINITY, DVec3::max);
+    let size = (hi - lo).max_element();
+    let voxel = size / 127.0;
+    let centre = (lo + hi) * 0.5;
+    let spec = CameraSpec {
+        eye: centre + DVec3::new(0.9, 0.7, 1.5) * size,
+        target: centre,
+        up: DVec3::Y,
+        fov_y: 40.0,
+    };
+    let n = 48u32;
+    let v = |d: DVec3| format!("{},{},{}", d.x, d.y, d.z);
+    let size = n.to_string();
+    let o = isocast(
+        &[
+            "render",
+            "bunny.toml",
+            "--width",
+            &size,
+            "--height",
+            &size,
+            "--eye",
+            &v(spec.eye),
+            "--target",
+            &v(spec.target),
+            "--depth",
+            "d.pfm",
+            "--stats",
+        ],
+        &d,
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    eprintln!("bunny.vdb: {}", String::from_utf8_lossy(&o.stdout).trim());
+    let (w, _, _, depth) = isocast::image::read_pfm(&d.join("d.pfm")).unwrap();
+    let w = w as usize;
+    let cam = Camera::new(&spec, n, n);
+    let (mut err, mut hits, mut disagree) = (vec![], 0, 0);
+    for row in 0..n {
+        for col in 0..n {
+            let ours = depth[row as usize * w + col as usize];
+            let r = cam.ray(col, row);
+            let exact = tris
+                .iter()
+                .filter_map(|t| {
+                    ray_triangle(r.origin, r.dir, verts[t[0]], verts[t[1]], verts[t[2]])
+                })
+                .fold(f64::INFINITY, f64::min);
+            match (ours.is_finite(), exact.is_finite()) {
+                (true, true) => {
+                    hits += 1;
+                    err.push((ours as f64 - exact).abs() / voxel);
+                }
+                (false, false) => {}
+                _ => disagree += 1,
+            }
+        }
+    }
+    err.sort_by(f64::total_cmp);
+    let median = err[err.len() / 2];
+    let p95 = err[err.len() * 95 / 100];
+    eprintln!(
+        "bunny: {hits} hits, {disagree} hit/miss disagreements, depth error median {median:.3} p95 {p95:.3} voxels"
+    );
+    assert!(hits > 300, "{hits}");
+    // Silhouette pixels and the thin ears may disagree; the rest must agree.
+    assert!(disagree * 20 < hits, "{disagree} of {hits}");
+    assert!(median < 0.1 && p95 < 0.5, "median {median}, p95 {p95}");
+}
+
+fn read_off(path: &Path) -> (Vec<DVec3>, Vec<[usize; 3]>) {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut words = text
+        .lines()
+        .map(|l| l.split('#').next().unwrap())
+        .flat_map(str::split_whitespace);
+    assert_eq!(words.next(), Some("OFF"));
+    let mut num = || words.next().unwrap().parse::<f64>().unwrap();
+    let (nv, nf, _) = (num() as usize, num() as usize, num());
+    let verts = (0..nv).map(|_| DVec3::new(num(), num(), num())).collect();
+    let mut tris = vec![];
+    for _ in 0..nf {
+        let k = num() as usize;
+        let idx: Vec<usize> = (0..k).map(|_| num() as usize).collect();
+        for m in 1..k - 1 {
+            tris.push([idx[0], idx[m], idx[m + 1]]);
+        }
+    }
+    (verts, tris)
+}
+
+/// Möller–Trumbore: the ray parameter of the hit with triangle (a, b, c), if any.
+fn ray_triangle(o: DVec3, d: DVec3, a: DVec3, b: DVec3, c: DVec3) -> Option<f64> {
+    let (e1, e2) = (b - a, c - a);
+    let p = d.cross(e2);
+    let det = e1.dot(p);
+    if det.abs() < 1e-18 {
+        return None;
+    }
+    let inv = 1.0 / det;
+    let s = o - a;
+    let u = s.dot(p) * inv;
+    if !(0.0..=1.0).contains(&u) {
+        return None;
+    }
+    let q = s.cross(e1);
+    let v = d.dot(q) * inv;
+    if v < 0.0 || u + v > 1.0 {
+        return None;
+    }
+    let t = e2.dot(q) * inv;
+    (t > 0.0).then_some(t)
+}
