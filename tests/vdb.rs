@@ -323,7 +323,15 @@ fn broken_vdb_files_exit_2_with_a_message() {
     let good = std::fs::read(data("sphere.vdb")).unwrap();
     let mut flipped = good.clone();
     flipped[8..12].copy_from_slice(&999u32.to_le_bytes());
+    // A map of another kind (the name is patched, so the layout stays as it was).
+    let mut affine = good.clone();
+    let at = good
+        .windows(24)
+        .position(|w| w == b"UniformScaleTranslateMap")
+        .unwrap();
+    affine[at..at + 24].copy_from_slice(b"NonlinearFrustumMap_____");
     let cases: Vec<(&str, Vec<u8>, &str)> = vec![
+        ("affine.vdb", affine, "only scale and translation"),
         ("empty.vdb", vec![], "empty"),
         (
             "garbage.vdb",

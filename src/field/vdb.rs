@@ -201,6 +201,12 @@ impl Vdb {
         }
         let lo = tree.active_min.as_i64vec3() - MARGIN as i64;
         let span = tree.active_max.as_i64vec3() + MARGIN as i64 - lo + 1;
+        if lo.min_element() < i32::MIN as i64 || (lo + span).max_element() > i32::MAX as i64 {
+            return Err(format!(
+                "the active voxels of grid \"{}\" reach the edge of OpenVDB's index space",
+                tree.name
+            ));
+        }
         let max = crate::scene::MAX_DIM as i64;
         if span.max_element() > max {
             return Err(format!(

@@ -333,6 +333,12 @@ pub fn grid(data: &[u8], version: u32, gd: &Descriptor, budget: u64) -> Result<T
         let value = b.scalar(scalar, "a root tile")?;
         let active = b.u8("a root tile")? != 0;
         check_origin(origin, 4096, "a root tile")?;
+        if !value.is_finite() {
+            return Err(format!(
+                "the root tile at {:?} has a value {value}",
+                origin.to_array()
+            ));
+        }
         budget.spend(16)?;
         if tree.root_tiles.insert(origin, value).is_some() {
             return Err(format!("two root tiles at {:?}", origin.to_array()));
@@ -492,18 +498,20 @@ fn internal(
         let at = origin + local(n, log2) * child_size;
         if bit(&child_mask, n) {
             children.push(at);
-        } else if bit(&value_mask, n) {
-            let v = if level == 5 {
-                tree.node5_values[start + n]
-            } else {
-                tree.node4_values[start + n]
-            };
-            if !v.is_finite() {
-                return Err(format!(
-                    "{what} at {:?} has a tile value {v}",
-                    origin.to_array()
-                ));
-            }
+            continue;
+        }
+        let v = if level == 5 {
+            tree.node5_values[start + n]
+        } else {
+            tree.node4_values[start + n]
+        };
+        if !v.is_finite() {
+            return Err(format!(
+                "{what} at {:?} has a tile value {v}",
+                origin.to_array()
+            ));
+        }
+        if bit(&value_mask, n) {
             tree.extend_active(at, child_size);
         }
     }
