@@ -32,9 +32,23 @@ use kdtree::KdTree;
 use scene::Scene;
 use traverse::Isosurface;
 
+/// Most cells a grid may be cut into: the builder looks at every one, so this bounds the time
+/// a scene can take to build (about 512³ cells, e.g. 2049³ nodes at `cell = 4`).
+pub const MAX_GRID_CELLS: u64 = 1 << 27;
+
 /// Builds what rays are cast against; returns it with the build time in milliseconds.
 pub fn build(scene: &Scene, leaf_cells: u32) -> Result<(Isosurface, f64)> {
     let start = Instant::now();
+    let n = scene.grid.cells_per_axis().as_u64vec3();
+    let total = n.x * n.y * n.z;
+    if total > MAX_GRID_CELLS {
+        return Err(Error::Limit(format!(
+            "{}: the grid of {:?} nodes makes {total} cells of {}³ voxels, more than the {MAX_GRID_CELLS} this build walks; use a larger cell or a coarser grid",
+            scene.name,
+            scene.grid.dims.to_array(),
+            scene.grid.cell
+        )));
+    }
     let cells = CellGrid::build(scene);
     let tree = KdTree::build(&cells, leaf_cells)?;
     Ok((

@@ -6,6 +6,7 @@
 //! dense unless the source itself is (a volume file): primitives are evaluated at the nodes on
 //! demand, and only the cells that the surface passes keep their samples (see `cells`).
 
+pub mod nrrd;
 pub mod primitive;
 pub mod volume;
 
@@ -13,6 +14,10 @@ use glam::{DVec3, UVec3};
 
 pub use primitive::Primitive;
 pub use volume::Volume;
+
+/// Largest grid dimension, from scenes and files alike; keeps node indices and split planes
+/// far inside their bit fields.
+pub const MAX_DIM: u32 = 1 << 16;
 
 /// The scene grid: `dims` nodes along each axis, node (i, j, k) at `origin + (i, j, k) * spacing`.
 /// Grid space is the node index space: node (i, j, k) sits at grid point (i, j, k).

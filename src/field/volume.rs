@@ -8,6 +8,7 @@ use std::path::Path;
 
 use glam::{DVec3, UVec3};
 
+use super::MAX_DIM;
 use crate::error::{Error, Result};
 
 #[derive(Clone, Debug)]
@@ -69,47 +70,95 @@ impl Volume {
     /// anything is read into memory.
     pub fn read_raw(path: &Path, layout: &RawLayout, max_bytes: u64) -> Result<Volume> {
         let bad = |msg: String| Error::Usage(format!("{}: {msg}", path.display()));
-        let count = (layout.dims.x as u64)
-            .checked_mul(layout.dims.y as u64)
-            .and_then(|n| n.checked_mul(layout.dims.z as u64))
-            .ok_or_else(|| bad(format!("dims {:?} overflow", layout.dims.to_array())))?;
-        let bytes = count
-            .checked_mul(layout.sample.bytes())
-            .ok_or_else(|| bad(format!("dims {:?} overflow", layout.dims.to_array())))?;
-        if count.saturating_mul(4) > max_bytes {
-            return Err(bad(format!(
-                "{count} samples need {} MiB, more than the memory budget of {} MiB",
-                (count * 4) >> 20,
-                max_bytes >> 20
-            )));
-        }
-        let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
-        if meta.is_dir() {
-            return Err(bad("is a directory, expected a volume file".into()));
-        }
+        let (dims, count) =
+            check_dims(layout.dims.to_array().map(u64::from), max_bytes).map_err(bad)?;
+        let bytes = count as u64 * layout.sample.bytes();
+        let meta = regular_file(path, "a volume file")?;
         let expected = layout.offset.saturating_add(bytes);
         if meta.len() != expected {
             return Err(bad(format!(
                 "has {} bytes, but dims {:?} of {:?} after an offset of {} need {expected}",
                 meta.len(),
-                layout.dims.to_array(),
+                dims.to_array(),
                 layout.sample,
                 layout.offset
             )));
         }
-        let raw = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+        // Read no more than the length checked above, in case the file changes meanwhile.
+        let mut raw = Vec::with_capacity(expected as usize);
+        std::io::Read::read_to_end(
+            &mut std::io::Read::take(
+                std::fs::File::open(path).map_err(|e| Error::io(path, e))?,
+                expected,
+            ),
+            &mut raw,
+        )
+        .map_err(|e| Error::io(path, e))?;
+        if raw.len() as u64 != expected {
+            return Err(bad(format!(
+                "ends after {} of {expected} bytes while being read",
+                raw.len()
+            )));
+        }
         let body = &raw[layout.offset as usize..];
         let data = decode(body, layout.sample, layout.big_endian);
         if let Some(at) = data.iter().position(|v| !v.is_finite()) {
             return Err(bad(format!("sample {at} is not a finite number")));
         }
         Ok(Volume {
-            dims: layout.dims,
+            dims,
             spacing: layout.spacing,
             origin: DVec3::ZERO,
             data,
         })
     }
+}
+
+/// Checks dims that a file gives before anything is allocated: each from 2 to [`MAX_DIM`]
+/// nodes, and their f32 samples within `max_bytes`. Returns the dims and the sample count.
+pub(crate) fn check_dims(
+    dims: [u64; 3],
+    max_bytes: u64,
+) -> std::result::Result<(UVec3, usize), String> {
+    if dims.iter().any(|&n| !(2..=MAX_DIM as u64).contains(&n)) {
+        return Err(format!(
+            "dims {dims:?}: every axis needs from 2 to {MAX_DIM} nodes"
+        ));
+    }
+    // At most 2^48 samples: no product below overflows.
+    let count = dims[0] * dims[1] * dims[2];
+    if count * 4 > max_bytes {
+        return Err(format!(
+            "{count} samples need {} MiB, more than the memory budget of {} MiB",
+            (count * 4) >> 20,
+            max_bytes >> 20
+        ));
+    }
+    let count = usize::try_from(count)
+        .map_err(|_| format!("{count} samples do not fit this machine's address space"))?;
+    Ok((
+        UVec3::new(dims[0] as u32, dims[1] as u32, dims[2] as u32),
+        count,
+    ))
+}
+
+/// The metadata of `path` if it is a regular file; a directory or a device (which could block
+/// or never end) is refused before it is opened.
+pub(crate) fn regular_file(path: &Path, what: &str) -> Result<std::fs::Metadata> {
+    let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
+    if meta.is_dir() {
+        return Err(Error::Usage(format!(
+            "{}: is a directory, expected {what}",
+            path.display()
+        )));
+    }
+    if !meta.is_file() {
+        return Err(Error::Usage(format!(
+            "{}: is not a regular file, expected {what}",
+            path.display()
+        )));
+    }
+    Ok(meta)
 }
 
 fn decode(body: &[u8], sample: SampleType, big: bool) -> Vec<f32> {
@@ -160,10 +209,7 @@ impl Volume {
     /// multiple of 256 bytes, then the samples, x fastest. The voxel size is the file's spacing.
     pub fn read_inr(path: &Path, max_bytes: u64) -> Result<Volume> {
         let bad = |msg: String| Error::Usage(format!("{}: {msg}", path.display()));
-        let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
-        if meta.is_dir() {
-            return Err(bad("is a directory, expected an .inr file".into()));
-        }
+        regular_file(path, "an .inr file")?;
         let mut file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
         let mut head = Vec::new();
         std::io::Read::read_to_end(
@@ -198,12 +244,6 @@ impl Volume {
                 .ok_or_else(|| bad(format!("{k}={v} is not a positive whole number")))
         };
         let dims = UVec3::new(int("XDIM")?, int("YDIM")?, int("ZDIM")?);
-        if dims.min_element() < 2 {
-            return Err(bad(format!(
-                "dims {:?}: every axis needs at least 2 nodes",
-                dims.to_array()
-            )));
-        }
         if keys.get("VDIM").is_some_and(|v| v != "1") {
             return Err(bad(format!(
                 "VDIM={}: only scalar volumes (VDIM=1) are read",

@@ -14,10 +14,7 @@ use super::{CameraSpec, Light, LoadLimits, Material, Scene};
 use crate::csg::{Expr, MAX_STACK, Op};
 use crate::error::{Error, Result};
 use crate::field::volume::{RawLayout, SampleType};
-use crate::field::{Field, Grid, Primitive, Source, Volume};
-
-/// Largest grid dimension; keeps node indices and split planes far inside their bit fields.
-pub const MAX_DIM: u32 = 1 << 16;
+use crate::field::{Field, Grid, MAX_DIM, Primitive, Source, Volume, nrrd};
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -170,7 +167,12 @@ struct Ctx<'a> {
 impl Ctx<'_> {
     fn line(&self, span: Range<usize>) -> usize {
         let at = span.start.min(self.text.len());
-        self.text[..at].bytes().filter(|&b| b == b'\n').count() + 1
+        // Bytes, not a str slice: a span need not fall on a character boundary.
+        self.text.as_bytes()[..at]
+            .iter()
+            .filter(|&&b| b == b'\n')
+            .count()
+            + 1
     }
 
     fn err(&self, span: Range<usize>, msg: impl Into<String>) -> Error {
@@ -517,20 +519,27 @@ fn read_file_field(
         ),
         other => cx.err(span.clone(), format!("{}: {other}", key("file"))),
     };
-    if path
+    // Formats with a header of their own: dims, type and geometry come from the file.
+    let ext = path
         .extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("inr"))
-    {
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
+    let reader: Option<fn(&Path, u64) -> Result<Volume>> = match ext.as_deref() {
+        Some("inr") => Some(Volume::read_inr),
+        Some("nrrd" | "nhdr") => Some(nrrd::read_nrrd),
+        _ => None,
+    };
+    if let (Some(read), Some(ext)) = (reader, &ext) {
         if let Some(k) = fd.layout_key(&["dims", "type", "endian", "offset", "spacing"]) {
             return Err(cx.err(
                 span.clone(),
                 format!(
-                    "{}: an .inr file carries its own layout; remove this key",
+                    "{}: a .{ext} file carries its own layout; remove this key",
                     key(k)
                 ),
             ));
         }
-        let vol = Volume::read_inr(path, limits.max_memory).map_err(wrap)?;
+        let vol = read(path, limits.max_memory).map_err(wrap)?;
         let grid = Grid {
             dims: vol.dims,
             origin: vol.origin,
@@ -543,7 +552,7 @@ fn read_file_field(
         return Err(cx.err(
             span.clone(),
             format!(
-                "fields.{name}: a raw file needs dims and type (u8, u16, i16, f32) in the field (.inr files carry their own)"
+                "fields.{name}: a raw file needs dims and type (u8, u16, i16, f32) in the field (.inr, .nrrd and .nhdr files carry their own)"
             ),
         ));
     };

@@ -1,0 +1,1056 @@
+//! NRRD volumes (`.nrrd` with the data attached, `.nhdr` with it in other files): the reader
+//! turns one into a [`Volume`] with the file's own geometry, the writer stores one as f32.
+//!
+//! What is read: the text header (magic `NRRD0001` to `NRRD0005`, `field: value` lines, `#`
+//! comments, `key:=value` lines skipped), 3D data (or 4D with a leading axis of size 1), the
+//! eight integer and float types up to 32 bits and `double` (converted to f32), `raw` and
+//! `gzip` encodings, either endianness, `line skip` and `byte skip` (`-1`: raw data at the end
+//! of the file), `data file` as one file, `LIST` or a printf pattern (relative to the header),
+//! and the geometry from `spacings` or from axis-aligned `space directions` and `space origin`.
+//!
+//! Invariants: the sample count and the memory it needs are checked against the budget before
+//! anything is allocated; the samples are decoded in fixed-size chunks straight into the
+//! output, so a gzip stream that inflates to more than the sizes say is refused after one
+//! extra chunk, never held; a raw part must have exactly the bytes the sizes need.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::{BufRead, BufReader, BufWriter, Read, Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
+
+use flate2::Compression;
+use flate2::read::GzDecoder;
+use flate2::write::GzEncoder;
+use glam::DVec3;
+
+use super::Volume;
+use super::volume::check_dims;
+use crate::error::{Error, Result};
+
+/// Longest header read; NRRD headers are a few hundred bytes, key/value lines included.
+const MAX_HEADER: u64 = 1 << 20;
+/// Most data files one header may list.
+const MAX_FILES: u64 = 1 << 16;
+/// Bytes decoded at a time; a multiple of every sample size.
+const CHUNK: usize = 1 << 16;
+
+/// How the samples are stored in the data file.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Encoding {
+    Raw,
+    Gzip,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Sample {
+    I8,
+    U8,
+    I16,
+    U16,
+    I32,
+    U32,
+    F32,
+    F64,
+}
+
+impl Sample {
+    fn parse(s: &str) -> Option<Sample> {
+        let words: Vec<&str> = s.split_whitespace().collect();
+        Some(match words.join(" ").to_ascii_lowercase().as_str() {
+            "signed char" | "int8" | "int8_t" | "i8" => Sample::I8,
+            "uchar" | "unsigned char" | "uint8" | "uint8_t" | "u8" => Sample::U8,
+            "short" | "short int" | "signed short" | "signed short int" | "int16" | "int16_t"
+            | "i16" => Sample::I16,
+            "ushort" | "unsigned short" | "unsigned short int" | "uint16" | "uint16_t" | "u16" => {
+                Sample::U16
+            }
+            "int" | "signed int" | "int32" | "int32_t" | "i32" => Sample::I32,
+            "uint" | "unsigned int" | "uint32" | "uint32_t" | "u32" => Sample::U32,
+            "float" | "f32" => Sample::F32,
+            "double" | "f64" => Sample::F64,
+            _ => return None,
+        })
+    }
+
+    fn bytes(self) -> usize {
+        match self {
+            Sample::I8 | Sample::U8 => 1,
+            Sample::I16 | Sample::U16 => 2,
+            Sample::I32 | Sample::U32 | Sample::F32 => 4,
+            Sample::F64 => 8,
+        }
+    }
+}
+
+/// Fields the format defines; the reader uses some and passes over the rest, and refuses a
+/// field it does not know (more likely a typo than an extension).
+const KNOWN_FIELDS: &[&str] = &[
+    "dimension",
+    "type",
+    "block size",
+    "blocksize",
+    "encoding",
+    "endian",
+    "content",
+    "min",
+    "max",
+    "old min",
+    "oldmin",
+    "old max",
+    "oldmax",
+    "data file",
+    "datafile",
+    "line skip",
+    "lineskip",
+    "byte skip",
+    "byteskip",
+    "number",
+    "sample units",
+    "sampleunits",
+    "space",
+    "space dimension",
+    "space units",
+    "space origin",
+    "space directions",
+    "measurement frame",
+    "sizes",
+    "spacings",
+    "thicknesses",
+    "axis mins",
+    "axismins",
+    "axis maxs",
+    "axismaxs",
+    "centers",
+    "centerings",
+    "labels",
+    "units",
+    "kinds",
+];
+
+/// The 3D spaces of the format; their 4D (time) variants are refused.
+const SPACES_3D: &[&str] = &[
+    "right-anterior-superior",
+    "ras",
+    "left-anterior-superior",
+    "las",
+    "left-posterior-superior",
+    "lps",
+    "scanner-xyz",
+    "3d-right-handed",
+    "3d-left-handed",
+];
+
+/// The header's lines: fields by their lower-case name with the line they are on, and the
+/// file names that follow `data file: LIST`.
+struct Lines {
+    fields: BTreeMap<String, (usize, String)>,
+    list: Vec<String>,
+    /// Where the data starts, when a blank line ended the header.
+    data_at: Option<u64>,
+}
+
+fn read_lines(path: &Path, file: File) -> Result<Lines> {
+    let bad = |msg: String| Error::Usage(format!("{}: {msg}", path.display()));
+    let mut r = BufReader::new(file.take(MAX_HEADER));
+    let mut pos = 0u64;
+    let mut buf = Vec::new();
+    let mut lines = Lines {
+        fields: BTreeMap::new(),
+        list: vec![],
+        data_at: None,
+    };
+    let mut in_list = false;
+    for n in 1.. {
+        buf.clear();
+        let got = r
+            .read_until(b'\n', &mut buf)
+            .map_err(|e| Error::io(path, e))?;
+        if got == 0 {
+            if n == 1 {
+                return Err(bad("is empty, expected an NRRD header".into()));
+            }
+            if pos >= MAX_HEADER {
+                return Err(bad(format!(
+                    "the header does not end within {} KiB",
+                    MAX_HEADER >> 10
+                )));
+            }
+            break;
+        }
+        pos += got as u64;
+        let ended = buf.last() == Some(&b'\n');
+        let line = buf.strip_suffix(b"\n").unwrap_or(&buf);
+        let line = line.strip_suffix(b"\r").unwrap_or(line);
+        if n == 1 {
+            check_magic(line).map_err(bad)?;
+            continue;
+        }
+        if line.is_empty() && ended {
+            lines.data_at = Some(pos);
+            break;
+        }
+        let Ok(line) = std::str::from_utf8(line) else {
+            return Err(bad(format!("line {n} is not text")));
+        };
+        if line.starts_with('#') {
+            continue;
+        }
+        if in_list {
+            lines.list.push(line.trim().to_string());
+            continue;
+        }
+        let Some((name, value)) = line.split_once(':') else {
+            return Err(bad(format!(
+                "line {n}: expected 'field: value', found '{}'",
+                clip(line)
+            )));
+        };
+        if value.starts_with('=') {
+            continue; // key:=value, free-form metadata
+        }
+        let name = name.trim().to_ascii_lowercase();
+        let value = value.trim().to_string();
+        if !KNOWN_FIELDS.contains(&name.as_str()) {
+            return Err(bad(format!("line {n}: unknown field '{}'", clip(&name))));
+        }
+        // Two spellings of one field count as the same field.
+        let canonical = match name.as_str() {
+            "datafile" => "data file",
+            "lineskip" => "line skip",
+            "byteskip" => "byte skip",
+            other => other,
+        }
+        .to_string();
+        if canonical == "data file" && value.split_whitespace().next() == Some("LIST") {
+            in_list = true;
+        }
+        if let Some((first, _)) = lines.fields.get(&canonical) {
+            return Err(bad(format!(
+                "line {n}: {canonical} is given twice (first on line {first})"
+            )));
+        }
+        lines.fields.insert(canonical, (n, value));
+    }
+    Ok(lines)
+}
+
+fn check_magic(line: &[u8]) -> std::result::Result<(), String> {
+    match line {
+        b"NRRD0001" | b"NRRD0002" | b"NRRD0003" | b"NRRD0004" | b"NRRD0005" => Ok(()),
+        _ if line.starts_with(b"NRRD") => Err(format!(
+            "NRRD version '{}' is not read (NRRD0001 to NRRD0005 are)",
+            clip(&String::from_utf8_lossy(line))
+        )),
+        _ => Err("not an NRRD file (no NRRD000x magic on the first line)".into()),
+    }
+}
+
+/// A value quoted in a message, cut short so that a hostile header cannot flood the terminal.
+fn clip(s: &str) -> String {
+    let mut out: String = s.chars().take(60).collect();
+    if out.len() < s.len() {
+        out.push('…');
+    }
+    out
+}
+
+/// Reads a `.nrrd` or `.nhdr` file. `max_bytes` bounds the f32 samples that may be allocated.
+pub fn read_nrrd(path: &Path, max_bytes: u64) -> Result<Volume> {
+    let bad = |msg: String| Error::Usage(format!("{}: {msg}", path.display()));
+    let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
+    if meta.is_dir() {
+        return Err(bad("is a directory, expected an NRRD file".into()));
+    }
+    if !meta.is_file() {
+        return Err(bad("is not a regular file".into()));
+    }
+    let file = File::open(path).map_err(|e| Error::io(path, e))?;
+    let lines = read_lines(path, file)?;
+    let h = Header::parse(path, &lines)?;
+    let first = h.dimension - 3;
+    let spatial = [h.sizes[first], h.sizes[first + 1], h.sizes[first + 2]];
+    let (dims, count) = check_dims(spatial, max_bytes).map_err(bad)?;
+
+    // Each part is a file and where its data starts: after the header, or in data files.
+    let parts: Vec<(PathBuf, u64)> = match (lines.fields.get("data file"), lines.data_at) {
+        (Some((line, value)), _) => data_files(path, &h, *line, value, &lines.list)
+            .map_err(bad)?
+            .into_iter()
+            .map(|f| (f, 0))
+            .collect(),
+        (None, Some(at)) => vec![(path.to_path_buf(), at)],
+        (None, None) => {
+            return Err(bad(
+                "the header has no data file and does not end with a blank line before the data"
+                    .into(),
+            ));
+        }
+    };
+    let bytes = count as u64 * h.sample.bytes() as u64;
+    let per_part = bytes / parts.len() as u64;
+    let mut out = Samples {
+        sample: h.sample,
+        big_endian: h.big_endian,
+        data: Vec::with_capacity(count),
+    };
+    for (part, start) in &parts {
+        read_part(path, part, *start, &h, per_part, &mut out)?;
+    }
+    debug_assert_eq!(out.data.len(), count);
+    if let Some(at) = out.data.iter().position(|v| !v.is_finite()) {
+        return Err(bad(format!(
+            "sample {at} is not a finite number as f32 (NaN and infinite samples are refused)"
+        )));
+    }
+    Ok(Volume {
+        dims,
+        spacing: h.spacing,
+        origin: h.origin,
+        data: out.data,
+    })
+}
+
+/// What the header says, checked.
+struct Header {
+    dimension: usize,
+    sizes: Vec<u64>,
+    sample: Sample,
+    big_endian: bool,
+    encoding: Encoding,
+    spacing: DVec3,
+    origin: DVec3,
+    line_skip: u64,
+    /// `-1`: the data is the last bytes of the file (raw only).
+    byte_skip: i64,
+}
+
+impl Header {
+    fn parse(path: &Path, lines: &Lines) -> Result<Header> {
+        let bad = |line: usize, field: &str, msg: String| {
+            Error::Usage(format!("{}: line {line}: {field}: {msg}", path.display()))
+        };
+        let get = |field: &str| lines.fields.get(field).map(|(l, v)| (*l, v.as_str()));
+        let need = |field: &str| {
+            get(field).ok_or_else(|| {
+                Error::Usage(format!(
+                    "{}: the header has no '{field}' field",
+                    path.display()
+                ))
+            })
+        };
+
+        let (l, v) = need("type")?;
+        let sample = Sample::parse(v).ok_or_else(|| {
+            bad(
+                l,
+                "type",
+                format!(
+                    "'{}' is not read (signed or unsigned char, short, int, float, double)",
+                    clip(v)
+                ),
+            )
+        })?;
+
+        let (l, v) = need("dimension")?;
+        let dimension: usize = match v.parse() {
+            Ok(d @ (3 | 4)) => d,
+            _ => {
+                return Err(bad(
+                    l,
+                    "dimension",
+                    format!(
+                        "'{}': only 3D volumes are read (dimension 3, or 4 with a leading axis of size 1)",
+                        clip(v)
+                    ),
+                ));
+            }
+        };
+        let (l, v) = need("sizes")?;
+        let sizes: Vec<u64> = v
+            .split_whitespace()
+            .map(|s| s.parse::<u64>().ok().filter(|&n| n >= 1))
+            .collect::<Option<_>>()
+            .ok_or_else(|| {
+                bad(
+                    l,
+                    "sizes",
+                    format!("'{}' are not positive whole numbers", clip(v)),
+                )
+            })?;
+        if sizes.len() != dimension {
+            return Err(bad(
+                l,
+                "sizes",
+                format!("{} numbers for dimension {dimension}", sizes.len()),
+            ));
+        }
+        if dimension == 4 && sizes[0] != 1 {
+            return Err(bad(
+                l,
+                "sizes",
+                format!("{sizes:?}: a 4D file is read only when its first axis has size 1"),
+            ));
+        }
+        // The three spatial axes: all of them, or all but the leading size-1 axis.
+        let first = dimension - 3;
+
+        let (l, v) = need("encoding")?;
+        let encoding = match v.to_ascii_lowercase().as_str() {
+            "raw" => Encoding::Raw,
+            "gzip" | "gz" => Encoding::Gzip,
+            "ascii" | "text" | "txt" | "hex" | "bzip2" | "bz2" => {
+                return Err(bad(
+                    l,
+                    "encoding",
+                    format!("'{v}' is not read (raw and gzip are)"),
+                ));
+            }
+            _ => {
+                return Err(bad(
+                    l,
+                    "encoding",
+                    format!("unknown encoding '{}' (raw and gzip are read)", clip(v)),
+                ));
+            }
+        };
+
+        let big_endian = match get("endian") {
+            None if sample.bytes() == 1 => false,
+            None => {
+                return Err(Error::Usage(format!(
+                    "{}: the header has no 'endian' field, which a {}-byte type needs",
+                    path.display(),
+                    sample.bytes()
+                )));
+            }
+            Some((l, v)) => match v.to_ascii_lowercase().as_str() {
+                "little" => false,
+                "big" => true,
+                _ => {
+                    return Err(bad(
+                        l,
+                        "endian",
+                        format!("expected little or big, found '{}'", clip(v)),
+                    ));
+                }
+            },
+        };
+
+        let line_skip = match get("line skip") {
+            None => 0,
+            Some((l, v)) => v.parse::<u64>().map_err(|_| {
+                bad(
+                    l,
+                    "line skip",
+                    format!("'{}' is not a whole number >= 0", clip(v)),
+                )
+            })?,
+        };
+        let byte_skip = match get("byte skip") {
+            None => 0,
+            Some((l, v)) => {
+                let b = v.parse::<i64>().ok().filter(|&b| b >= -1).ok_or_else(|| {
+                    bad(
+                        l,
+                        "byte skip",
+                        format!("'{}' is not a whole number >= -1", clip(v)),
+                    )
+                })?;
+                if b == -1 && encoding != Encoding::Raw {
+                    return Err(bad(
+                        l,
+                        "byte skip",
+                        "-1 (data at the end of the file) is only for raw encoding".into(),
+                    ));
+                }
+                b
+            }
+        };
+
+        if let Some((l, v)) = get("space dimension")
+            && v != "3"
+        {
+            return Err(bad(
+                l,
+                "space dimension",
+                format!("'{}': only 3D spaces are read", clip(v)),
+            ));
+        }
+        if let Some((l, v)) = get("space")
+            && !SPACES_3D.contains(&v.to_ascii_lowercase().as_str())
+        {
+            return Err(bad(
+                l,
+                "space",
+                format!("'{}' is not a 3D space ({})", clip(v), SPACES_3D.join(", ")),
+            ));
+        }
+
+        let mut spacing = DVec3::ONE;
+        match (get("spacings"), get("space directions")) {
+            (Some((l, _)), Some(_)) => {
+                return Err(bad(
+                    l,
+                    "spacings",
+                    "given together with space directions; a file has one or the other".into(),
+                ));
+            }
+            (Some((l, v)), None) => {
+                let s: Vec<f64> = v
+                    .split_whitespace()
+                    .map(|t| t.parse::<f64>().ok())
+                    .collect::<Option<_>>()
+                    .ok_or_else(|| bad(l, "spacings", format!("'{}' are not numbers", clip(v))))?;
+                if s.len() != dimension {
+                    return Err(bad(
+                        l,
+                        "spacings",
+                        format!("{} numbers for dimension {dimension}", s.len()),
+                    ));
+                }
+                for a in 0..3 {
+                    let x = s[first + a];
+                    if !(x.is_finite() && x > 0.0) {
+                        return Err(bad(
+                            l,
+                            "spacings",
+                            format!(
+                                "axis {} has spacing {x}; expected a positive number",
+                                first + a
+                            ),
+                        ));
+                    }
+                    spacing[a] = x;
+                }
+            }
+            (None, Some((l, v))) => {
+                let dirs = vectors(v).map_err(|m| bad(l, "space directions", m))?;
+                if dirs.len() != dimension {
+                    return Err(bad(
+                        l,
+                        "space directions",
+                        format!("{} entries for dimension {dimension}", dirs.len()),
+                    ));
+                }
+                for a in 0..3 {
+                    let Some(dir) = dirs[first + a] else {
+                        return Err(bad(
+                            l,
+                            "space directions",
+                            format!("spatial axis {} has none", first + a),
+                        ));
+                    };
+                    spacing[a] = axis_aligned(dir, a).ok_or_else(|| {
+                        bad(
+                            l,
+                            "space directions",
+                            format!(
+                                "axis {} is ({},{},{}); only axis-aligned frames with positive \
+                                 directions in x, y, z order are read, not a rotated, permuted \
+                                 or flipped one",
+                                first + a,
+                                dir.x,
+                                dir.y,
+                                dir.z
+                            ),
+                        )
+                    })?;
+                }
+            }
+            (None, None) => {}
+        }
+
+        let origin = match get("space origin") {
+            None => DVec3::ZERO,
+            Some((l, v)) => match vectors(v).map_err(|m| bad(l, "space origin", m))?[..] {
+                [Some(o)] => o,
+                _ => {
+                    return Err(bad(
+                        l,
+                        "space origin",
+                        format!("expected one vector (x,y,z), found '{}'", clip(v)),
+                    ));
+                }
+            },
+        };
+
+        Ok(Header {
+            dimension,
+            sizes,
+            sample,
+            big_endian,
+            encoding,
+            spacing,
+            origin,
+            line_skip,
+            byte_skip,
+        })
+    }
+}
+
+/// Parses `(x,y,z)` vectors and `none` entries separated by white space.
+fn vectors(v: &str) -> std::result::Result<Vec<Option<DVec3>>, String> {
+    let mut out = vec![];
+    let mut rest = v.trim_start();
+    while !rest.is_empty() {
+        if let Some(body) = rest.strip_prefix('(') {
+            let Some(close) = body.find(')') else {
+                return Err(format!("'{}' has no closing parenthesis", clip(rest)));
+            };
+            let c: Vec<f64> = body[..close]
+                .split(',')
+                .map(|x| x.trim().parse::<f64>().ok().filter(|x| x.is_finite()))
+                .collect::<Option<_>>()
+                .ok_or_else(|| {
+                    format!(
+                        "'({})' is not a vector of finite numbers",
+                        clip(&body[..close])
+                    )
+                })?;
+            let [x, y, z] = c[..] else {
+                return Err(format!(
+                    "'({})' has {} components; only 3D spaces are read",
+                    clip(&body[..close]),
+                    c.len()
+                ));
+            };
+            out.push(Some(DVec3::new(x, y, z)));
+            rest = body[close + 1..].trim_start();
+        } else {
+            let end = rest.find(char::is_whitespace).unwrap_or(rest.len());
+            if !rest[..end].eq_ignore_ascii_case("none") {
+                return Err(format!(
+                    "expected (x,y,z) or none, found '{}'",
+                    clip(&rest[..end])
+                ));
+            }
+            out.push(None);
+            rest = rest[end..].trim_start();
+        }
+    }
+    Ok(out)
+}
+
+/// The spacing of world axis `a` when `dir` points along it (positively) and nowhere else.
+fn axis_aligned(dir: DVec3, a: usize) -> Option<f64> {
+    let along = dir[a];
+    // Writers print directions in decimal; a component this small next to the axis is noise.
+    let noise = along.abs() * 1e-9;
+    let off_axis = (0..3).filter(|&b| b != a).all(|b| dir[b].abs() <= noise);
+    (along > 0.0 && off_axis).then_some(along)
+}
+
+/// The data files named by `data file:`, relative to the header's folder.
+fn data_files(
+    path: &Path,
+    h: &Header,
+    line: usize,
+    value: &str,
+    list: &[String],
+) -> std::result::Result<Vec<PathBuf>, String> {
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let words: Vec<&str> = value.split_whitespace().collect();
+    let bad = |msg: String| format!("line {line}: data file: {msg}");
+    let subdim = |w: Option<&&str>| -> std::result::Result<usize, String> {
+        match w {
+            None => Ok(h.dimension - 1),
+            Some(s) => s
+                .parse::<usize>()
+                .ok()
+                .filter(|d| (1..=h.dimension).contains(d))
+                .ok_or_else(|| {
+                    bad(format!(
+                        "sub-dimension '{}' is not 1 to {}",
+                        clip(s),
+                        h.dimension
+                    ))
+                }),
+        }
+    };
+    let (names, subdim): (Vec<String>, usize) = if words.first() == Some(&"LIST") {
+        if words.len() > 2 {
+            return Err(bad(format!(
+                "'{}': expected LIST [sub-dimension]",
+                clip(value)
+            )));
+        }
+        (
+            list.iter().filter(|s| !s.is_empty()).cloned().collect(),
+            subdim(words.get(1))?,
+        )
+    } else if words.len() >= 4 && words[0].contains('%') {
+        let num = |s: &str| {
+            s.parse::<i64>()
+                .map_err(|_| bad(format!("'{}' is not a whole number", clip(s))))
+        };
+        let (min, max, step) = (num(words[1])?, num(words[2])?, num(words[3])?);
+        if words.len() > 5 {
+            return Err(bad(format!(
+                "'{}': expected <format> <min> <max> <step> [sub-dimension]",
+                clip(value)
+            )));
+        }
+        let span = max
+            .checked_sub(min)
+            .ok_or_else(|| bad("the range overflows".into()))?;
+        if step == 0 || (span != 0 && (span < 0) != (step < 0)) {
+            return Err(bad(format!(
+                "step {step} does not lead from {min} to {max}"
+            )));
+        }
+        let n = (span / step) as u64 + 1;
+        if n > MAX_FILES {
+            return Err(bad(format!("{n} files, more than {MAX_FILES}")));
+        }
+        let names = (0..n as i64)
+            .map(|i| printf(words[0], min + i * step))
+            .collect::<std::result::Result<_, _>>()
+            .map_err(bad)?;
+        (names, subdim(words.get(4))?)
+    } else {
+        (vec![value.to_string()], h.dimension)
+    };
+    if names.is_empty() {
+        return Err(bad("LIST names no files".into()));
+    }
+    if names.len() as u64 > MAX_FILES {
+        return Err(bad(format!("{} files, more than {MAX_FILES}", names.len())));
+    }
+    // Each file holds one slab of the first `subdim` axes: as many files as the slower axes
+    // have samples together.
+    let slabs: u64 = h.sizes[subdim..].iter().product();
+    if slabs != names.len() as u64 {
+        return Err(bad(format!(
+            "{} files, but sizes {:?} with sub-dimension {subdim} need {slabs}",
+            names.len(),
+            h.sizes
+        )));
+    }
+    Ok(names.into_iter().map(|n| dir.join(n)).collect())
+}
+
+/// Expands the one integer conversion (`%d`, `%5d`, `%03d`, `%i`, `%u`) in `pattern`.
+fn printf(pattern: &str, n: i64) -> std::result::Result<String, String> {
+    let mut out = String::new();
+    let mut chars = pattern.chars().peekable();
+    let mut used = false;
+    while let Some(c) = chars.next() {
+        if c != '%' {
+            out.push(c);
+            continue;
+        }
+        if chars.peek() == Some(&'%') {
+            chars.next();
+            out.push('%');
+            continue;
+        }
+        let mut spec = String::new();
+        while let Some(&d) = chars.peek().filter(|d| d.is_ascii_digit()) {
+            spec.push(d);
+            chars.next();
+        }
+        match chars.next() {
+            Some('d' | 'i' | 'u') if !used && spec.len() <= 3 => {
+                let width: usize = spec.parse().unwrap_or(0);
+                if spec.starts_with('0') {
+                    out += &format!("{n:0width$}");
+                } else {
+                    out += &format!("{n:width$}");
+                }
+                used = true;
+            }
+            _ => {
+                return Err(format!(
+                    "'{}': expected one integer conversion such as %03d",
+                    clip(pattern)
+                ));
+            }
+        }
+    }
+    if used {
+        Ok(out)
+    } else {
+        Err(format!("'{}' has no integer conversion", clip(pattern)))
+    }
+}
+
+/// The output being filled, and how to decode into it.
+struct Samples {
+    sample: Sample,
+    big_endian: bool,
+    data: Vec<f32>,
+}
+
+impl Samples {
+    /// Decodes whole samples; `bytes.len()` is a multiple of the sample size.
+    fn push(&mut self, bytes: &[u8]) {
+        fn each<const N: usize>(
+            out: &mut Vec<f32>,
+            bytes: &[u8],
+            big: bool,
+            f: impl Fn([u8; N]) -> f32,
+        ) {
+            out.extend(bytes.chunks_exact(N).map(|c| {
+                let mut a: [u8; N] = c.try_into().expect("chunks_exact gives N bytes");
+                if big {
+                    a.reverse();
+                }
+                f(a)
+            }));
+        }
+        let (out, big) = (&mut self.data, self.big_endian);
+        match self.sample {
+            Sample::I8 => each(out, bytes, big, |a: [u8; 1]| i8::from_le_bytes(a) as f32),
+            Sample::U8 => each(out, bytes, big, |a: [u8; 1]| a[0] as f32),
+            Sample::I16 => each(out, bytes, big, |a| i16::from_le_bytes(a) as f32),
+            Sample::U16 => each(out, bytes, big, |a| u16::from_le_bytes(a) as f32),
+            Sample::I32 => each(out, bytes, big, |a| i32::from_le_bytes(a) as f32),
+            Sample::U32 => each(out, bytes, big, |a| u32::from_le_bytes(a) as f32),
+            Sample::F32 => each(out, bytes, big, f32::from_le_bytes),
+            Sample::F64 => each(out, bytes, big, |a| f64::from_le_bytes(a) as f32),
+        }
+    }
+}
+
+/// Reads as much as there is up to `buf.len()`: short only at the end of the stream.
+fn fill(r: &mut impl Read, buf: &mut [u8]) -> std::io::Result<usize> {
+    let mut got = 0;
+    while got < buf.len() {
+        match r.read(&mut buf[got..]) {
+            Ok(0) => break,
+            Ok(n) => got += n,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(got)
+}
+
+/// Skips `n` lines; returns the bytes passed, or `None` when the stream ends first.
+fn skip_lines(r: &mut impl BufRead, n: u64) -> std::io::Result<Option<u64>> {
+    let mut passed = 0;
+    for _ in 0..n {
+        let mut line = 0;
+        loop {
+            let buf = r.fill_buf()?;
+            if buf.is_empty() {
+                return Ok(None);
+            }
+            match buf.iter().position(|&b| b == b'\n') {
+                Some(i) => {
+                    r.consume(i + 1);
+                    line += i as u64 + 1;
+                    break;
+                }
+                None => {
+                    let len = buf.len();
+                    r.consume(len);
+                    line += len as u64;
+                }
+            }
+        }
+        passed += line;
+    }
+    Ok(Some(passed))
+}
+
+/// Reads `want` bytes of samples from one data file, its data starting at byte `start`.
+fn read_part(
+    header: &Path,
+    part: &Path,
+    start: u64,
+    h: &Header,
+    want: u64,
+    out: &mut Samples,
+) -> Result<()> {
+    let name = if part == header {
+        header.display().to_string()
+    } else {
+        format!("{}: data file {}", header.display(), part.display())
+    };
+    let bad = |msg: String| Error::Usage(format!("{name}: {msg}"));
+    let io = |e: std::io::Error| Error::Usage(format!("{name}: {e}"));
+    let meta = std::fs::metadata(part).map_err(io)?;
+    if meta.is_dir() {
+        return Err(bad("is a directory, expected a data file".into()));
+    }
+    if !meta.is_file() {
+        return Err(bad("is not a regular file".into()));
+    }
+    let len = meta.len();
+    let mut file = BufReader::new(File::open(part).map_err(io)?);
+    file.seek(SeekFrom::Start(start.min(len))).map_err(io)?;
+    let skipped = skip_lines(&mut file, h.line_skip)
+        .map_err(io)?
+        .ok_or_else(|| {
+            bad(format!(
+                "line skip {} passes the end of the file (truncated?)",
+                h.line_skip
+            ))
+        })?;
+    let at = start + skipped;
+    match h.encoding {
+        Encoding::Raw => {
+            let begin = if h.byte_skip == -1 {
+                if len < at || len - at < want {
+                    return Err(bad(format!(
+                        "has {} bytes of data, fewer than the {want} that sizes {:?} of {:?} need (truncated)",
+                        len.saturating_sub(at),
+                        h.sizes,
+                        h.sample
+                    )));
+                }
+                len - want
+            } else {
+                let begin = at.saturating_add(h.byte_skip as u64);
+                let have = len.saturating_sub(begin);
+                if len < begin || have < want {
+                    return Err(bad(format!(
+                        "has {have} bytes of data after the skips, fewer than the {want} that sizes {:?} of {:?} need (truncated)",
+                        h.sizes, h.sample
+                    )));
+                }
+                if have > want {
+                    return Err(bad(format!(
+                        "has {have} bytes of data after the skips, but sizes {:?} of {:?} need exactly {want}",
+                        h.sizes, h.sample
+                    )));
+                }
+                begin
+            };
+            file.seek(SeekFrom::Start(begin)).map_err(io)?;
+            stream(&mut file, want, out).map_err(io)?.map_err(|got| {
+                bad(format!(
+                    "ends after {got} of {want} bytes of data (truncated)"
+                ))
+            })
+        }
+        Encoding::Gzip => {
+            let corrupt = |e: std::io::Error| {
+                if e.kind() == std::io::ErrorKind::UnexpectedEof {
+                    bad("the gzip stream is truncated".into())
+                } else {
+                    bad(format!("corrupt gzip stream: {e}"))
+                }
+            };
+            let mut z = GzDecoder::new(file);
+            let skip = h.byte_skip as u64;
+            let passed =
+                std::io::copy(&mut (&mut z).take(skip), &mut std::io::sink()).map_err(corrupt)?;
+            if passed < skip {
+                return Err(bad(format!(
+                    "the gzip stream ends within the byte skip of {skip} (truncated)"
+                )));
+            }
+            stream(&mut z, want, out).map_err(corrupt)?.map_err(|got| {
+                bad(format!(
+                    "the gzip stream ends after {got} of the {want} bytes that sizes {:?} of {:?} need (truncated)",
+                    h.sizes, h.sample
+                ))
+            })?;
+            // One more read reaches the stream's end and its checksum, or finds surplus data
+            // (which is not kept: at most one byte is read).
+            let mut extra = [0u8; 1];
+            if fill(&mut z, &mut extra).map_err(corrupt)? > 0 {
+                return Err(bad(format!(
+                    "the gzip stream holds more than the {want} bytes that sizes {:?} of {:?} need",
+                    h.sizes, h.sample
+                )));
+            }
+            Ok(())
+        }
+    }
+}
+
+/// Decodes exactly `want` bytes from `r` into `out`; `Err(got)` when the stream ends early.
+fn stream(
+    r: &mut impl Read,
+    want: u64,
+    out: &mut Samples,
+) -> std::io::Result<std::result::Result<(), u64>> {
+    let mut buf = vec![0u8; CHUNK];
+    let mut got = 0u64;
+    while got < want {
+        let n = (want - got).min(CHUNK as u64) as usize;
+        let read = fill(r, &mut buf[..n])?;
+        // Whole samples only: `want` and `CHUNK` are multiples of the sample size, so a short
+        // read is the end of the stream.
+        let whole = read - read % out.sample.bytes();
+        out.push(&buf[..whole]);
+        got += read as u64;
+        if read < n {
+            return Ok(Err(got));
+        }
+    }
+    Ok(Ok(()))
+}
+
+/// Writes `vol` as an NRRD file with attached raw little-endian f32 samples.
+pub fn write_nrrd(path: &Path, vol: &Volume) -> Result<()> {
+    write_nrrd_with(path, vol, Encoding::Raw)
+}
+
+/// Writes `vol` as an NRRD file with attached f32 samples in `encoding`, its geometry as
+/// `space directions` and `space origin` (a right-handed 3D space, as the world is).
+pub fn write_nrrd_with(path: &Path, vol: &Volume, encoding: Encoding) -> Result<()> {
+    let bad = |msg: String| Error::Usage(format!("{}: {msg}", path.display()));
+    let nodes = vol.dims.x as u64 * vol.dims.y as u64 * vol.dims.z as u64;
+    if vol.data.len() as u64 != nodes {
+        return Err(bad(format!(
+            "the volume has {} samples for dims {:?}",
+            vol.data.len(),
+            vol.dims.to_array()
+        )));
+    }
+    if !(vol.spacing.is_finite() && vol.spacing.min_element() > 0.0 && vol.origin.is_finite()) {
+        return Err(bad(format!(
+            "spacing {:?} and origin {:?} must be finite, the spacing positive",
+            vol.spacing.to_array(),
+            vol.origin.to_array()
+        )));
+    }
+    let (s, o) = (vol.spacing, vol.origin);
+    let header = format!(
+        "NRRD0004\n# isocast volume\ntype: float\ndimension: 3\nspace: 3D-right-handed\n\
+         sizes: {} {} {}\nspace directions: ({},0,0) (0,{},0) (0,0,{})\n\
+         space origin: ({},{},{})\nkinds: domain domain domain\nendian: little\n\
+         encoding: {}\n\n",
+        vol.dims.x,
+        vol.dims.y,
+        vol.dims.z,
+        s.x,
+        s.y,
+        s.z,
+        o.x,
+        o.y,
+        o.z,
+        match encoding {
+            Encoding::Raw => "raw",
+            Encoding::Gzip => "gzip",
+        }
+    );
+    let io = |e| Error::io(path, e);
+    let mut w = BufWriter::new(File::create(path).map_err(io)?);
+    w.write_all(header.as_bytes()).map_err(io)?;
+    match encoding {
+        Encoding::Raw => {
+            write_samples(&mut w, &vol.data).map_err(io)?;
+        }
+        Encoding::Gzip => {
+            let mut z = GzEncoder::new(&mut w, Compression::default());
+            write_samples(&mut z, &vol.data).map_err(io)?;
+            z.finish().map_err(io)?;
+        }
+    }
+    w.flush().map_err(io)
+}
+
+fn write_samples(w: &mut impl Write, data: &[f32]) -> std::io::Result<()> {
+    let mut buf = Vec::with_capacity(CHUNK);
+    for chunk in data.chunks(CHUNK / 4) {
+        buf.clear();
+        buf.extend(chunk.iter().flat_map(|v| v.to_le_bytes()));
+        w.write_all(&buf)?;
+    }
+    Ok(())
+}
