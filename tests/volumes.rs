@@ -234,3 +234,140 @@ fn a_file_keeps_its_geometry_under_a_grid_table() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("spacing"));
 }
+
+/// Hostile inputs to the scene parser and the raw and INR readers: each exits 2 quickly with
+/// one line naming the file, never a panic, a hang or an allocation sized by the header.
+#[test]
+fn hostile_inputs_exit_2_quickly() {
+    let d = tmp("hostile");
+    let inr = |dims: &str, ty: &str| {
+        let mut h = format!("#INRIMAGE-4#{{\n{dims}\nVDIM=1\n{ty}\n").into_bytes();
+        h.resize(252, b'\n');
+        h.extend_from_slice(b"##}\n");
+        h
+    };
+    let files: Vec<(&str, Vec<u8>)> = vec![
+        // 2^63 u8 samples: the byte count fits in 64 bits, its f32 size does not.
+        (
+            "wide.inr",
+            inr(
+                "XDIM=2147483648\nYDIM=2147483648\nZDIM=2",
+                "TYPE=unsigned fixed\nPIXSIZE=8 bits",
+            ),
+        ),
+        (
+            "overflow.inr",
+            inr(
+                "XDIM=4294967295\nYDIM=4294967295\nZDIM=4294967295",
+                "TYPE=float\nPIXSIZE=32 bits",
+            ),
+        ),
+        (
+            "long.inr",
+            [
+                inr(
+                    "XDIM=100000\nYDIM=2\nZDIM=2",
+                    "TYPE=unsigned fixed\nPIXSIZE=8 bits",
+                ),
+                vec![0; 400_000],
+            ]
+            .concat(),
+        ),
+        ("truncated.inr", b"#INRIMAGE-4#{\nXDIM=4\n".to_vec()),
+        ("empty.raw", vec![]),
+    ];
+    for (name, bytes) in &files {
+        std::fs::write(d.join(name), bytes).unwrap();
+    }
+    let scenes: Vec<(&str, String, &str)> = vec![
+        ("wide", "[fields]\nv = { file = \"wide.inr\" }\n".into(), "65536"),
+        ("overflow", "[fields]\nv = { file = \"overflow.inr\" }\n".into(), "65536"),
+        ("long", "[fields]\nv = { file = \"long.inr\" }\n".into(), "65536"),
+        ("truncated", "[fields]\nv = { file = \"truncated.inr\" }\n".into(), "##}"),
+        (
+            "empty-raw",
+            "[fields]\nv = { file = \"empty.raw\", dims = [2, 2, 2], type = \"u8\" }\n".into(),
+            "bytes",
+        ),
+        (
+            "raw-budget",
+            "[fields]\nv = { file = \"empty.raw\", dims = [65536, 65536, 65536], type = \"f32\" }\n"
+                .into(),
+            "memory",
+        ),
+        (
+            "raw-offset",
+            "[fields]\nv = { file = \"empty.raw\", dims = [2, 2, 2], type = \"u8\", offset = 9223372036854775807 }\n"
+                .into(),
+            "bytes",
+        ),
+        (
+            "raw-dir",
+            "[fields]\nv = { file = \".\", dims = [2, 2, 2], type = \"u8\" }\n".into(),
+            "directory",
+        ),
+        (
+            "grid",
+            "[grid]\ndims = [65536, 65536, 65536]\n[fields]\nb = { sphere = { center = [1, 1, 1], radius = 5 } }\n"
+                .into(),
+            "cells",
+        ),
+        ("empty", String::new(), "[fields]"),
+        ("cut", "[grid]\ndims = [64, 64".into(), "unclosed"),
+        (
+            "deep",
+            format!(
+                "csg = \"{}a{}\"\n[grid]\ndims = [8, 8, 8]\n[fields]\na = {{ sphere = {{ center = [1, 1, 1], radius = 5 }} }}\n",
+                "(".repeat(100_000),
+                ")".repeat(100_000)
+            ),
+            "deeper",
+        ),
+        ("nested", format!("x = {}{}\n", "[".repeat(100_000), "]".repeat(100_000)), "recurs"),
+    ];
+    for (name, text, word) in &scenes {
+        let scene = format!("{name}.toml");
+        std::fs::write(d.join(&scene), text).unwrap();
+        let start = std::time::Instant::now();
+        let o = isocast(&["info", &scene], &d);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{name}: {err}");
+        assert!(
+            err.contains(&scene) && err.contains(word),
+            "{name}: the message names the file and says '{word}': {err}"
+        );
+        assert_eq!(err.trim().lines().count(), 1, "{name}: one line: {err}");
+        assert!(start.elapsed().as_secs() < 5, "{name} is refused quickly");
+    }
+    // Text that is not UTF-8, and a folder where the scene should be.
+    std::fs::write(d.join("binary.toml"), b"\xff\xfe[fields]").unwrap();
+    std::fs::create_dir_all(d.join("folder.toml")).unwrap();
+    for scene in ["binary.toml", "folder.toml"] {
+        let o = isocast(&["info", scene], &d);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{scene}: {err}");
+        assert!(err.contains(scene), "{err}");
+    }
+}
+
+/// A named pipe where a volume should be is refused before it is opened (opening one blocks
+/// until something writes to it).
+#[cfg(unix)]
+#[test]
+fn a_pipe_is_not_a_volume_file() {
+    let d = tmp("fifo");
+    let made = std::process::Command::new("mkfifo")
+        .arg(d.join("pipe.inr"))
+        .status();
+    if !made.is_ok_and(|s| s.success()) {
+        eprintln!("skipped: mkfifo is not available");
+        return;
+    }
+    std::fs::write(d.join("p.toml"), "[fields]\nv = { file = \"pipe.inr\" }\n").unwrap();
+    let start = std::time::Instant::now();
+    let o = isocast(&["info", "p.toml"], &d);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("regular file"), "{err}");
+    assert!(start.elapsed().as_secs() < 5);
+}

@@ -72,6 +72,19 @@ impl Sample {
         })
     }
 
+    fn name(self) -> &'static str {
+        match self {
+            Sample::I8 => "int8",
+            Sample::U8 => "uint8",
+            Sample::I16 => "int16",
+            Sample::U16 => "uint16",
+            Sample::I32 => "int32",
+            Sample::U32 => "uint32",
+            Sample::F32 => "float",
+            Sample::F64 => "double",
+        }
+    }
+
     fn bytes(self) -> usize {
         match self {
             Sample::I8 | Sample::U8 => 1,
@@ -894,10 +907,10 @@ fn read_part(
             let begin = if h.byte_skip == -1 {
                 if len < at || len - at < want {
                     return Err(bad(format!(
-                        "has {} bytes of data, fewer than the {want} that sizes {:?} of {:?} need (truncated)",
+                        "has {} bytes of data, fewer than the {want} that sizes {:?} of {} need (truncated)",
                         len.saturating_sub(at),
                         h.sizes,
-                        h.sample
+                        h.sample.name()
                     )));
                 }
                 len - want
@@ -906,14 +919,16 @@ fn read_part(
                 let have = len.saturating_sub(begin);
                 if len < begin || have < want {
                     return Err(bad(format!(
-                        "has {have} bytes of data after the skips, fewer than the {want} that sizes {:?} of {:?} need (truncated)",
-                        h.sizes, h.sample
+                        "has {have} bytes of data after the skips, fewer than the {want} that sizes {:?} of {} need (truncated)",
+                        h.sizes,
+                        h.sample.name()
                     )));
                 }
                 if have > want {
                     return Err(bad(format!(
-                        "has {have} bytes of data after the skips, but sizes {:?} of {:?} need exactly {want}",
-                        h.sizes, h.sample
+                        "has {have} bytes of data after the skips, but sizes {:?} of {} need exactly {want}",
+                        h.sizes,
+                        h.sample.name()
                     )));
                 }
                 begin
@@ -930,7 +945,7 @@ fn read_part(
                 if e.kind() == std::io::ErrorKind::UnexpectedEof {
                     bad("the gzip stream is truncated".into())
                 } else {
-                    bad(format!("corrupt gzip stream: {e}"))
+                    bad(format!("bad gzip data: {e}"))
                 }
             };
             let mut z = GzDecoder::new(file);
@@ -944,8 +959,8 @@ fn read_part(
             }
             stream(&mut z, want, out).map_err(corrupt)?.map_err(|got| {
                 bad(format!(
-                    "the gzip stream ends after {got} of the {want} bytes that sizes {:?} of {:?} need (truncated)",
-                    h.sizes, h.sample
+                    "the gzip stream ends after {got} of the {want} bytes that sizes {:?} of {} need (truncated)",
+                    h.sizes, h.sample.name()
                 ))
             })?;
             // One more read reaches the stream's end and its checksum, or finds surplus data
@@ -953,8 +968,9 @@ fn read_part(
             let mut extra = [0u8; 1];
             if fill(&mut z, &mut extra).map_err(corrupt)? > 0 {
                 return Err(bad(format!(
-                    "the gzip stream holds more than the {want} bytes that sizes {:?} of {:?} need",
-                    h.sizes, h.sample
+                    "the gzip stream holds more than the {want} bytes that sizes {:?} of {} need",
+                    h.sizes,
+                    h.sample.name()
                 )));
             }
             Ok(())

@@ -1,0 +1,487 @@
+//! NRRD volumes: the writer and reader round-trip exactly; every supported layout (attached and
+//! detached, raw and gzip, each type, either endianness, skips, multi-file lists) renders what
+//! the same field gives as a primitive; broken files exit 2 with a message naming the file; and
+//! the skull CT converted from INR to NRRD renders the same (skipped without the data).
+
+mod support;
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use glam::{DVec3, UVec3};
+use isocast::field::Volume;
+use isocast::field::nrrd::{Encoding, read_nrrd, write_nrrd, write_nrrd_with};
+use support::{isocast, tmp};
+
+const DIMS: [u32; 3] = [24, 22, 20];
+const SPACING: [f64; 3] = [1.0, 1.25, 0.8];
+const ORIGIN: [f64; 3] = [5.0, -2.0, 1.0];
+const CENTRE: [f64; 3] = [17.0, 9.0, 11.0];
+
+/// The distance to a sphere of radius 9 around `CENTRE`, sampled at the nodes of the grid with
+/// `ORIGIN` and `SPACING` exactly as the primitive path samples it.
+fn sphere() -> Volume {
+    let (o, s, c) = (
+        DVec3::from_array(ORIGIN),
+        DVec3::from_array(SPACING),
+        DVec3::from_array(CENTRE),
+    );
+    let mut data = vec![];
+    for k in 0..DIMS[2] {
+        for j in 0..DIMS[1] {
+            for i in 0..DIMS[0] {
+                let p = o + DVec3::new(i as f64, j as f64, k as f64) * s;
+                data.push(((p - c).length() - 9.0) as f32);
+            }
+        }
+    }
+    Volume {
+        dims: UVec3::from_array(DIMS),
+        spacing: s,
+        origin: o,
+        data,
+    }
+}
+
+const PRIMITIVE: &str = "[grid]\ndims = [24, 22, 20]\norigin = [5, -2, 1]\nspacing = [1, 1.25, 0.8]\n[fields]\nball = { sphere = { center = [17, 9, 11], radius = 9 } }\n";
+const CAMERA: &[&str] = &[
+    "--width", "40", "--height", "30", "--eye", "55,38,36", "--target", "17,9,11",
+];
+
+fn scene_for(dir: &Path, file: &str) -> String {
+    let scene = format!("{file}.toml");
+    std::fs::write(
+        dir.join(&scene),
+        format!("[fields]\nv = {{ file = \"{file}\" }}\n"),
+    )
+    .unwrap();
+    scene
+}
+
+fn depth_of(dir: &Path, scene: &str) -> Vec<u32> {
+    let o = isocast(
+        &[
+            &["render", scene, "--depth", "d.pfm", "--out", "x.png"][..],
+            CAMERA,
+        ]
+        .concat(),
+        dir,
+    );
+    assert!(
+        o.status.success(),
+        "{scene}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let (_, _, _, d) = isocast::image::read_pfm(&dir.join("d.pfm")).unwrap();
+    d.iter().map(|x| x.to_bits()).collect()
+}
+
+fn gzip(bytes: &[u8]) -> Vec<u8> {
+    let mut z = flate2::write::GzEncoder::new(vec![], flate2::Compression::fast());
+    z.write_all(bytes).unwrap();
+    z.finish().unwrap()
+}
+
+fn le_f32(v: &[f32]) -> Vec<u8> {
+    v.iter().flat_map(|x| x.to_le_bytes()).collect()
+}
+
+#[test]
+fn write_then_read_gives_the_volume_back() {
+    let d = tmp("nrrd-roundtrip");
+    let vol = sphere();
+    for (name, enc) in [("raw.nrrd", Encoding::Raw), ("gz.nrrd", Encoding::Gzip)] {
+        let path = d.join(name);
+        write_nrrd_with(&path, &vol, enc).unwrap();
+        let back = read_nrrd(&path, 1 << 30).unwrap();
+        assert_eq!(back.dims, vol.dims, "{name}");
+        assert_eq!(back.spacing, vol.spacing, "{name}");
+        assert_eq!(back.origin, vol.origin, "{name}");
+        assert!(
+            back.data
+                .iter()
+                .zip(&vol.data)
+                .all(|(a, b)| a.to_bits() == b.to_bits()),
+            "{name}: samples bit for bit"
+        );
+    }
+    let raw = std::fs::metadata(d.join("raw.nrrd")).unwrap().len();
+    let gz = std::fs::metadata(d.join("gz.nrrd")).unwrap().len();
+    assert!(raw > 4 * vol.data.len() as u64 && gz < raw, "{raw} {gz}");
+    // A volume whose samples do not match its dims is not written.
+    let mut short = vol.clone();
+    short.data.pop();
+    assert!(write_nrrd(&d.join("short.nrrd"), &short).is_err());
+}
+
+/// Every layout of the same samples renders what the primitive renders, bit for bit.
+#[test]
+fn every_layout_renders_what_the_primitive_renders() {
+    let d = tmp("nrrd-layouts");
+    let vol = sphere();
+    std::fs::write(d.join("prim.toml"), PRIMITIVE).unwrap();
+    let want = depth_of(&d, "prim.toml");
+    assert!(
+        want.iter().any(|&b| f32::from_bits(b).is_finite()),
+        "the sphere is seen"
+    );
+
+    write_nrrd(&d.join("written.nrrd"), &vol).unwrap();
+    write_nrrd_with(&d.join("written-gz.nrrd"), &vol, Encoding::Gzip).unwrap();
+
+    let geometry = "space: right-anterior-superior\nspace directions: (1,0,0) (0,1.25,0) (0,0,0.8)\nspace origin: (5,-2,1)\n";
+    let le = le_f32(&vol.data);
+    let be_f64: Vec<u8> = vol
+        .data
+        .iter()
+        .flat_map(|&x| (x as f64).to_be_bytes())
+        .collect();
+    let mut files: Vec<(&str, Vec<u8>)> = vec![];
+
+    // Attached gzip, written by hand, with comments, key/value lines and CRLF line ends.
+    let mut h = format!(
+        "NRRD0004\r\n# by hand\r\ntype: float\r\ndimension: 3\r\nsizes: 24 22 20\r\n{}endian: little\r\nencoding: gz\r\nmodality:=CT\r\n\r\n",
+        geometry.replace('\n', "\r\n")
+    )
+    .into_bytes();
+    h.extend(gzip(&le));
+    files.push(("crlf.nrrd", h));
+
+    // Detached: big-endian doubles in a subfolder, 4D with a leading axis of size 1.
+    std::fs::create_dir_all(d.join("data")).unwrap();
+    std::fs::write(d.join("data/ball.f64"), &be_f64).unwrap();
+    files.push((
+        "doubles.nhdr",
+        b"NRRD0005\ntype: double\ndimension: 4\nsizes: 1 24 22 20\nspace dimension: 3\nspace directions: none (1,0,0) (0,1.25,0) (0,0,0.8)\nspace origin: (5,-2,1)\nendian: big\nencoding: raw\ndata file: data/ball.f64\n"
+            .to_vec(),
+    ));
+
+    // Detached raw after a text preamble (line skip) and a few bytes (byte skip).
+    let mut pre = b"some tool's header\nsecond line\nXYZ".to_vec();
+    pre.extend(&le);
+    std::fs::write(d.join("skips.raw"), &pre).unwrap();
+    files.push((
+        "skips.nhdr",
+        format!("NRRD0004\ntype: float\ndimension: 3\nsizes: 24 22 20\n{geometry}endian: little\nencoding: raw\nline skip: 2\nbyte skip: 3\ndatafile: skips.raw\n").into_bytes(),
+    ));
+
+    // Attached raw with byte skip -1: the data is the file's last bytes, whatever precedes.
+    let mut end = format!(
+        "NRRD0004\ntype: float\ndimension: 3\nsizes: 24 22 20\n{geometry}endian: little\nencoding: raw\nbyte skip: -1\n\npadding"
+    )
+    .into_bytes();
+    end.extend(&le);
+    files.push(("at-end.nrrd", end));
+
+    // One gzip file per z slice, by LIST and by a printf pattern.
+    let slice = (DIMS[0] * DIMS[1]) as usize;
+    let mut list = format!(
+        "NRRD0004\ntype: float\ndimension: 3\nsizes: 24 22 20\n{geometry}endian: little\nencoding: gzip\ndata file: LIST\n"
+    );
+    for (k, s) in vol.data.chunks(slice).enumerate() {
+        std::fs::write(d.join(format!("slice{k:03}.gz")), gzip(&le_f32(s))).unwrap();
+        list += &format!("slice{k:03}.gz\n");
+    }
+    files.push(("list.nhdr", list.into_bytes()));
+    files.push((
+        "pattern.nhdr",
+        format!("NRRD0004\ntype: float\ndimension: 3\nsizes: 24 22 20\n{geometry}endian: little\nencoding: gzip\ndata file: slice%03d.gz 0 19 1 2\n").into_bytes(),
+    ));
+
+    for (name, bytes) in &files {
+        std::fs::write(d.join(name), bytes).unwrap();
+    }
+    let names = ["written.nrrd", "written-gz.nrrd"]
+        .into_iter()
+        .chain(files.iter().map(|(n, _)| *n));
+    for name in names {
+        let scene = scene_for(&d, name);
+        assert_eq!(depth_of(&d, &scene), want, "{name}");
+    }
+}
+
+/// Each integer type decodes to its value, in either byte order.
+#[test]
+fn every_sample_type_decodes() {
+    let d = tmp("nrrd-types");
+    let values: [i64; 8] = [0, 1, 2, 3, 100, 120, 126, 127];
+    let signed: [i64; 8] = [-128, -2, -1, 0, 1, 2, 3, 127];
+    let cases: &[(&str, usize, bool, &[i64; 8])] = &[
+        ("uchar", 1, false, &values),
+        ("signed char", 1, true, &signed),
+        ("ushort", 2, false, &values),
+        ("short", 2, true, &signed),
+        ("unsigned int", 4, false, &values),
+        ("int32", 4, true, &signed),
+    ];
+    for &(ty, size, is_signed, want) in cases {
+        for big in [false, true] {
+            let mut bytes = format!(
+                "NRRD0004\ntype: {ty}\ndimension: 3\nsizes: 2 2 2\nendian: {}\nencoding: raw\n\n",
+                if big { "big" } else { "little" }
+            )
+            .into_bytes();
+            for &v in want {
+                let le = v.to_le_bytes();
+                let mut b = le[..size].to_vec();
+                if big {
+                    b.reverse();
+                }
+                bytes.extend(b);
+            }
+            let path = d.join("t.nrrd");
+            std::fs::write(&path, &bytes).unwrap();
+            let vol = read_nrrd(&path, 1 << 20).unwrap();
+            let got: Vec<i64> = vol.data.iter().map(|&x| x as i64).collect();
+            assert_eq!(&got[..], &want[..], "{ty} big={big} signed={is_signed}");
+            assert_eq!(vol.spacing, DVec3::ONE);
+            assert_eq!(vol.origin, DVec3::ZERO);
+        }
+    }
+    // `spacings` give the spacing when there are no space directions.
+    std::fs::write(
+        d.join("s.nrrd"),
+        b"NRRD0001\ntype: uint8\ndimension: 3\nsizes: 2 2 2\nspacings: 0.5 2 3\nencoding: raw\n\n\x01\x02\x03\x04\x05\x06\x07\x08",
+    )
+    .unwrap();
+    let vol = read_nrrd(&d.join("s.nrrd"), 1 << 20).unwrap();
+    assert_eq!(vol.spacing, DVec3::new(0.5, 2.0, 3.0));
+    assert_eq!(vol.data, [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0]);
+}
+
+fn header(fields: &str) -> String {
+    format!("NRRD0004\ntype: float\ndimension: 3\nendian: little\n{fields}")
+}
+
+fn attached(fields: &str, data: &[u8]) -> Vec<u8> {
+    let mut b = header(fields).into_bytes();
+    b.push(b'\n');
+    b.extend(data);
+    b
+}
+
+#[test]
+fn broken_nrrd_files_exit_2_naming_the_file() {
+    let d = tmp("nrrd-broken");
+    let good = le_f32(&[1.0f32; 8]);
+    let raw = "sizes: 2 2 2\nencoding: raw\n";
+    let gz = "sizes: 2 2 2\nencoding: gzip\n";
+    let mut nan = good.clone();
+    nan[12..16].copy_from_slice(&f32::NAN.to_le_bytes());
+    let mut inf = good.clone();
+    inf[0..4].copy_from_slice(&f32::INFINITY.to_le_bytes());
+    let stream = gzip(&good);
+    let mut bad_crc = stream.clone();
+    let at = bad_crc.len() - 8;
+    bad_crc[at] ^= 0xff;
+    // 128 MiB of zeros in a little over 100 KiB, for sizes that need 32 bytes.
+    let bomb = {
+        let mut z = flate2::write::GzEncoder::new(vec![], flate2::Compression::best());
+        let zeros = vec![0u8; 1 << 20];
+        for _ in 0..128 {
+            z.write_all(&zeros).unwrap();
+        }
+        z.finish().unwrap()
+    };
+    std::fs::create_dir_all(d.join("folder")).unwrap();
+    let cases: Vec<(&str, Vec<u8>, &str)> = vec![
+        ("empty.nrrd", vec![], "empty"),
+        ("notnrrd.nrrd", b"P5\n2 2\n255\n".to_vec(), "not an NRRD"),
+        ("version.nrrd", b"NRRD0009\n".to_vec(), "version"),
+        ("truncated.nrrd", attached(raw, &good[..27]), "truncated"),
+        ("long.nrrd", attached(raw, &[&good[..], b"xx"].concat()), "exactly"),
+        ("noblank.nrrd", header(raw).into_bytes(), "blank line"),
+        ("nosizes.nrrd", attached("encoding: raw\n", &good), "'sizes'"),
+        ("noencoding.nrrd", attached("sizes: 2 2 2\n", &good), "'encoding'"),
+        (
+            "noendian.nrrd",
+            attached_no_endian("sizes: 2 2 2\nencoding: raw\n", &good),
+            "endian",
+        ),
+        (
+            "type.nrrd",
+            attached_typed("long double", raw, &good),
+            "type",
+        ),
+        ("bzip.nrrd", attached("sizes: 2 2 2\nencoding: bzip2\n", &good), "not read"),
+        ("zstd.nrrd", attached("sizes: 2 2 2\nencoding: zstd\n", &good), "unknown encoding"),
+        ("twice.nrrd", attached("dimension: 2\n", &good), "twice"),
+        (
+            "dim2.nrrd",
+            [&b"NRRD0004\ntype: float\ndimension: 2\nsizes: 4 2\nencoding: raw\nendian: little\n\n"[..], &good].concat(),
+            "3D",
+        ),
+        ("sizes0.nrrd", attached("sizes: 2 0 2\nencoding: raw\n", &good), "positive"),
+        (
+            "overflow.nrrd",
+            attached("sizes: 4294967296 4294967296 4294967296\nencoding: raw\n", &good),
+            "65536",
+        ),
+        (
+            "toobig.nrrd",
+            attached("sizes: 99999999999999999999 2 2\nencoding: raw\n", &good),
+            "sizes",
+        ),
+        (
+            "huge.nrrd",
+            attached("sizes: 65536 65536 65536\nencoding: raw\n", &good),
+            "memory",
+        ),
+        (
+            "spacing0.nrrd",
+            attached(&format!("{raw}spacings: 1 0 1\n"), &good),
+            "spacings",
+        ),
+        (
+            "spacingneg.nrrd",
+            attached(&format!("{raw}spacings: 1 1 -2\n"), &good),
+            "spacings",
+        ),
+        (
+            "spacingnan.nrrd",
+            attached(&format!("{raw}spacings: nan 1 1\n"), &good),
+            "spacings",
+        ),
+        (
+            "rotated.nrrd",
+            attached(
+                &format!("{raw}space directions: (0.7,0.7,0) (-0.7,0.7,0) (0,0,1)\n"),
+                &good,
+            ),
+            "axis-aligned",
+        ),
+        (
+            "flipped.nrrd",
+            attached(
+                &format!("{raw}space directions: (-1,0,0) (0,1,0) (0,0,1)\n"),
+                &good,
+            ),
+            "axis-aligned",
+        ),
+        (
+            "zerodir.nrrd",
+            attached(&format!("{raw}space directions: (0,0,0) (0,1,0) (0,0,1)\n"), &good),
+            "axis-aligned",
+        ),
+        ("nan.nrrd", attached(raw, &nan), "finite"),
+        ("inf.nrrd", attached(raw, &inf), "finite"),
+        ("gztrunc.nrrd", attached(gz, &stream[..stream.len() / 2]), "truncated"),
+        ("gzcorrupt.nrrd", attached(gz, b"this is not gzip at all"), "gzip"),
+        ("gzcrc.nrrd", attached(gz, &bad_crc), "gzip"),
+        ("bomb.nrrd", attached(gz, &bomb), "more than"),
+        (
+            "skipgz.nrrd",
+            attached(&format!("{gz}byte skip: -1\n"), &stream),
+            "only for raw",
+        ),
+        ("unknown.nrrd", attached(&format!("{raw}spacing: 1 1 1\n"), &good), "unknown field"),
+        ("nodata.nhdr", header(&format!("{raw}data file: missing.raw\n")).into_bytes(), "missing.raw"),
+        ("dirdata.nhdr", header(&format!("{raw}data file: folder\n")).into_bytes(), "directory"),
+        (
+            "list.nhdr",
+            header(&format!("{raw}data file: LIST\nnodata.nhdr\n")).into_bytes(),
+            "files",
+        ),
+    ];
+    for (name, bytes, word) in &cases {
+        std::fs::write(d.join(name), bytes).unwrap();
+        let scene = scene_for(&d, name);
+        let start = std::time::Instant::now();
+        let o = isocast(&["info", &scene], &d);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{name}: {err}");
+        assert!(
+            err.contains(name) && err.contains(word),
+            "{name}: the message names the file and says '{word}': {err}"
+        );
+        assert_eq!(err.trim().lines().count(), 1, "{name}: one line: {err}");
+        assert!(!err.contains("panicked"), "{name}: {err}");
+        assert!(start.elapsed().as_secs() < 5, "{name} is refused quickly");
+    }
+    std::fs::create_dir_all(d.join("dir.nrrd")).unwrap();
+    let scene = scene_for(&d, "dir.nrrd");
+    let o = isocast(&["info", &scene], &d);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        err.contains("dir.nrrd") && err.contains("directory"),
+        "{err}"
+    );
+
+    // A file within the budget is refused when --max-memory says it is not.
+    let vol = sphere();
+    write_nrrd(&d.join("ball.nrrd"), &vol).unwrap();
+    let scene = scene_for(&d, "ball.nrrd");
+    let o = isocast(&["info", &scene, "--max-memory", "0"], &d);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("memory budget"));
+    // Layout keys belong to raw files only.
+    std::fs::write(
+        d.join("keys.toml"),
+        "[fields]\nv = { file = \"ball.nrrd\", type = \"u8\" }\n",
+    )
+    .unwrap();
+    let o = isocast(&["info", "keys.toml"], &d);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("fields.v.type"));
+}
+
+fn attached_no_endian(fields: &str, data: &[u8]) -> Vec<u8> {
+    let mut b = format!("NRRD0004\ntype: float\ndimension: 3\n{fields}\n").into_bytes();
+    b.extend(data);
+    b
+}
+
+fn attached_typed(ty: &str, fields: &str, data: &[u8]) -> Vec<u8> {
+    let mut b =
+        format!("NRRD0004\ntype: {ty}\ndimension: 3\nendian: little\n{fields}\n").into_bytes();
+    b.extend(data);
+    b
+}
+
+#[test]
+fn the_skull_as_nrrd_renders_as_the_inr_does() {
+    let data = std::env::var("ISOCAST_DATA")
+        .map(PathBuf::from)
+        .unwrap_or_else(|_| PathBuf::from("../shared/data"));
+    let skull = data.join("skull.inr");
+    if !skull.exists() {
+        eprintln!(
+            "skipped: {} is not there (set ISOCAST_DATA to the data directory)",
+            skull.display()
+        );
+        return;
+    }
+    let d = tmp("nrrd-skull");
+    let skull = skull.canonicalize().unwrap();
+    let vol = Volume::read_inr(&skull, 1 << 30).unwrap();
+    write_nrrd_with(&d.join("skull.nrrd"), &vol, Encoding::Gzip).unwrap();
+    let render = |file: &str| {
+        std::fs::write(
+            d.join("s.toml"),
+            format!("[fields]\nscan = {{ file = \"{file}\", iso = 2.9, inside = \"above\" }}\n"),
+        )
+        .unwrap();
+        let o = isocast(
+            &[
+                "render", "s.toml", "--width", "96", "--height", "96", "--depth", "s.pfm", "--out",
+                "s.png",
+            ],
+            &d,
+        );
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let (_, _, _, depth) = isocast::image::read_pfm(&d.join("s.pfm")).unwrap();
+        depth.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
+    };
+    let from_inr = render(&skull.display().to_string());
+    let from_nrrd = render("skull.nrrd");
+    assert!(
+        from_inr
+            .iter()
+            .filter(|&&b| f32::from_bits(b).is_finite())
+            .count()
+            > 1000,
+        "the skull is seen"
+    );
+    assert_eq!(from_nrrd, from_inr);
+}
