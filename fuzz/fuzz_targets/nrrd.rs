@@ -1,0 +1,17 @@
+//! Any bytes as an NRRD file: `read_nrrd` returns a volume or an error. The header may name
+//! data files; relative names resolve beside the scratch file (the file itself among them).
+#![no_main]
+
+use isocast::field::nrrd::read_nrrd;
+use libfuzzer_sys::fuzz_target;
+
+fuzz_target!(|data: &[u8]| {
+    let path = std::env::temp_dir().join(format!("isocast-fuzz-{}.nrrd", std::process::id()));
+    std::fs::write(&path, data).expect("the scratch file is written");
+    if let Ok(v) = read_nrrd(&path, 16 << 20) {
+        assert_eq!(v.data.len(), v.dims.element_product() as usize);
+        assert!(v.data.iter().all(|x| x.is_finite()));
+        assert!(v.spacing.is_finite() && v.spacing.min_element() > 0.0);
+        assert!(v.origin.is_finite());
+    }
+});
