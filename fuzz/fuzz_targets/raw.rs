@@ -12,8 +12,12 @@ fuzz_target!(|data: &[u8]| {
     let [kind, flags, offset, x, y, z, body @ ..] = data else {
         return;
     };
-    let sample = [SampleType::U8, SampleType::U16, SampleType::I16, SampleType::F32]
-        [*kind as usize % 4];
+    let sample = [
+        SampleType::U8,
+        SampleType::U16,
+        SampleType::I16,
+        SampleType::F32,
+    ][*kind as usize % 4];
     let offset = *offset as u64;
     let dims = if flags & 2 == 0 {
         // Dims straight from the input, up to 2^16 per axis.

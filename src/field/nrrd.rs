@@ -304,7 +304,8 @@ pub fn read_nrrd(path: &Path, max_bytes: u64) -> Result<Volume> {
     let mut out = Samples {
         sample: h.sample,
         big_endian: h.big_endian,
-        data: Vec::with_capacity(count),
+        count,
+        data: Vec::new(),
     };
     for (part, start) in &parts {
         read_part(path, part, *start, &h, per_part, &mut out)?;
@@ -791,12 +792,18 @@ fn printf(pattern: &str, n: i64) -> std::result::Result<String, String> {
 struct Samples {
     sample: Sample,
     big_endian: bool,
+    /// Samples the sizes call for, checked against the budget; reserved when the first
+    /// bytes arrive, so a file refused for its length allocates nothing.
+    count: usize,
     data: Vec<f32>,
 }
 
 impl Samples {
     /// Decodes whole samples; `bytes.len()` is a multiple of the sample size.
     fn push(&mut self, bytes: &[u8]) {
+        if self.data.capacity() == 0 {
+            self.data.reserve_exact(self.count);
+        }
         fn each<const N: usize>(
             out: &mut Vec<f32>,
             bytes: &[u8],
