@@ -4,8 +4,10 @@
 use isocast::field::Volume;
 use libfuzzer_sys::fuzz_target;
 
+mod scratch;
+
 fuzz_target!(|data: &[u8]| {
-    let path = std::env::temp_dir().join(format!("isocast-fuzz-{}.inr", std::process::id()));
+    let path = scratch::file("inr");
     std::fs::write(&path, data).expect("the scratch file is written");
     if let Ok(v) = Volume::read_inr(&path, 16 << 20) {
         assert_eq!(v.data.len(), v.dims.element_product() as usize);

@@ -5,8 +5,10 @@
 use isocast::field::nrrd::read_nrrd;
 use libfuzzer_sys::fuzz_target;
 
+mod scratch;
+
 fuzz_target!(|data: &[u8]| {
-    let path = std::env::temp_dir().join(format!("isocast-fuzz-{}.nrrd", std::process::id()));
+    let path = scratch::file("nrrd");
     std::fs::write(&path, data).expect("the scratch file is written");
     if let Ok(v) = read_nrrd(&path, 16 << 20) {
         assert_eq!(v.data.len(), v.dims.element_product() as usize);

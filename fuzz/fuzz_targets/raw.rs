@@ -8,6 +8,8 @@ use isocast::field::Volume;
 use isocast::field::volume::{RawLayout, SampleType};
 use libfuzzer_sys::fuzz_target;
 
+mod scratch;
+
 fuzz_target!(|data: &[u8]| {
     let [kind, flags, offset, x, y, z, body @ ..] = data else {
         return;
@@ -36,7 +38,7 @@ fuzz_target!(|data: &[u8]| {
         offset,
         spacing: DVec3::ONE,
     };
-    let path = std::env::temp_dir().join(format!("isocast-fuzz-{}.raw", std::process::id()));
+    let path = scratch::file("raw");
     std::fs::write(&path, body).expect("the scratch file is written");
     if let Ok(v) = Volume::read_raw(&path, &layout, 16 << 20) {
         assert_eq!(v.dims, dims);
