@@ -1077,3 +1077,36 @@ fn write_samples(w: &mut impl Write, data: &[f32]) -> std::io::Result<()> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn printf_expands_one_integer_conversion() {
+        assert_eq!(printf("s%03d.raw", 7).unwrap(), "s007.raw");
+        assert_eq!(printf("s%3d", 7).unwrap(), "s  7");
+        assert_eq!(printf("%d%%", -2).unwrap(), "-2%");
+        assert_eq!(printf("a%ub", 12).unwrap(), "a12b");
+        assert!(printf("plain.raw", 1).is_err(), "no conversion");
+        assert!(printf("%d_%d", 1).is_err(), "two conversions");
+        assert!(printf("%s", 1).is_err(), "not an integer conversion");
+        assert!(printf("%9999d", 1).is_err(), "absurd width");
+    }
+
+    #[test]
+    fn vectors_and_axis_alignment() {
+        let v = vectors("none (1, 0,0)  (0,2.5,0)(0,0,1e-3)").unwrap();
+        assert_eq!(v.len(), 4);
+        assert_eq!(v[0], None);
+        assert_eq!(v[2], Some(DVec3::new(0.0, 2.5, 0.0)));
+        assert!(vectors("(1,0)").is_err());
+        assert!(vectors("(1,0,0").is_err());
+        assert!(vectors("(1,nan,0)").is_err());
+        assert!(vectors("up").is_err());
+        assert_eq!(axis_aligned(DVec3::new(2.0, 1e-12, 0.0), 0), Some(2.0));
+        assert_eq!(axis_aligned(DVec3::new(2.0, 1e-6, 0.0), 0), None);
+        assert_eq!(axis_aligned(DVec3::new(0.0, -1.0, 0.0), 1), None);
+        assert_eq!(axis_aligned(DVec3::new(0.0, 0.0, 1.0), 0), None);
+    }
+}
