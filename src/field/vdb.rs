@@ -207,7 +207,7 @@ impl Vdb {
                 tree.name
             ));
         }
-        let max = crate::scene::MAX_DIM as i64;
+        let max = super::MAX_DIM as i64;
         if span.max_element() > max {
             return Err(format!(
                 "the active voxels of grid \"{}\" span {:?} voxels; the grid may have at most {max} nodes a side",
