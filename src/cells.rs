@@ -86,7 +86,7 @@ impl CellGrid {
                         let hi = (lo + UVec3::splat(grid.cell)).min(grid.dims - UVec3::ONE);
                         for (f, field) in scene.fields.iter().enumerate() {
                             sampled[f] = false;
-                            let cheap = field.lipschitz_bound(&grid, lo, hi);
+                            let cheap = field.bound(&grid, lo, hi);
                             bounds[f] = match cheap {
                                 Some(b) if Class::of(b.0, b.1) != Class::Mixed => b,
                                 _ => {

@@ -40,6 +40,30 @@ enum Command {
     Info(SceneArgs),
     /// Throughput sweeps: every combination, median render time and Mrays/s.
     Bench(BenchArgs),
+    /// Turn a triangle mesh (.ply, .off, .obj, .stl, optionally .gz) into a signed distance
+    /// volume (NRRD, float32, negative inside).
+    Voxelize(VoxelizeArgs),
+}
+
+#[derive(Args)]
+struct VoxelizeArgs {
+    /// The mesh file.
+    mesh: PathBuf,
+    /// Nodes along the longest side of the mesh's box (voxels are cubic).
+    #[arg(long, default_value_t = isocast::field::mesh::DEFAULT_RESOLUTION)]
+    resolution: u32,
+    /// Voxels from the surface within which distances are exact; beyond, ±band.
+    #[arg(long, default_value_t = isocast::field::mesh::DEFAULT_BAND)]
+    band: f64,
+    /// The NRRD file to write.
+    #[arg(long)]
+    out: PathBuf,
+    /// `raw` or `gzip`.
+    #[arg(long, default_value = "raw")]
+    encoding: String,
+    /// Memory budget for the mesh, the field and the written volume, in MiB.
+    #[arg(long, default_value_t = 8192)]
+    max_memory: u64,
 }
 
 #[derive(Args)]
@@ -183,6 +207,7 @@ fn main() -> ExitCode {
         }
         Command::Info(a) => info(a),
         Command::Bench(a) => bench(a),
+        Command::Voxelize(a) => voxelize(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -336,6 +361,53 @@ fn bench(a: BenchArgs) -> Result<()> {
     Ok(())
 }
 
+fn voxelize(a: VoxelizeArgs) -> Result<()> {
+    use isocast::field::mesh::{self, voxelize::Encoding};
+    let encoding = Encoding::parse(&a.encoding).ok_or_else(|| {
+        Error::Usage(format!(
+            "--encoding: expected raw or gzip, found '{}'",
+            a.encoding
+        ))
+    })?;
+    if !(2..=isocast::scene::MAX_DIM).contains(&a.resolution) {
+        return Err(Error::Usage(format!(
+            "--resolution: expected 2 to {} nodes, found {}",
+            isocast::scene::MAX_DIM,
+            a.resolution
+        )));
+    }
+    if !(a.band.is_finite() && (mesh::MIN_BAND..=64.0).contains(&a.band)) {
+        return Err(Error::Usage(format!(
+            "--band: expected {} to 64 voxels, found {}",
+            mesh::MIN_BAND,
+            a.band
+        )));
+    }
+    let v = mesh::voxelize::voxelize(
+        &a.mesh,
+        a.resolution,
+        a.band,
+        &a.out,
+        encoding,
+        a.max_memory.saturating_mul(1 << 20),
+    )?;
+    let g = &v.grid;
+    println!(
+        "{}: {} x {} x {} nodes, origin {:?}, spacing {}, {} triangles, {} band bricks; field {:.1} ms, write {:.1} ms",
+        a.out.display(),
+        g.dims.x,
+        g.dims.y,
+        g.dims.z,
+        g.origin.to_array(),
+        g.spacing.x,
+        v.triangles,
+        v.band_bricks,
+        v.sdf_ms,
+        v.write_ms
+    );
+    Ok(())
+}
+
 fn info(a: SceneArgs) -> Result<()> {
     let (scene, load_ms) = load(&a)?;
     let (iso, build_ms) = isocast::build(&scene, a.leaf_cells)?;
@@ -355,6 +427,22 @@ fn info(a: SceneArgs) -> Result<()> {
         let kind = match &f.source {
             isocast::field::Source::Primitive(p) => p.kind().to_string(),
             isocast::field::Source::Volume(v) => format!("volume {:?}", v.dims.to_array()),
+            isocast::field::Source::Mesh(m) => format!(
+                "mesh {}, {} vertices, {} triangles, band {} voxels, {} band bricks of {}, {} bytes",
+                m.path,
+                m.vertices,
+                m.sdf.triangles,
+                m.band_voxels,
+                m.sdf.band_bricks,
+                m.sdf
+                    .dims()
+                    .to_array()
+                    .map(|d| d.div_ceil(8))
+                    .iter()
+                    .map(|&b| b as u64)
+                    .product::<u64>(),
+                m.sdf.memory_bytes()
+            ),
         };
         println!("field        {:<10} {kind}, iso {}", f.name, f.iso);
     }

@@ -1,16 +1,19 @@
 //! Sources of scalar fields and the grid they are sampled on (SPEC 1).
 //!
 //! A field is anything that gives a value at each grid node: an exact signed distance of a
-//! primitive, or a volume read from a file. Every field is normalised so that its surface is 0
+//! primitive, a volume read from a file, or the narrow-band signed distance of a triangle mesh
+//! (`mesh`), computed on the scene grid when the scene is loaded. Every field is normalised so that its surface is 0
 //! and inside is negative; [`Field::node_value`] returns the normalised value. Nothing here is
 //! dense unless the source itself is (a volume file): primitives are evaluated at the nodes on
-//! demand, and only the cells that the surface passes keep their samples (see `cells`).
+//! demand, a mesh keeps only the bricks near its surface, and only the cells that the surface passes keep their samples (see `cells`).
 
+pub mod mesh;
 pub mod primitive;
 pub mod volume;
 
 use glam::{DVec3, UVec3};
 
+pub use mesh::MeshField;
 pub use primitive::Primitive;
 pub use volume::Volume;
 
@@ -55,6 +58,7 @@ impl Grid {
 pub enum Source {
     Primitive(Primitive),
     Volume(Volume),
+    Mesh(MeshField),
 }
 
 /// One named field of a scene, with its normalisation: the stored value is
@@ -78,25 +82,34 @@ impl Field {
         match &self.source {
             Source::Primitive(p) => self.normalise(p.distance(grid.node_world(i, j, k))),
             Source::Volume(v) => self.normalise(v.value(i, j, k) as f64),
+            Source::Mesh(m) => self.normalise(m.sdf.value(i, j, k) as f64),
         }
     }
 
-    /// A cheap bound on the normalised field over the grid-space box `[lo, hi]`, when the
-    /// source has one: exact distances are 1-Lipschitz in world units, so the value at the box
-    /// centre ± the half diagonal bounds every node in the box. Volumes have no such bound.
-    pub fn lipschitz_bound(&self, grid: &Grid, lo: UVec3, hi: UVec3) -> Option<(f32, f32)> {
-        let Source::Primitive(p) = &self.source else {
-            return None;
-        };
-        let wlo = grid.origin + lo.as_dvec3() * grid.spacing;
-        let whi = grid.origin + hi.as_dvec3() * grid.spacing;
-        let centre = (wlo + whi) * 0.5;
-        let radius = (whi - wlo).length() * 0.5;
-        let d = p.distance(centre) - self.iso;
-        let d = if self.inside_above { -d } else { d };
-        // A margin so that rounding of the f32 node values can never flip a sign the bound
-        // declared constant.
-        let slack = radius * (1.0 + 1e-6) + 1e-6 * (1.0 + d.abs());
-        Some(((d - slack) as f32, (d + slack) as f32))
+    /// A bound on the normalised field over the nodes of the grid-space box `[lo, hi]` that
+    /// costs less than sampling them, when the source has one. Exact distances are 1-Lipschitz
+    /// in world units, so the value at the box centre ± the half diagonal bounds every node in
+    /// the box. A mesh field answers for boxes that lie wholly in bricks holding only a sign:
+    /// every node there has the clamped value ±band, exactly. Volumes have no such bound.
+    pub fn bound(&self, grid: &Grid, lo: UVec3, hi: UVec3) -> Option<(f32, f32)> {
+        match &self.source {
+            Source::Primitive(p) => {
+                let wlo = grid.origin + lo.as_dvec3() * grid.spacing;
+                let whi = grid.origin + hi.as_dvec3() * grid.spacing;
+                let centre = (wlo + whi) * 0.5;
+                let radius = (whi - wlo).length() * 0.5;
+                let d = p.distance(centre) - self.iso;
+                let d = if self.inside_above { -d } else { d };
+                // A margin so that rounding of the f32 node values can never flip a sign the
+                // bound declared constant.
+                let slack = radius * (1.0 + 1e-6) + 1e-6 * (1.0 + d.abs());
+                Some(((d - slack) as f32, (d + slack) as f32))
+            }
+            Source::Mesh(m) => {
+                let v = self.normalise(m.sdf.constant(lo, hi)? as f64);
+                Some((v, v))
+            }
+            Source::Volume(_) => None,
+        }
     }
 }

@@ -13,6 +13,7 @@ use toml::Spanned;
 use super::{CameraSpec, Light, LoadLimits, Material, Scene};
 use crate::csg::{Expr, MAX_STACK, Op};
 use crate::error::{Error, Result};
+use crate::field::mesh::{self, MeshField, MeshSdf, TriMesh};
 use crate::field::volume::{RawLayout, SampleType};
 use crate::field::{Field, Grid, Primitive, Source, Volume};
 
@@ -213,7 +214,8 @@ pub fn parse(text: &str, file: &str, dir: &Path, limits: &LoadLimits) -> Result<
         None => None,
     };
 
-    let mut fields = Vec::with_capacity(fields_doc.len());
+    // Fields in name order; a mesh waits for the grid, which may be fitted around it.
+    let mut parsed: Vec<Parsed> = Vec::with_capacity(fields_doc.len());
     for (name, fd) in &fields_doc {
         let span = fd.span();
         let key = |k: &str| format!("fields.{name}.{k}");
@@ -254,6 +256,12 @@ pub fn parse(text: &str, file: &str, dir: &Path, limits: &LoadLimits) -> Result<
         let iso = fd.iso.unwrap_or(0.0);
         finite(&cx, &span, &key("iso"), &[iso])?;
         let source = if let Some(path) = &fd.file {
+            if let Some(k) = fd.layout_key(&["resolution", "band"]) {
+                return Err(cx.err(
+                    span.clone(),
+                    format!("{}: only mesh fields take this key", key(k)),
+                ));
+            }
             let (vol, vgrid) = read_file_field(&cx, &span, name, fd, &dir.join(path), limits)?;
             match &grid {
                 None => grid = Some(vgrid),
@@ -274,10 +282,15 @@ pub fn parse(text: &str, file: &str, dir: &Path, limits: &LoadLimits) -> Result<
                         let d = d.get_ref();
                         d.origin.is_some() || d.spacing.is_some()
                     });
-                    if fields
-                        .iter()
-                        .any(|f: &Field| matches!(f.source, Source::Volume(_)))
-                        || stated == Some(true)
+                    if parsed.iter().any(|p| {
+                        matches!(
+                            p,
+                            Parsed::Ready(Field {
+                                source: Source::Volume(_),
+                                ..
+                            })
+                        )
+                    }) || stated == Some(true)
                     {
                         return Err(cx.err(
                             span,
@@ -296,11 +309,16 @@ pub fn parse(text: &str, file: &str, dir: &Path, limits: &LoadLimits) -> Result<
                 Some(_) => {}
             }
             Source::Volume(vol)
-        } else if fd.mesh.is_some() {
-            return Err(cx.err(
-                span,
-                format!("fields.{name}.mesh: mesh fields are not supported by this build yet"),
-            ));
+        } else if let Some(path) = &fd.mesh {
+            parsed.push(Parsed::Mesh(read_mesh_field(
+                &cx,
+                &span,
+                name,
+                fd,
+                &dir.join(path),
+                limits,
+            )?));
+            continue;
         } else {
             if let Some(k) = fd.layout_key(&[
                 "dims",
@@ -318,21 +336,71 @@ pub fn parse(text: &str, file: &str, dir: &Path, limits: &LoadLimits) -> Result<
             }
             Source::Primitive(primitive(&cx, &span, name, fd)?)
         };
-        fields.push(Field {
+        parsed.push(Parsed::Ready(Field {
             name: name.clone(),
             source,
             iso,
             inside_above,
-        });
+        }));
     }
 
-    let Some(grid) = grid else {
-        return Err(Error::scene(
-            file,
-            None,
-            "no [grid] table, and no file field defines the grid",
-        ));
+    let meshes: Vec<&PendingMesh> = parsed
+        .iter()
+        .filter_map(|p| match p {
+            Parsed::Mesh(m) => Some(m),
+            Parsed::Ready(_) => None,
+        })
+        .collect();
+    let grid = match grid {
+        Some(g) => {
+            // A mesh is sampled on a grid that something else defines: its resolution would
+            // be silently ignored, so it is refused.
+            if let Some(m) = meshes.iter().find(|m| m.resolution.is_some()) {
+                return Err(cx.err(
+                    m.span.clone(),
+                    format!(
+                        "fields.{}.resolution: the scene grid comes from [grid] or a file field, and the mesh is sampled on it; remove resolution",
+                        m.name
+                    ),
+                ));
+            }
+            g
+        }
+        None if !meshes.is_empty() => fitted_grid(&cx, &meshes)?,
+        None => {
+            return Err(Error::scene(
+                file,
+                None,
+                "no [grid] table, and no file or mesh field defines the grid",
+            ));
+        }
     };
+    let mut fields = Vec::with_capacity(parsed.len());
+    for p in parsed {
+        fields.push(match p {
+            Parsed::Ready(f) => f,
+            Parsed::Mesh(m) => {
+                let sdf =
+                    MeshSdf::build(&m.mesh, &grid, m.band, limits.max_memory).map_err(|e| {
+                        cx.err(
+                            m.span.clone(),
+                            format!("fields.{}.mesh: {}: {e}", m.name, m.path.display()),
+                        )
+                    })?;
+                Field {
+                    name: m.name,
+                    source: Source::Mesh(MeshField {
+                        path: m.path.display().to_string(),
+                        vertices: m.mesh.vertices.len(),
+                        band_voxels: m.band,
+                        sdf: std::sync::Arc::new(sdf),
+                    }),
+                    iso: m.iso,
+                    inside_above: m.inside_above,
+                }
+            }
+        });
+    }
 
     let names: Vec<String> = fields.iter().map(|f| f.name.clone()).collect();
     let csg = match &doc.csg {
@@ -498,6 +566,109 @@ fn primitive(cx: &Ctx, span: &Range<usize>, name: &str, fd: &FieldDoc) -> Result
         }
     } else {
         unreachable!("exactly one source was checked before")
+    })
+}
+
+/// A field as read from the scene: ready, or a mesh waiting for the grid.
+enum Parsed {
+    Ready(Field),
+    Mesh(PendingMesh),
+}
+
+struct PendingMesh {
+    name: String,
+    path: std::path::PathBuf,
+    span: Range<usize>,
+    mesh: TriMesh,
+    /// As the scene gave it: only a fitted grid uses it.
+    resolution: Option<u32>,
+    band: f64,
+    iso: f64,
+    inside_above: bool,
+}
+
+fn read_mesh_field(
+    cx: &Ctx,
+    span: &Range<usize>,
+    name: &str,
+    fd: &FieldDoc,
+    path: &Path,
+    limits: &LoadLimits,
+) -> Result<PendingMesh> {
+    let key = |k: &str| format!("fields.{name}.{k}");
+    if let Some(k) = fd.layout_key(&["dims", "type", "endian", "offset", "spacing"]) {
+        return Err(cx.err(
+            span.clone(),
+            format!(
+                "{}: a mesh field takes only resolution and band besides iso and inside",
+                key(k)
+            ),
+        ));
+    }
+    let resolution = match fd.resolution {
+        None => None,
+        Some(r) if (2..=MAX_DIM as i64).contains(&r) => Some(r as u32),
+        Some(r) => {
+            return Err(cx.err(
+                span.clone(),
+                format!(
+                    "{}: expected 2 to {MAX_DIM} nodes, found {r}",
+                    key("resolution")
+                ),
+            ));
+        }
+    };
+    let band = fd.band.unwrap_or(mesh::DEFAULT_BAND);
+    if !(band.is_finite() && (mesh::MIN_BAND..=64.0).contains(&band)) {
+        return Err(cx.err(
+            span.clone(),
+            format!(
+                "{}: expected {} to 64 voxels, found {band}",
+                key("band"),
+                mesh::MIN_BAND
+            ),
+        ));
+    }
+    let mesh = TriMesh::read(path, limits.max_memory).map_err(|e| match e {
+        Error::Io { path, source } => cx.err(
+            span.clone(),
+            format!("{}: {}: {source}", key("mesh"), path.display()),
+        ),
+        other => cx.err(span.clone(), format!("{}: {other}", key("mesh"))),
+    })?;
+    let inside_above = fd.inside.as_deref() == Some("above");
+    Ok(PendingMesh {
+        name: name.to_string(),
+        path: path.to_path_buf(),
+        span: span.clone(),
+        mesh,
+        resolution,
+        band,
+        iso: fd.iso.unwrap_or(0.0),
+        inside_above,
+    })
+}
+
+/// The grid fitted around every mesh of a scene that has no other grid: the union of their
+/// boxes, the finest resolution and the widest band any of them asks for.
+fn fitted_grid(cx: &Ctx, meshes: &[&PendingMesh]) -> Result<Grid> {
+    let (mut lo, mut hi) = (DVec3::INFINITY, DVec3::NEG_INFINITY);
+    for m in meshes {
+        let (a, b) = m.mesh.bounds();
+        lo = lo.min(a);
+        hi = hi.max(b);
+    }
+    let resolution = meshes
+        .iter()
+        .map(|m| m.resolution.unwrap_or(mesh::DEFAULT_RESOLUTION))
+        .max()
+        .unwrap_or(mesh::DEFAULT_RESOLUTION);
+    let band = meshes.iter().map(|m| m.band).fold(0.0, f64::max);
+    mesh::fit_grid(lo, hi, resolution, band).map_err(|e| {
+        cx.err(
+            meshes[0].span.clone(),
+            format!("fields.{}: {e}", meshes[0].name),
+        )
     })
 }
 

@@ -7,6 +7,8 @@
 mod builtin;
 mod file;
 
+pub use file::MAX_DIM;
+
 use std::path::Path;
 
 use glam::{DVec3, Vec3};

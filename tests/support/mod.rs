@@ -153,6 +153,7 @@ pub fn to_exact(scene: &Scene) -> (Vec<exact::Prim>, exact::Csg) {
                     },
                 },
                 Source::Volume(_) => panic!("the reference has no volumes"),
+                Source::Mesh(_) => panic!("the reference has no meshes"),
             }
         })
         .collect();

@@ -1,0 +1,170 @@
+//! The generalised winding number of a triangle mesh (Jacobson et al. 2013), evaluated fast
+//! with a bounding volume hierarchy (Barill et al. 2018, "Fast Winding Numbers for Soups and
+//! Clouds").
+//!
+//! w(q) = Σ Ω_t(q) / 4π over the triangles, Ω_t the signed solid angle; it is 1 inside a
+//! closed outward-oriented mesh, 0 outside, and degrades gracefully where the mesh has holes,
+//! which is why it decides the sign where the mesh itself cannot. A node of the hierarchy
+//! whose triangles are all far from q (distance > `BETA` × its radius) counts as one dipole:
+//! its area-weighted normal sum at its area-weighted centroid. Nearby nodes are opened down
+//! to their triangles, whose solid angles are exact (van Oosterom and Strackee 1983).
+//!
+//! Invariants: `tris` holds the triangles in hierarchy order; node `i` covers
+//! `tris[start..start + count]`, and an inner node's children are `left` and `left + 1`.
+
+use glam::DVec3;
+
+/// Far-field threshold, in node radii: Barill et al.'s accuracy parameter.
+const BETA: f64 = 2.0;
+/// Triangles per leaf.
+const LEAF: usize = 8;
+
+#[derive(Clone, Debug)]
+struct Node {
+    /// Area-weighted centroid of the node's triangles.
+    centre: DVec3,
+    /// Distance from `centre` to the farthest vertex of the node's triangles.
+    radius: f64,
+    /// Σ area × unit normal = ½ Σ (b − a) × (c − a).
+    normal: DVec3,
+    /// Leaf: first triangle; inner: index of the left child (the right one follows it).
+    left: u32,
+    /// Triangles of a leaf; 0 for an inner node.
+    count: u32,
+}
+
+#[derive(Clone, Debug)]
+pub struct WindingTree {
+    nodes: Vec<Node>,
+    tris: Vec<[DVec3; 3]>,
+}
+
+impl WindingTree {
+    pub fn new(tris: Vec<[DVec3; 3]>) -> WindingTree {
+        let mut tree = WindingTree {
+            nodes: Vec::with_capacity(2 * tris.len() / LEAF + 1),
+            tris,
+        };
+        let mut centroids: Vec<DVec3> = tree
+            .tris
+            .iter()
+            .map(|t| (t[0] + t[1] + t[2]) / 3.0)
+            .collect();
+        let n = tree.tris.len();
+        tree.nodes.push(Node {
+            centre: DVec3::ZERO,
+            radius: 0.0,
+            normal: DVec3::ZERO,
+            left: 0,
+            count: 0,
+        });
+        tree.build(0, 0, n, &mut centroids);
+        tree
+    }
+
+    /// Fills node `at` for triangles `start..end`, splitting at the median of the longest
+    /// axis of their centroids.
+    fn build(&mut self, at: usize, start: usize, end: usize, centroids: &mut [DVec3]) {
+        let mut normal = DVec3::ZERO;
+        let mut weighted = DVec3::ZERO;
+        let mut area = 0.0;
+        for t in &self.tris[start..end] {
+            let n = 0.5 * (t[1] - t[0]).cross(t[2] - t[0]);
+            let a = n.length();
+            normal += n;
+            weighted += a * (t[0] + t[1] + t[2]) / 3.0;
+            area += a;
+        }
+        let centre = if area > 0.0 {
+            weighted / area
+        } else {
+            self.tris[start][0]
+        };
+        let radius = self.tris[start..end]
+            .iter()
+            .flatten()
+            .map(|v| v.distance(centre))
+            .fold(0.0, f64::max);
+        self.nodes[at] = Node {
+            centre,
+            radius,
+            normal,
+            left: start as u32,
+            count: (end - start) as u32,
+        };
+        if end - start <= LEAF {
+            return;
+        }
+        let (lo, hi) = centroids[start..end]
+            .iter()
+            .fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), &c| {
+                (lo.min(c), hi.max(c))
+            });
+        let ext = hi - lo;
+        let axis = if ext.x >= ext.y && ext.x >= ext.z {
+            0
+        } else if ext.y >= ext.z {
+            1
+        } else {
+            2
+        };
+        // Sort triangles and centroids together by the split axis around the median.
+        let mid = (end - start) / 2;
+        let mut order: Vec<usize> = (0..end - start).collect();
+        order.select_nth_unstable_by(mid, |&a, &b| {
+            centroids[start + a][axis].total_cmp(&centroids[start + b][axis])
+        });
+        let tris: Vec<[DVec3; 3]> = order.iter().map(|&i| self.tris[start + i]).collect();
+        let cents: Vec<DVec3> = order.iter().map(|&i| centroids[start + i]).collect();
+        self.tris[start..end].copy_from_slice(&tris);
+        centroids[start..end].copy_from_slice(&cents);
+        let left = self.nodes.len();
+        self.nodes[at].left = left as u32;
+        self.nodes[at].count = 0;
+        let blank = self.nodes[at].clone();
+        self.nodes.push(blank.clone());
+        self.nodes.push(blank);
+        self.build(left, start, start + mid, centroids);
+        self.build(left + 1, start + mid, end, centroids);
+    }
+
+    /// The winding number at `q`: about 1 inside, 0 outside.
+    pub fn winding_number(&self, q: DVec3) -> f64 {
+        let mut sum = 0.0;
+        let mut stack = [0u32; 64];
+        let mut top = 1;
+        while top > 0 {
+            top -= 1;
+            let node = &self.nodes[stack[top] as usize];
+            let r = node.centre - q;
+            let d = r.length();
+            if d > BETA * node.radius {
+                // Far field: one dipole.
+                sum += node.normal.dot(r) / (d * d * d);
+            } else if node.count > 0 {
+                // Near leaf: exact solid angles.
+                let s = node.left as usize;
+                for t in &self.tris[s..s + node.count as usize] {
+                    sum += solid_angle(t, q);
+                }
+            } else {
+                stack[top] = node.left;
+                stack[top + 1] = node.left + 1;
+                top += 2;
+            }
+        }
+        sum / (4.0 * std::f64::consts::PI)
+    }
+}
+
+/// The signed solid angle of triangle `t` seen from `q`: positive when q is on the side its
+/// normal `(b − a) × (c − a)` points away from.
+pub fn solid_angle(t: &[DVec3; 3], q: DVec3) -> f64 {
+    let a = t[0] - q;
+    let b = t[1] - q;
+    let c = t[2] - q;
+    let (la, lb, lc) = (a.length(), b.length(), c.length());
+    let det = a.dot(b.cross(c));
+    let den = la * lb * lc + a.dot(b) * lc + b.dot(c) * la + c.dot(a) * lb;
+    2.0 * det.atan2(den)
+}
