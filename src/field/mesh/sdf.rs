@@ -7,7 +7,9 @@
 //! is below `band`, the node keeps ±distance; the sign comes from the angle-weighted
 //! pseudo-normal of the closest feature (Bærentzen and Aanæs 2005), which is exact for a closed,
 //! consistently oriented mesh, and from the winding number (`winding`) where the feature is
-//! on a hole's rim or a non-manifold edge, so holes do not flip the sign.
+//! on a hole's rim or a non-manifold edge, so holes do not flip the sign. Real meshes fold and
+//! intersect themselves, which misleads a pseudo-normal here and there; neighbours whose signs
+//! cannot both be right are therefore settled by the winding number too (`repair`).
 //!
 //! Every other node holds the clamped value ±`band`. Its sign inside a band brick spreads from
 //! its axis neighbours: a node farther than `band` from the surface cannot be joined to a
@@ -384,6 +386,7 @@ impl BrickCtx<'_> {
                 }
             }
         }
+        self.repair(n0, n1, &best, &mut sign, &mut vals);
         let mut head = 0;
         while head < queue.len() {
             let p = queue[head];
@@ -417,6 +420,90 @@ impl BrickCtx<'_> {
             }
         }
         BrickResult::Values(vals)
+    }
+
+    /// Checks the pseudo-normal signs of a brick's band nodes against each other and puts the
+    /// winding number's sign where they contradict. Two axis neighbours whose distances add up
+    /// to more than the voxel between them cannot have the surface between them, so they must
+    /// share a sign; where they do not (a fold or self-intersection of the mesh misleads the
+    /// pseudo-normal), both are decided by the winding number, and so, in turn, are the
+    /// neighbours that a changed sign contradicts, until the brick agrees with itself.
+    fn repair(
+        &self,
+        n0: UVec3,
+        n1: UVec3,
+        best: &[u32; BRICK_LEN],
+        sign: &mut [u8; BRICK_LEN],
+        vals: &mut [f32],
+    ) {
+        let g = self.grid;
+        let side = BRICK as usize;
+        let stride = [1, side, side * side];
+        let at = |p: UVec3| {
+            let l = p - n0;
+            (l.x + BRICK * (l.y + BRICK * l.z)) as usize
+        };
+        // Band neighbours of a node along each axis, with the voxel length between them.
+        let neighbours = |p: UVec3| {
+            let mut out = [(0usize, 0.0f64); 6];
+            let mut n = 0;
+            for axis in 0..3 {
+                if p[axis] > n0[axis] {
+                    out[n] = (at(p) - stride[axis], g.spacing[axis]);
+                    n += 1;
+                }
+                if p[axis] < n1[axis] {
+                    out[n] = (at(p) + stride[axis], g.spacing[axis]);
+                    n += 1;
+                }
+            }
+            (out, n)
+        };
+        let node = |i: usize| {
+            n0 + UVec3::new(
+                (i % side) as u32,
+                ((i / side) % side) as u32,
+                (i / (side * side)) as u32,
+            )
+        };
+        let contradicts = |a: usize, b: usize, h: f64, sign: &[u8; BRICK_LEN], vals: &[f32]| {
+            best[b] != NONE
+                && sign[a] != sign[b]
+                && (vals[a].abs() as f64 + vals[b].abs() as f64) > h * (1.0 + 1e-6)
+        };
+        let mut work = vec![];
+        for (a, &t) in best.iter().enumerate() {
+            if t == NONE {
+                continue;
+            }
+            let (nb, n) = neighbours(node(a));
+            if nb[..n]
+                .iter()
+                .any(|&(b, h)| contradicts(a, b, h, sign, vals))
+            {
+                work.push(a);
+            }
+        }
+        let mut verified = [false; BRICK_LEN];
+        while let Some(a) = work.pop() {
+            if verified[a] {
+                continue;
+            }
+            verified[a] = true;
+            let p = node(a);
+            let inside = (self.inside_at)(g.node_world(p.x, p.y, p.z));
+            if inside == (sign[a] == 2) {
+                continue;
+            }
+            sign[a] = if inside { 2 } else { 1 };
+            vals[a] = -vals[a];
+            let (nb, n) = neighbours(p);
+            for &(b, h) in &nb[..n] {
+                if !verified[b] && contradicts(a, b, h, sign, vals) {
+                    work.push(b);
+                }
+            }
+        }
     }
 
     /// Whether `p` is inside, judged at its closest point on triangle `t`.

@@ -39,93 +39,41 @@ pub struct WindingTree {
     tris: Vec<[DVec3; 3]>,
 }
 
+/// Per-triangle sums the hierarchy is built from, computed once.
+struct Prim {
+    centroid: DVec3,
+    /// ½ (b − a) × (c − a): area times unit normal.
+    normal: DVec3,
+    area: f64,
+}
+
 impl WindingTree {
     pub fn new(tris: Vec<[DVec3; 3]>) -> WindingTree {
-        let mut tree = WindingTree {
-            nodes: Vec::with_capacity(2 * tris.len() / LEAF + 1),
-            tris,
-        };
-        let mut centroids: Vec<DVec3> = tree
-            .tris
+        let prims: Vec<Prim> = tris
             .iter()
-            .map(|t| (t[0] + t[1] + t[2]) / 3.0)
+            .map(|t| {
+                let normal = 0.5 * (t[1] - t[0]).cross(t[2] - t[0]);
+                Prim {
+                    centroid: (t[0] + t[1] + t[2]) / 3.0,
+                    normal,
+                    area: normal.length(),
+                }
+            })
             .collect();
-        let n = tree.tris.len();
-        tree.nodes.push(Node {
+        let mut order: Vec<u32> = (0..tris.len() as u32).collect();
+        let mut nodes = Vec::with_capacity(2 * tris.len() / LEAF + 1);
+        nodes.push(Node {
             centre: DVec3::ZERO,
             radius: 0.0,
             normal: DVec3::ZERO,
             left: 0,
             count: 0,
         });
-        tree.build(0, 0, n, &mut centroids);
-        tree
-    }
-
-    /// Fills node `at` for triangles `start..end`, splitting at the median of the longest
-    /// axis of their centroids.
-    fn build(&mut self, at: usize, start: usize, end: usize, centroids: &mut [DVec3]) {
-        let mut normal = DVec3::ZERO;
-        let mut weighted = DVec3::ZERO;
-        let mut area = 0.0;
-        for t in &self.tris[start..end] {
-            let n = 0.5 * (t[1] - t[0]).cross(t[2] - t[0]);
-            let a = n.length();
-            normal += n;
-            weighted += a * (t[0] + t[1] + t[2]) / 3.0;
-            area += a;
+        build(&mut nodes, 0, 0, &mut order, &prims, &tris);
+        WindingTree {
+            nodes,
+            tris: order.iter().map(|&i| tris[i as usize]).collect(),
         }
-        let centre = if area > 0.0 {
-            weighted / area
-        } else {
-            self.tris[start][0]
-        };
-        let radius = self.tris[start..end]
-            .iter()
-            .flatten()
-            .map(|v| v.distance(centre))
-            .fold(0.0, f64::max);
-        self.nodes[at] = Node {
-            centre,
-            radius,
-            normal,
-            left: start as u32,
-            count: (end - start) as u32,
-        };
-        if end - start <= LEAF {
-            return;
-        }
-        let (lo, hi) = centroids[start..end]
-            .iter()
-            .fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), &c| {
-                (lo.min(c), hi.max(c))
-            });
-        let ext = hi - lo;
-        let axis = if ext.x >= ext.y && ext.x >= ext.z {
-            0
-        } else if ext.y >= ext.z {
-            1
-        } else {
-            2
-        };
-        // Sort triangles and centroids together by the split axis around the median.
-        let mid = (end - start) / 2;
-        let mut order: Vec<usize> = (0..end - start).collect();
-        order.select_nth_unstable_by(mid, |&a, &b| {
-            centroids[start + a][axis].total_cmp(&centroids[start + b][axis])
-        });
-        let tris: Vec<[DVec3; 3]> = order.iter().map(|&i| self.tris[start + i]).collect();
-        let cents: Vec<DVec3> = order.iter().map(|&i| centroids[start + i]).collect();
-        self.tris[start..end].copy_from_slice(&tris);
-        centroids[start..end].copy_from_slice(&cents);
-        let left = self.nodes.len();
-        self.nodes[at].left = left as u32;
-        self.nodes[at].count = 0;
-        let blank = self.nodes[at].clone();
-        self.nodes.push(blank.clone());
-        self.nodes.push(blank);
-        self.build(left, start, start + mid, centroids);
-        self.build(left + 1, start + mid, end, centroids);
     }
 
     /// The winding number at `q`: about 1 inside, 0 outside.
@@ -167,4 +115,71 @@ pub fn solid_angle(t: &[DVec3; 3], q: DVec3) -> f64 {
     let det = a.dot(b.cross(c));
     let den = la * lb * lc + a.dot(b) * lc + b.dot(c) * la + c.dot(a) * lb;
     2.0 * det.atan2(den)
+}
+
+/// Fills node `at` for the triangles `order` (which start at `start` in the final order),
+/// splitting at the median of the longest axis of their centroids; `order` is permuted in
+/// place so that every node's triangles end up contiguous.
+fn build(
+    nodes: &mut Vec<Node>,
+    at: usize,
+    start: usize,
+    order: &mut [u32],
+    prims: &[Prim],
+    tris: &[[DVec3; 3]],
+) {
+    let mut normal = DVec3::ZERO;
+    let mut weighted = DVec3::ZERO;
+    let mut area = 0.0;
+    let (mut lo, mut hi) = (DVec3::INFINITY, DVec3::NEG_INFINITY);
+    for &i in order.iter() {
+        let p = &prims[i as usize];
+        normal += p.normal;
+        weighted += p.area * p.centroid;
+        area += p.area;
+        lo = lo.min(p.centroid);
+        hi = hi.max(p.centroid);
+    }
+    let centre = if area > 0.0 {
+        weighted / area
+    } else {
+        prims[order[0] as usize].centroid
+    };
+    let radius = order
+        .iter()
+        .flat_map(|&i| tris[i as usize])
+        .map(|v| v.distance_squared(centre))
+        .fold(0.0, f64::max)
+        .sqrt();
+    nodes[at] = Node {
+        centre,
+        radius,
+        normal,
+        left: start as u32,
+        count: order.len() as u32,
+    };
+    if order.len() <= LEAF {
+        return;
+    }
+    let ext = hi - lo;
+    let axis = if ext.x >= ext.y && ext.x >= ext.z {
+        0
+    } else if ext.y >= ext.z {
+        1
+    } else {
+        2
+    };
+    let mid = order.len() / 2;
+    order.select_nth_unstable_by(mid, |&a, &b| {
+        prims[a as usize].centroid[axis].total_cmp(&prims[b as usize].centroid[axis])
+    });
+    let left = nodes.len();
+    nodes[at].left = left as u32;
+    nodes[at].count = 0;
+    let blank = nodes[at].clone();
+    nodes.push(blank.clone());
+    nodes.push(blank);
+    let (a, b) = order.split_at_mut(mid);
+    build(nodes, left, start, a, prims, tris);
+    build(nodes, left + 1, start + mid, b, prims, tris);
 }
