@@ -404,7 +404,16 @@ impl ply_rs_bw::ply::PropertyAccess for PlyFace {
 fn read_ply(bytes: &[u8], max_bytes: u64) -> std::result::Result<TriMesh, String> {
     use ply_rs_bw::parser::{Parser, Reader};
     use ply_rs_bw::ply::{DefaultElement, PropertyType, ScalarType};
-    let ply_err = |e: ply_rs_bw::parser::ParseError| format!("PLY: {e}");
+    // The parser's messages can run over several lines; errors here are one line.
+    let ply_err = |e: ply_rs_bw::parser::ParseError| {
+        let text = e.to_string();
+        let parts: Vec<&str> = text
+            .lines()
+            .map(str::trim)
+            .filter(|l| !l.is_empty())
+            .collect();
+        format!("PLY: {}", parts.join(": "))
+    };
     if !bytes.starts_with(b"ply") {
         return Err("not a PLY file (it does not start with \"ply\")".into());
     }
@@ -541,7 +550,8 @@ fn read_stl(bytes: &[u8], max_bytes: u64) -> std::result::Result<TriMesh, String
             }
             return Ok(mesh);
         }
-        if !bytes.trim_ascii_start().starts_with(b"solid") {
+        // A binary file whose header happens to start with "solid" is not text either.
+        if !bytes.trim_ascii_start().starts_with(b"solid") || std::str::from_utf8(bytes).is_err() {
             return Err(format!(
                 "binary STL: the header declares {n} triangles, {} bytes, but the file has {} (truncated?)",
                 binary_len(n),
