@@ -183,6 +183,23 @@ fn ply_binary(v: &[DVec3], f: &[[u32; 3]]) -> Vec<u8> {
     b
 }
 
+fn ply_big_endian(v: &[DVec3], f: &[[u32; 3]]) -> Vec<u8> {
+    let mut b = ply_header("binary_big_endian", v.len(), f.len()).into_bytes();
+    for p in v {
+        for c in p.to_array() {
+            b.extend_from_slice(&c.to_be_bytes());
+        }
+        b.push(7);
+    }
+    for t in f {
+        b.push(3);
+        for i in t {
+            b.extend_from_slice(&(*i as i32).to_be_bytes());
+        }
+    }
+    b
+}
+
 fn gzip(bytes: &[u8]) -> Vec<u8> {
     let mut z = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::default());
     z.write_all(bytes).unwrap();
@@ -299,6 +316,7 @@ fn an_icosphere_in_every_format_is_the_sphere_distance() {
     write_off(&d.join("s.off"), &v, &f);
     std::fs::write(d.join("s.ply"), ply_ascii(&v, &f)).unwrap();
     std::fs::write(d.join("b.ply"), ply_binary(&v, &f)).unwrap();
+    std::fs::write(d.join("be.ply"), ply_big_endian(&v, &f)).unwrap();
     std::fs::write(d.join("s.ply.gz"), gzip(&ply_ascii(&v, &f))).unwrap();
     std::fs::write(d.join("s.obj"), obj(&v, &f, false)).unwrap();
     std::fs::write(d.join("s.stl"), stl_ascii(&v, &f)).unwrap();

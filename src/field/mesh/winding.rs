@@ -7,7 +7,9 @@
 //! which is why it decides the sign where the mesh itself cannot. A node of the hierarchy
 //! whose triangles are all far from q (distance > `BETA` × its radius) counts as one dipole:
 //! its area-weighted normal sum at its area-weighted centroid. Nearby nodes are opened down
-//! to their triangles, whose solid angles are exact (van Oosterom and Strackee 1983).
+//! to their triangles, whose solid angles are exact (van Oosterom and Strackee 1983). Only the
+//! first-order (dipole) term of Barill et al.'s expansion is kept: the result is a few per cent
+//! off, and it is only ever compared with 0.5.
 //!
 //! Invariants: `tris` holds the triangles in hierarchy order; node `i` covers
 //! `tris[start..start + count]`, and an inner node's children are `left` and `left + 1`.
@@ -182,4 +184,77 @@ fn build(
     let (a, b) = order.split_at_mut(mid);
     build(nodes, left, start, a, prims, tris);
     build(nodes, left + 1, start + mid, b, prims, tris);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The unit octahedron, outward, each face cut flat into 4^`level` triangles: enough of
+    /// them that the hierarchy has far nodes.
+    fn octahedron(level: u32) -> Vec<[DVec3; 3]> {
+        let (x, y, z) = (DVec3::X, DVec3::Y, DVec3::Z);
+        let mut tris = vec![];
+        for sx in [1.0, -1.0] {
+            for sy in [1.0, -1.0] {
+                for sz in [1.0, -1.0] {
+                    let t = [x * sx, y * sy, z * sz];
+                    // Odd sign count flips the winding so every face points outward.
+                    tris.push(if sx * sy * sz > 0.0 {
+                        t
+                    } else {
+                        [t[0], t[2], t[1]]
+                    });
+                }
+            }
+        }
+        for _ in 0..level {
+            tris = tris
+                .iter()
+                .flat_map(|&[a, b, c]| {
+                    let (ab, bc, ca) = ((a + b) / 2.0, (b + c) / 2.0, (c + a) / 2.0);
+                    [[a, ab, ca], [ab, b, bc], [ca, bc, c], [ab, bc, ca]]
+                })
+                .collect();
+        }
+        tris
+    }
+
+    #[test]
+    fn winding_numbers_of_a_closed_mesh_and_the_far_field() {
+        let tris = octahedron(3);
+        let exact = |q: DVec3| {
+            tris.iter().map(|t| solid_angle(t, q)).sum::<f64>() / (4.0 * std::f64::consts::PI)
+        };
+        let tree = WindingTree::new(tris.clone());
+        assert!((exact(DVec3::ZERO) - 1.0).abs() < 1e-9);
+        // First-order far field: a few per cent off, far from the 0.5 that decides the sign.
+        let w = tree.winding_number(DVec3::ZERO);
+        assert!((w - 1.0).abs() < 0.05, "{w}");
+        for q in [
+            DVec3::new(5.0, -3.0, 2.0),
+            DVec3::new(0.1, 0.2, -0.3),
+            DVec3::new(0.6, 0.6, 0.0),
+            DVec3::new(0.0, 0.0, 1.2),
+            DVec3::new(-0.3, 0.5, 0.1),
+        ] {
+            let (e, w) = (exact(q), tree.winding_number(q));
+            assert!(e.abs() < 1e-9 || (e - 1.0).abs() < 1e-9, "{q}: {e}");
+            assert!((w - e).abs() < 0.05, "{q}: {w} against {e}");
+        }
+        // Open the mesh at its top vertex: the winding number is about one half in the hole
+        // (its rim is at z = 7/8) and still about 1 deep inside.
+        let open: Vec<_> = tris
+            .iter()
+            .copied()
+            .filter(|t| t.iter().all(|v| v.z < 0.99))
+            .collect();
+        assert_eq!(open.len(), tris.len() - 4);
+        let tree = WindingTree::new(open);
+        let w = tree.winding_number(DVec3::new(0.0, 0.0, 0.875));
+        assert!(
+            (w - 0.5).abs() < 0.1 && tree.winding_number(DVec3::ZERO) > 0.9,
+            "{w}"
+        );
+    }
 }
