@@ -434,13 +434,7 @@ fn info(a: SceneArgs) -> Result<()> {
                 m.sdf.triangles,
                 m.band_voxels,
                 m.sdf.band_bricks,
-                m.sdf
-                    .dims()
-                    .to_array()
-                    .map(|d| d.div_ceil(8))
-                    .iter()
-                    .map(|&b| b as u64)
-                    .product::<u64>(),
+                m.sdf.brick_count(),
                 m.sdf.memory_bytes()
             ),
         };

@@ -240,6 +240,11 @@ impl MeshSdf {
         self.dims
     }
 
+    /// Bricks in the grid, band or not.
+    pub fn brick_count(&self) -> usize {
+        self.table.len()
+    }
+
     #[inline]
     fn entry(&self, b: UVec3) -> u32 {
         let k = b.x as usize
