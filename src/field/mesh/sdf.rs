@@ -133,8 +133,8 @@ impl MeshSdf {
                 let n = hi / BRICK - lo / BRICK + UVec3::ONE;
                 n.x as u64 * n.y as u64 * n.z as u64
             })
-            .sum();
-        reserve("the triangle bins", pairs * 16)?;
+            .fold(0u64, u64::saturating_add);
+        reserve("the triangle bins", pairs.saturating_mul(16))?;
         let key =
             |b: UVec3| b.x as u64 + bricks.x as u64 * (b.y as u64 + bricks.y as u64 * b.z as u64);
         let mut bins: Vec<(u64, u32)> = ranges
