@@ -666,6 +666,24 @@ fn broken_mesh_files_exit_2_naming_the_file() {
     let o = isocast(&["info", "dir.toml"], &d);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("directory"));
+    let o = isocast(&["voxelize", "good.off", "--out", "dir.off"], &d);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("dir.off: is a directory"));
+    for bad in [
+        ["--band", "1"],
+        ["--resolution", "1"],
+        ["--encoding", "zip"],
+    ] {
+        let o = isocast(
+            &[&["voxelize", "good.off", "--out", "x.nrrd"][..], &bad].concat(),
+            &d,
+        );
+        assert_eq!(o.status.code(), Some(2), "{bad:?}");
+        assert!(
+            String::from_utf8_lossy(&o.stderr).contains(bad[0]),
+            "{bad:?}"
+        );
+    }
     // Scene keys: the settings are checked, and a resolution the grid would ignore is refused.
     for (toml, want) in [
         (

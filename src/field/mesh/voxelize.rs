@@ -53,6 +53,13 @@ pub fn voxelize(
 ) -> Result<Voxelized> {
     let start = std::time::Instant::now();
     let bad = |msg: String| Error::Usage(format!("{}: {msg}", mesh.display()));
+    // Refused before the work, not after it.
+    if out.is_dir() {
+        return Err(Error::Usage(format!(
+            "{}: is a directory, expected an .nrrd file to write",
+            out.display()
+        )));
+    }
     let tri = TriMesh::read(mesh, max_bytes)?;
     let (lo, hi) = tri.bounds();
     let grid = fit_grid(lo, hi, resolution, band).map_err(bad)?;
@@ -121,12 +128,6 @@ pub fn write_nrrd(
     comment: &str,
 ) -> Result<()> {
     let io = |e: std::io::Error| Error::io(path, e);
-    if path.is_dir() {
-        return Err(Error::Usage(format!(
-            "{}: is a directory, expected an .nrrd file to write",
-            path.display()
-        )));
-    }
     let file = std::fs::File::create(path).map_err(io)?;
     let mut w = std::io::BufWriter::new(file);
     w.write_all(nrrd_header(grid, encoding, comment).as_bytes())
