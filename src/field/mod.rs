@@ -1,12 +1,15 @@
 //! Sources of scalar fields and the grid they are sampled on (SPEC 1).
 //!
 //! A field is anything that gives a value at each grid node: an exact signed distance of a
-//! primitive, a dense volume read from a file, or a sparse OpenVDB tree. Every field is normalised so that its surface is 0
-//! and inside is negative; [`Field::node_value`] returns the normalised value. Nothing here is
-//! dense unless the source itself is (a raw or INR volume file): primitives are evaluated at the
-//! nodes on demand, OpenVDB trees stay sparse, and only the cells that the surface passes keep
-//! their samples (see `cells`).
+//! primitive, a dense volume read from a file, a sparse OpenVDB tree, or the narrow-band signed
+//! distance of a triangle mesh (`mesh`), computed on the scene grid when the scene is loaded.
+//! Every field is normalised so that its surface is 0 and inside is negative;
+//! [`Field::node_value`] returns the normalised value. Nothing here is dense unless the source
+//! itself is (a raw, INR or NRRD volume file): primitives are evaluated at the nodes on demand,
+//! OpenVDB trees stay sparse, a mesh keeps only the bricks near its surface, and only the cells
+//! that the surface passes keep their samples (see `cells`).
 
+pub mod mesh;
 pub mod nrrd;
 pub mod primitive;
 pub mod vdb;
@@ -14,6 +17,7 @@ pub mod volume;
 
 use glam::{DVec3, UVec3};
 
+pub use mesh::MeshField;
 pub use primitive::Primitive;
 pub use vdb::Vdb;
 pub use volume::Volume;
@@ -64,6 +68,7 @@ pub enum Source {
     Primitive(Primitive),
     Volume(Volume),
     Vdb(Vdb),
+    Mesh(MeshField),
 }
 
 /// One named field of a scene, with its normalisation: the stored value is
@@ -88,14 +93,17 @@ impl Field {
             Source::Primitive(p) => self.normalise(p.distance(grid.node_world(i, j, k))),
             Source::Volume(v) => self.normalise(v.value(i, j, k) as f64),
             Source::Vdb(v) => self.normalise(v.value(i, j, k) as f64),
+            Source::Mesh(m) => self.normalise(m.sdf.value(i, j, k) as f64),
         }
     }
 
-    /// A cheap bound on the normalised field over the grid-space box `[lo, hi]`, when the
-    /// source has one. Exact distances are 1-Lipschitz in world units, so the value at the box
-    /// centre ± the half diagonal bounds every node in the box. An OpenVDB tree bounds the box
-    /// by the value ranges of the leaves and tiles it meets, so a box away from the active
-    /// voxels is settled without reading a node. Dense volumes have no such bound.
+    /// A bound on the normalised field over the nodes of the grid-space box `[lo, hi]` that
+    /// costs less than sampling them, when the source has one. Exact distances are 1-Lipschitz
+    /// in world units, so the value at the box centre ± the half diagonal bounds every node in
+    /// the box. An OpenVDB tree bounds the box by the value ranges of the leaves and tiles it
+    /// meets, so a box away from the active voxels is settled without reading a node. A mesh
+    /// field answers for boxes that lie wholly in bricks holding only a sign: every node there
+    /// has the clamped value ±band, exactly. Dense volumes have no such bound.
     pub fn bound(&self, grid: &Grid, lo: UVec3, hi: UVec3) -> Option<(f32, f32)> {
         match &self.source {
             Source::Primitive(p) => {
@@ -116,6 +124,10 @@ impl Field {
                 let (a, b) = v.range(lo, hi);
                 let (a, b) = (self.normalise(a as f64), self.normalise(b as f64));
                 Some((a.min(b), a.max(b)))
+            }
+            Source::Mesh(m) => {
+                let v = self.normalise(m.sdf.constant(lo, hi)? as f64);
+                Some((v, v))
             }
             Source::Volume(_) => None,
         }
