@@ -41,6 +41,16 @@ pub enum Encoding {
     Gzip,
 }
 
+impl Encoding {
+    pub fn parse(s: &str) -> Option<Encoding> {
+        match s {
+            "raw" => Some(Encoding::Raw),
+            "gzip" => Some(Encoding::Gzip),
+            _ => None,
+        }
+    }
+}
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Sample {
     I8,
@@ -1016,31 +1026,47 @@ pub fn write_nrrd(path: &Path, vol: &Volume) -> Result<()> {
 /// Writes `vol` as an NRRD file with attached f32 samples in `encoding`, its geometry as
 /// `space directions` and `space origin` (a right-handed 3D space, as the world is).
 pub fn write_nrrd_with(path: &Path, vol: &Volume, encoding: Encoding) -> Result<()> {
-    let bad = |msg: String| Error::Usage(format!("{}: {msg}", path.display()));
     let nodes = vol.dims.x as u64 * vol.dims.y as u64 * vol.dims.z as u64;
     if vol.data.len() as u64 != nodes {
-        return Err(bad(format!(
-            "the volume has {} samples for dims {:?}",
+        return Err(Error::Usage(format!(
+            "{}: the volume has {} samples for dims {:?}",
+            path.display(),
             vol.data.len(),
             vol.dims.to_array()
         )));
     }
-    if !(vol.spacing.is_finite() && vol.spacing.min_element() > 0.0 && vol.origin.is_finite()) {
-        return Err(bad(format!(
-            "spacing {:?} and origin {:?} must be finite, the spacing positive",
-            vol.spacing.to_array(),
-            vol.origin.to_array()
+    let geometry = (vol.dims, vol.spacing, vol.origin);
+    write_samples_with(path, geometry, encoding, "isocast volume", &mut |w| {
+        write_samples(w, &vol.data)
+    })
+}
+
+/// Writes an NRRD header for f32 samples on `(dims, spacing, origin)`, then lets `samples`
+/// write the `dims` product of little-endian f32 values, x fastest, through the encoder, so a
+/// caller can stream a volume it never holds whole.
+pub fn write_samples_with(
+    path: &Path,
+    (dims, s, o): (glam::UVec3, DVec3, DVec3),
+    encoding: Encoding,
+    comment: &str,
+    samples: &mut dyn FnMut(&mut dyn Write) -> std::io::Result<()>,
+) -> Result<()> {
+    if !(s.is_finite() && s.min_element() > 0.0 && o.is_finite()) {
+        return Err(Error::Usage(format!(
+            "{}: spacing {:?} and origin {:?} must be finite, the spacing positive",
+            path.display(),
+            s.to_array(),
+            o.to_array()
         )));
     }
-    let (s, o) = (vol.spacing, vol.origin);
     let header = format!(
-        "NRRD0004\n# isocast volume\ntype: float\ndimension: 3\nspace: 3D-right-handed\n\
+        "NRRD0004\n# {comment}\ntype: float\ndimension: 3\nspace: 3D-right-handed\n\
          sizes: {} {} {}\nspace directions: ({},0,0) (0,{},0) (0,0,{})\n\
          space origin: ({},{},{})\nkinds: domain domain domain\nendian: little\n\
          encoding: {}\n\n",
-        vol.dims.x,
-        vol.dims.y,
-        vol.dims.z,
+        dims.x,
+        dims.y,
+        dims.z,
         s.x,
         s.y,
         s.z,
@@ -1056,19 +1082,17 @@ pub fn write_nrrd_with(path: &Path, vol: &Volume, encoding: Encoding) -> Result<
     let mut w = BufWriter::new(File::create(path).map_err(io)?);
     w.write_all(header.as_bytes()).map_err(io)?;
     match encoding {
-        Encoding::Raw => {
-            write_samples(&mut w, &vol.data).map_err(io)?;
-        }
+        Encoding::Raw => samples(&mut w).map_err(io)?,
         Encoding::Gzip => {
             let mut z = GzEncoder::new(&mut w, Compression::default());
-            write_samples(&mut z, &vol.data).map_err(io)?;
+            samples(&mut z).map_err(io)?;
             z.finish().map_err(io)?;
         }
     }
     w.flush().map_err(io)
 }
 
-fn write_samples(w: &mut impl Write, data: &[f32]) -> std::io::Result<()> {
+fn write_samples(w: &mut dyn Write, data: &[f32]) -> std::io::Result<()> {
     let mut buf = Vec::with_capacity(CHUNK);
     for chunk in data.chunks(CHUNK / 4) {
         buf.clear();

@@ -1,6 +1,6 @@
 //! `isocast voxelize`: a mesh's signed distance field written as an NRRD volume.
 //!
-//! A minimal NRRD (format 4) writer: one header, then the float32 little-endian samples,
+//! The NRRD writer of `field::nrrd` streams the header and the float32 little-endian samples,
 //! x fastest, raw or gzip. `space directions` and `space origin` carry the grid's geometry, so
 //! a reader that honours them puts the volume exactly where the mesh was. Nodes outside the
 //! band hold the clamped ±band distance, as in the field. The samples are written slice by
@@ -13,22 +13,8 @@ use std::path::Path;
 use super::{MeshSdf, TriMesh, fit_grid};
 use crate::error::{Error, Result};
 use crate::field::Grid;
-
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Encoding {
-    Raw,
-    Gzip,
-}
-
-impl Encoding {
-    pub fn parse(s: &str) -> Option<Encoding> {
-        match s {
-            "raw" => Some(Encoding::Raw),
-            "gzip" => Some(Encoding::Gzip),
-            _ => None,
-        }
-    }
-}
+pub use crate::field::nrrd::Encoding;
+use crate::field::nrrd::write_samples_with;
 
 /// What `voxelize` made.
 #[derive(Clone, Debug)]
@@ -84,7 +70,10 @@ pub fn voxelize(
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_default()
     );
-    write_nrrd(out, &grid, &sdf, encoding, &comment)?;
+    let geometry = (grid.dims, grid.spacing, grid.origin);
+    write_samples_with(out, geometry, encoding, &comment, &mut |w| {
+        write_slices(w, &grid, &sdf)
+    })?;
     Ok(Voxelized {
         triangles: sdf.triangles,
         band_bricks: sdf.band_bricks,
@@ -94,59 +83,7 @@ pub fn voxelize(
     })
 }
 
-/// The NRRD header for a float volume on `grid`.
-pub fn nrrd_header(grid: &Grid, encoding: Encoding, comment: &str) -> String {
-    let d = grid.dims;
-    let s = grid.spacing;
-    let o = grid.origin;
-    format!(
-        "NRRD0004\n# {comment}\ntype: float\ndimension: 3\nspace dimension: 3\nsizes: {} {} {}\n\
-         space directions: ({},0,0) (0,{},0) (0,0,{})\nspace origin: ({},{},{})\n\
-         kinds: domain domain domain\nendian: little\nencoding: {}\n\n",
-        d.x,
-        d.y,
-        d.z,
-        s.x,
-        s.y,
-        s.z,
-        o.x,
-        o.y,
-        o.z,
-        match encoding {
-            Encoding::Raw => "raw",
-            Encoding::Gzip => "gzip",
-        }
-    )
-}
-
-/// Writes the field's node values as an NRRD file, one z slice at a time.
-pub fn write_nrrd(
-    path: &Path,
-    grid: &Grid,
-    sdf: &MeshSdf,
-    encoding: Encoding,
-    comment: &str,
-) -> Result<()> {
-    let io = |e: std::io::Error| Error::io(path, e);
-    let file = std::fs::File::create(path).map_err(io)?;
-    let mut w = std::io::BufWriter::new(file);
-    w.write_all(nrrd_header(grid, encoding, comment).as_bytes())
-        .map_err(io)?;
-    match encoding {
-        Encoding::Raw => {
-            write_slices(&mut w, grid, sdf).map_err(io)?;
-            w.flush().map_err(io)?;
-        }
-        Encoding::Gzip => {
-            let mut z = flate2::write::GzEncoder::new(w, flate2::Compression::fast());
-            write_slices(&mut z, grid, sdf).map_err(io)?;
-            z.finish().and_then(|mut w| w.flush()).map_err(io)?;
-        }
-    }
-    Ok(())
-}
-
-fn write_slices(w: &mut impl Write, grid: &Grid, sdf: &MeshSdf) -> std::io::Result<()> {
+fn write_slices(w: &mut dyn Write, grid: &Grid, sdf: &MeshSdf) -> std::io::Result<()> {
     let d = grid.dims;
     let mut slice = Vec::with_capacity(d.x as usize * d.y as usize * 4);
     for k in 0..d.z {
