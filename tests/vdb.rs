@@ -421,9 +421,10 @@ fn corrupt_vdb_bytes_never_panic_the_reader() {
 }
 
 /// The bunny made into a level set by OpenVDB's mesh-to-volume (`scripts/make-vdb.py mesh`)
-/// renders the mesh's own surface: depths within a voxel of the exact ray-triangle hits.
+/// renders the mesh's own surface: depths within a voxel of the exact ray-triangle hits, and
+/// the same surface as the mesh voxelised by isocast (a `mesh` field at the same resolution).
 #[test]
-fn the_bunny_from_openvdb_renders_the_mesh_surface() {
+fn the_bunny_from_openvdb_renders_the_mesh_surface_and_matches_isocasts_own() {
     let dir = std::env::var("ISOCAST_DATA")
         .map(PathBuf::from)
         .unwrap_or_else(|_| Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"));
@@ -533,6 +534,54 @@ fn the_bunny_from_openvdb_renders_the_mesh_surface() {
     assert!(hits > 300, "{hits}");
     // Silhouette pixels and the thin ears may disagree; the rest must agree.
     assert!(disagree * 20 < hits, "{disagree} of {hits}");
+    assert!(median < 0.1 && p95 < 0.5, "median {median}, p95 {p95}");
+
+    // The same mesh voxelised by isocast itself, at the same resolution: the two level sets
+    // show the same surface.
+    std::fs::write(
+        d.join("mesh.toml"),
+        format!(
+            "[fields]\nb = {{ mesh = {:?}, resolution = 128 }}\n",
+            off.to_str().unwrap()
+        ),
+    )
+    .unwrap();
+    let o = isocast(
+        &[
+            "render",
+            "mesh.toml",
+            "--width",
+            &size,
+            "--height",
+            &size,
+            "--eye",
+            &v(spec.eye),
+            "--target",
+            &v(spec.target),
+            "--depth",
+            "m.pfm",
+        ],
+        &d,
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (_, _, _, mesh_depth) = isocast::image::read_pfm(&d.join("m.pfm")).unwrap();
+    let (mut err, mut both, mut disagree) = (vec![], 0, 0);
+    for (&a, &b) in depth.iter().zip(&mesh_depth) {
+        match (a.is_finite(), b.is_finite()) {
+            (true, true) => {
+                both += 1;
+                err.push((a as f64 - b as f64).abs() / voxel);
+            }
+            (false, false) => {}
+            _ => disagree += 1,
+        }
+    }
+    err.sort_by(f64::total_cmp);
+    let (median, p95) = (err[err.len() / 2], err[err.len() * 95 / 100]);
+    eprintln!(
+        "bunny.vdb against isocast's voxelised bunny: {both} common hits, {disagree} disagreements, depth difference median {median:.3} p95 {p95:.3} voxels"
+    );
+    assert!(disagree * 20 < both, "{disagree} of {both}");
     assert!(median < 0.1 && p95 < 0.5, "median {median}, p95 {p95}");
 }
 
