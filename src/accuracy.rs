@@ -10,13 +10,13 @@
 use glam::DVec3;
 use serde::Serialize;
 
-use crate::bench::time_render;
+use crate::bench::{time_render, view};
 use crate::error::{Error, Result};
 use crate::ray::Camera;
 use crate::reference::{self, RefFrame};
 use crate::render::{Frame, RenderOptions, Renderer, ShadeMode};
 use crate::sample::{Refine, SampleSettings};
-use crate::scene::{LoadLimits, Scene};
+use crate::scene::LoadLimits;
 use crate::shade::NormalMethod;
 use crate::traverse::Variant;
 
@@ -173,17 +173,7 @@ impl Sweep {
         }
         let mut rows = vec![];
         for name in &self.scenes {
-            let scene = Scene::load(name, limits)?;
-            let spec = scene
-                .camera
-                .clone()
-                .unwrap_or_else(|| Camera::framing(&scene.grid, 40.0));
-            let camera = Camera::new(&spec, self.width, self.height);
-            let lights = if scene.lights.is_empty() {
-                vec![camera.default_light(spec.target)]
-            } else {
-                scene.lights.clone()
-            };
+            let (scene, camera, lights) = view(name, limits, self.width, self.height)?;
             let (iso, _) = crate::build(&scene, crate::kdtree::DEFAULT_LEAF_CELLS)?;
             let truth = reference::render(&scene, &camera);
             for (refine, samples) in self.methods() {

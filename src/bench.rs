@@ -104,17 +104,7 @@ impl Sweep {
         }
         let mut rows = vec![];
         for name in &self.scenes {
-            let scene = Scene::load(name, limits)?;
-            let spec = scene
-                .camera
-                .clone()
-                .unwrap_or_else(|| Camera::framing(&scene.grid, 40.0));
-            let camera = Camera::new(&spec, self.width, self.height);
-            let lights = if scene.lights.is_empty() {
-                vec![camera.default_light(spec.target)]
-            } else {
-                scene.lights.clone()
-            };
+            let (scene, camera, lights) = view(name, limits, self.width, self.height)?;
             for &leaf in &self.leaf_cells {
                 let (iso, _) = crate::build(&scene, leaf)?;
                 for &traversal in &self.traversals {
@@ -180,6 +170,28 @@ impl Sweep {
         }
         Ok(rows)
     }
+}
+
+/// A scene loaded for a sweep, with the camera it states (or the framing default) and its
+/// lights (or the default light).
+pub fn view(
+    name: &str,
+    limits: &LoadLimits,
+    width: u32,
+    height: u32,
+) -> Result<(Scene, Camera, Vec<crate::scene::Light>)> {
+    let scene = Scene::load(name, limits)?;
+    let spec = scene
+        .camera
+        .clone()
+        .unwrap_or_else(|| Camera::framing(&scene.grid, 40.0));
+    let camera = Camera::new(&spec, width, height);
+    let lights = if scene.lights.is_empty() {
+        vec![camera.default_light(spec.target)]
+    } else {
+        scene.lights.clone()
+    };
+    Ok((scene, camera, lights))
 }
 
 /// A frame rendered once to warm up and then `repeat` times: the last frame and the times.

@@ -220,29 +220,29 @@ impl CellGrid {
     /// The stored cell containing grid point `p`, if any (points on a shared face go to the
     /// cell above it, the grid's last face to the last cell).
     pub fn cell_at(&self, p: Vec3) -> Option<u32> {
+        self.map.get(&self.key(self.coord_of(p)?)).copied()
+    }
+
+    /// The cell coordinate of grid point `p` in the grid box (the rule of `cell_at`).
+    fn coord_of(&self, p: Vec3) -> Option<UVec3> {
         let max = self.grid.grid_max().as_vec3();
         if !(p.cmpge(Vec3::ZERO).all() && p.cmple(max).all()) {
             return None;
         }
-        let c = (p / self.grid.cell as f32)
-            .floor()
-            .as_uvec3()
-            .min(self.cells_per_axis - UVec3::ONE);
-        self.map.get(&self.key(c)).copied()
+        Some(
+            (p / self.grid.cell as f32)
+                .floor()
+                .as_uvec3()
+                .min(self.cells_per_axis - UVec3::ONE),
+        )
     }
 
     /// Whether grid point `p` lies in an unstored cell that is wholly inside the solid.
     pub fn in_interior(&self, p: Vec3) -> bool {
-        let max = self.grid.grid_max().as_vec3();
-        if !(p.cmpge(Vec3::ZERO).all() && p.cmple(max).all()) {
-            return false;
-        }
-        let c = (p / self.grid.cell as f32)
-            .floor()
-            .as_uvec3()
-            .min(self.cells_per_axis - UVec3::ONE);
-        let k = self.key(c) as usize;
-        self.interior[k / 64] & (1 << (k % 64)) != 0
+        self.coord_of(p).is_some_and(|c| {
+            let k = self.key(c) as usize;
+            self.interior[k / 64] & (1 << (k % 64)) != 0
+        })
     }
 
     #[inline]

@@ -14,7 +14,7 @@ use isocast::csg::Class;
 use isocast::field::{Source, Vdb};
 use isocast::ray::Camera;
 use isocast::scene::{CameraSpec, LoadLimits, Scene};
-use support::{isocast, tmp};
+use support::{broken_files_are_refused, isocast, tmp};
 
 fn data(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -352,30 +352,7 @@ fn broken_vdb_files_exit_2_with_a_message() {
         ),
         ("nogrids.vdb", header_with_grids(&[]), "no grids"),
     ];
-    for (name, bytes, word) in &cases {
-        std::fs::write(d.join(name), bytes).unwrap();
-        let scene = format!("{name}.toml");
-        std::fs::write(
-            d.join(&scene),
-            format!("[fields]\nv = {{ file = \"{name}\" }}\n"),
-        )
-        .unwrap();
-        let start = std::time::Instant::now();
-        let o = isocast(&["render", &scene, "--width", "8", "--height", "8"], &d);
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(2), "{name}: {err}");
-        assert!(
-            err.contains(name) && err.contains(word),
-            "{name}: the message names the file and says '{word}': {err}"
-        );
-        assert!(!err.contains("panicked"), "{name}: {err}");
-        assert!(start.elapsed().as_secs() < 5, "{name} is refused quickly");
-    }
-    std::fs::create_dir_all(d.join("dir.vdb")).unwrap();
-    std::fs::write(d.join("dir.toml"), "[fields]\nv = { file = \"dir.vdb\" }\n").unwrap();
-    let o = isocast(&["render", "dir.toml"], &d);
-    assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("directory"));
+    broken_files_are_refused(&d, &cases, "vdb");
     // The file is checked against the memory budget before it is read.
     std::fs::copy(data("sphere.vdb"), d.join("big.vdb")).unwrap();
     std::fs::write(d.join("big.toml"), "[fields]\nv = { file = \"big.vdb\" }\n").unwrap();

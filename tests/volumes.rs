@@ -6,7 +6,7 @@ mod support;
 
 use std::path::{Path, PathBuf};
 
-use support::{isocast, tmp};
+use support::{broken_files_are_refused, isocast, tmp};
 
 /// The distance to a sphere of radius 9 around (12, 11, 10) on a 24 × 22 × 20 grid with
 /// spacing (1, 1.25, 0.8), in f32 as the primitive path samples it.
@@ -135,30 +135,7 @@ fn broken_volume_files_exit_2_with_a_message() {
             "INRIMAGE",
         ),
     ];
-    for (name, bytes, word) in &cases {
-        std::fs::write(d.join(name), bytes).unwrap();
-        let scene = format!("{name}.toml");
-        std::fs::write(
-            d.join(&scene),
-            format!("[fields]\nv = {{ file = \"{name}\" }}\n"),
-        )
-        .unwrap();
-        let start = std::time::Instant::now();
-        let o = isocast(&["render", &scene, "--width", "8", "--height", "8"], &d);
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(2), "{name}: {err}");
-        assert!(
-            err.contains(name) && err.contains(word),
-            "{name}: the message names the file and says '{word}': {err}"
-        );
-        assert!(!err.contains("panicked"), "{name}: {err}");
-        assert!(start.elapsed().as_secs() < 5, "{name} is refused quickly");
-    }
-    std::fs::create_dir_all(d.join("dir.inr")).unwrap();
-    std::fs::write(d.join("dir.toml"), "[fields]\nv = { file = \"dir.inr\" }\n").unwrap();
-    let o = isocast(&["render", "dir.toml"], &d);
-    assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("directory"));
+    broken_files_are_refused(&d, &cases, "inr");
 }
 
 #[test]

@@ -326,3 +326,38 @@ pub fn tmp(name: &str) -> std::path::PathBuf {
     std::fs::create_dir_all(&d).unwrap();
     d
 }
+
+/// Each `(file name, bytes, word)` as the one `file` field of a scene: `render` must exit 2
+/// within seconds, without a panic, with a message naming the file and saying `word`. Then a
+/// directory named like a `.{ext}` file in place of one.
+pub fn broken_files_are_refused(d: &Path, cases: &[(&str, Vec<u8>, &str)], ext: &str) {
+    for (name, bytes, word) in cases {
+        std::fs::write(d.join(name), bytes).unwrap();
+        let scene = format!("{name}.toml");
+        std::fs::write(
+            d.join(&scene),
+            format!("[fields]\nv = {{ file = \"{name}\" }}\n"),
+        )
+        .unwrap();
+        let start = std::time::Instant::now();
+        let o = isocast(&["render", &scene, "--width", "8", "--height", "8"], d);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{name}: {err}");
+        assert!(
+            err.contains(name) && err.contains(word),
+            "{name}: the message names the file and says '{word}': {err}"
+        );
+        assert!(!err.contains("panicked"), "{name}: {err}");
+        assert!(start.elapsed().as_secs() < 5, "{name} is refused quickly");
+    }
+    let dir = format!("dir.{ext}");
+    std::fs::create_dir_all(d.join(&dir)).unwrap();
+    std::fs::write(
+        d.join("dir.toml"),
+        format!("[fields]\nv = {{ file = \"{dir}\" }}\n"),
+    )
+    .unwrap();
+    let o = isocast(&["render", "dir.toml"], d);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("directory"));
+}
