@@ -116,7 +116,7 @@ struct BenchArgs {
     leaf_cells: Vec<u32>,
     #[arg(long, value_delimiter = ',', default_value = "10")]
     samples: Vec<u32>,
-    #[arg(long, value_delimiter = ',', default_value = "secant")]
+    #[arg(long, value_delimiter = ',', default_value = SampleSettings::default().refine.name())]
     refine: Vec<String>,
     #[arg(long, default_value_t = 512)]
     width: u32,

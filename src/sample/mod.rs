@@ -54,17 +54,17 @@ pub static REFINE: &[RefineInfo] = &[
     RefineInfo {
         refine: Refine::Bisect,
         name: "bisect",
-        about: "bisect the bracketing samples (BISECT_STEPS halvings)",
+        about: "bisect the bracketing samples (12 halvings)",
     },
     RefineInfo {
         refine: Refine::Secant,
         name: "secant",
-        about: "secant steps between the bracketing samples (SECANT_STEPS steps, kept in the bracket)",
+        about: "secant steps between the bracketing samples (4 steps, kept in the bracket)",
     },
     RefineInfo {
         refine: Refine::Neubauer,
         name: "neubauer",
-        about: "repeated linear interpolation between the bracketing samples (NEUBAUER_STEPS steps)",
+        about: "repeated linear interpolation between the bracketing samples (4 steps)",
     },
     RefineInfo {
         refine: Refine::Adaptive,
@@ -92,6 +92,7 @@ impl Refine {
     }
 }
 
+/// The step counts are spelled out in `REFINE`'s descriptions too.
 pub const BISECT_STEPS: u32 = 12;
 pub const SECANT_STEPS: u32 = 4;
 pub const NEUBAUER_STEPS: u32 = 4;
@@ -108,11 +109,14 @@ pub struct SampleSettings {
     pub refine: Refine,
 }
 
+/// The defaults come from the speed-against-accuracy front (docs/ACCURACY.md): bisection costs
+/// as much as the secant steps within measurement noise, and unlike them it is not slowed by
+/// the kinks CSG puts in the field, so its worst-case depth error is thousands of times smaller.
 impl Default for SampleSettings {
     fn default() -> Self {
         SampleSettings {
             samples: 10,
-            refine: Refine::Secant,
+            refine: Refine::Bisect,
         }
     }
 }
