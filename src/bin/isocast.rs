@@ -13,7 +13,7 @@ use isocast::kdtree::DEFAULT_LEAF_CELLS;
 use isocast::ray::Camera;
 use isocast::render::{RenderOptions, Renderer, ShadeMode};
 use isocast::sample::{REFINE, Refine, SampleSettings};
-use isocast::scene::{BUILTIN, DEFAULT_SCENE, LoadLimits, Scene};
+use isocast::scene::{BUILTIN, DATA_SCENES, DEFAULT_SCENE, LoadLimits, Scene, data};
 use isocast::shade::{NORMALS, NormalMethod};
 use isocast::traverse::{self, DEFAULT_TRAVERSAL, VARIANTS};
 
@@ -32,7 +32,7 @@ struct Cli {
 enum Command {
     /// Render a scene to a PNG (and optionally depth and normal PFMs).
     Render(Box<RenderArgs>),
-    /// List the built-in scenes.
+    /// List the built-in scenes and the data scenes (with whether their data was found).
     Scenes,
     /// List the traversal, refine and normal methods.
     Variants,
@@ -232,9 +232,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Render(a) => render(*a),
         Command::Scenes => {
-            for b in BUILTIN {
-                println!("{:<24} {}", b.name, b.about);
-            }
+            scenes();
             Ok(())
         }
         Command::Variants => {
@@ -252,6 +250,20 @@ fn main() -> ExitCode {
             eprintln!("isocast: {e}");
             ExitCode::from(2)
         }
+    }
+}
+
+fn scenes() {
+    for b in BUILTIN {
+        println!("{:<24} {}", b.name, b.about);
+    }
+    let dirs = data::search_path();
+    for d in DATA_SCENES {
+        let found = match data::locate_in(d.file, &dirs) {
+            Some(dir) => format!("found in {}", dir.display()),
+            None => "not found: scripts/fetch-data.sh fetches it".to_string(),
+        };
+        println!("{:<24} {} [data: {}, {found}]", d.name, d.about, d.file);
     }
 }
 

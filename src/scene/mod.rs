@@ -2,9 +2,11 @@
 //! (SPEC 2 and 6). A scene is a description only; `cells` turns it into what rays meet.
 //!
 //! Built-in scenes are written in the scene format itself and read by the same parser, so the
-//! format and the built-ins cannot drift apart.
+//! format and the built-ins cannot drift apart. The data scenes (`data.rs`) are written the
+//! same way over files found in the data directory.
 
 mod builtin;
+pub mod data;
 mod file;
 
 pub use crate::field::MAX_DIM;
@@ -18,6 +20,7 @@ use crate::error::{Error, Result};
 use crate::field::{Field, Grid};
 
 pub use builtin::{BUILTIN, Builtin, DEFAULT_SCENE};
+pub use data::{DATA_SCENES, DataScene};
 
 #[derive(Clone, Debug)]
 pub struct Scene {
@@ -86,14 +89,22 @@ impl Default for LoadLimits {
 }
 
 impl Scene {
-    /// A `.toml` path or a built-in scene's name.
+    /// A `.toml` path, a built-in scene's name or a data scene's name (its file found by
+    /// `data::locate`).
     pub fn load(spec: &str, limits: &LoadLimits) -> Result<Scene> {
         if let Some(b) = builtin::find(spec) {
             return file::parse(b.toml, b.name, Path::new("."), limits);
         }
+        if let Some(d) = data::find(spec) {
+            return Scene::load_data(d, &data::locate(d)?, limits);
+        }
         let path = Path::new(spec);
         if !spec.ends_with(".toml") && !path.exists() {
-            let names: Vec<_> = BUILTIN.iter().map(|b| b.name).collect();
+            let names: Vec<_> = BUILTIN
+                .iter()
+                .map(|b| b.name)
+                .chain(DATA_SCENES.iter().map(|d| d.name))
+                .collect();
             return Err(Error::Usage(format!(
                 "'{spec}' is neither a scene file nor a built-in scene ({})",
                 names.join(", ")
@@ -107,6 +118,11 @@ impl Scene {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
         let dir = path.parent().unwrap_or(Path::new("."));
         file::parse(&text, spec, dir, limits)
+    }
+
+    /// A data scene with its file read from `dir`.
+    pub fn load_data(scene: &DataScene, dir: &Path, limits: &LoadLimits) -> Result<Scene> {
+        file::parse(scene.toml, scene.name, dir, limits)
     }
 
     /// Parses scene text as if read from `name` in `dir` (relative file paths resolve there).

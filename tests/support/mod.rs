@@ -7,7 +7,7 @@ pub mod rng;
 
 pub use rng::Rng;
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use glam::DVec3;
 use isocast::csg::Expr;
@@ -325,4 +325,24 @@ pub fn tmp(name: &str) -> std::path::PathBuf {
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
     d
+}
+
+/// The real data's directory: `ISOCAST_DATA`, default `../shared/data` from the crate root.
+pub fn data_dir() -> PathBuf {
+    std::env::var("ISOCAST_DATA")
+        .map(PathBuf::from)
+        .unwrap_or_else(|_| PathBuf::from("../shared/data"))
+}
+
+/// Whether the data directory holds `file`; if not, prints why the calling test skips.
+pub fn has_data(file: &str) -> bool {
+    let path = data_dir().join(file);
+    let there = path.is_file();
+    if !there {
+        eprintln!(
+            "skipped: {} is not there (set ISOCAST_DATA to the data directory)",
+            path.display()
+        );
+    }
+    there
 }
