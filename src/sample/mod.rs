@@ -205,30 +205,101 @@ impl<'a> CellSampler<'a> {
         let at = |t: f32| self.value(ray.origin + ray.dir * t);
         let n = s.samples.max(2);
         let step = (t1 - t0) / (n - 1) as f32;
-        let mut prev_t = t0;
-        let mut prev_v = at(t0);
-        if prev_v <= 0.0 {
+        let sample_t = |i: u32| if i == n - 1 { t1 } else { t0 + step * i as f32 };
+        let v0 = at(t0);
+        if v0 <= 0.0 {
             return Some(CellHit {
                 t: t0,
                 cell: self.cell,
                 entered_inside: true,
             });
         }
-        for i in 1..n {
-            let t = if i == n - 1 { t1 } else { t0 + step * i as f32 };
-            let v = at(t);
-            if v <= 0.0 {
-                let t = refine(&at, prev_t, prev_v, t, v, s.refine);
+        let skip = Skip::new(
+            self.cells.gradient_bound[self.cell as usize],
+            ray.origin.to_array(),
+            ray.dir.to_array(),
+            t0,
+            t1,
+            step,
+            self.cells.hi[self.cell as usize].max_element(),
+        );
+        // The last sample taken and its value; the samples the bound proves outside are
+        // skipped, which changes nothing but the work (see `Skip`).
+        let (mut i, mut v) = (0u32, v0);
+        loop {
+            let next = i + 1 + skip.count(v, n);
+            if next >= n {
+                return None;
+            }
+            let (t, vn) = (sample_t(next), at(sample_t(next)));
+            if vn <= 0.0 {
+                // The bracket is the sample before, which the fixed steps would have taken.
+                let (prev_t, prev_v) = if next == i + 1 {
+                    (sample_t(i), v)
+                } else {
+                    (sample_t(next - 1), at(sample_t(next - 1)))
+                };
+                debug_assert!(prev_v > 0.0, "a skipped sample was inside");
+                let t = refine(&at, prev_t, prev_v, t, vn, s.refine);
                 return Some(CellHit {
                     t,
                     cell: self.cell,
                     entered_inside: false,
                 });
             }
-            prev_t = t;
-            prev_v = v;
+            (i, v) = (next, vn);
         }
-        None
+    }
+}
+
+/// Relative slack of [`Skip`]'s bound, far above the rounding of the sampled values (a few
+/// dozen ulps), so that a sample it proves outside is outside as computed, not only in exact
+/// arithmetic.
+pub const SKIP_SLACK: f32 = 1.0 / 4096.0;
+
+/// Which fixed samples of a ray's segment in a cell are provably outside, from one sample's
+/// value. Along the ray the trilinear CSG field changes by at most `rate = B · |dir|` per unit
+/// of `t` (`B` the cell's per-axis gradient bound; min, max and negation keep the largest
+/// operand bound; clamping into the cell only shortens moves), so from a sample with value
+/// `v > 0` every sample closer than `v / rate` is `> 0` too. Skipping those keeps the result
+/// bit for bit: the fixed search only reads the first sample `<= 0` and the one before it,
+/// and takes the one before again where it was skipped. The bound is shrunk by the rounding
+/// of the samples' positions and values: a relative `SKIP_SLACK` of `v`, and an absolute one
+/// of `B` times the magnitude of the coordinates involved.
+pub struct Skip {
+    /// Absolute slack taken off each value.
+    slack: f32,
+    /// `1 / (rate · |step|)`, slightly shrunk.
+    inv: f32,
+}
+
+impl Skip {
+    pub fn new(
+        bound: Vec3,
+        origin: [f32; 3],
+        dir: [f32; 3],
+        t0: f32,
+        t1: f32,
+        step: f32,
+        hi: f32,
+    ) -> Skip {
+        let rate = bound.x * dir[0].abs() + bound.y * dir[1].abs() + bound.z * dir[2].abs();
+        let reach = 1.0
+            + origin[0].abs().max(origin[1].abs()).max(origin[2].abs())
+            + dir[0].abs().max(dir[1].abs()).max(dir[2].abs()) * t0.abs().max(t1.abs())
+            + hi;
+        Skip {
+            slack: (bound.x + bound.y + bound.z) * reach * SKIP_SLACK,
+            inv: 1.0 / (rate * step.abs() * (1.0 + 4.0 * SKIP_SLACK)),
+        }
+    }
+
+    /// How many samples after one of value `v > 0` are proven outside (at most `n`). NaN or
+    /// infinite inputs prove nothing.
+    #[inline]
+    pub fn count(&self, v: f32, n: u32) -> u32 {
+        let q = (v - v * SKIP_SLACK - self.slack) * self.inv;
+        if q >= 1.0 { q.min(n as f32) as u32 } else { 0 }
     }
 }
 

@@ -8,10 +8,11 @@
 
 use crate::cells::CellGrid;
 use crate::csg::{MAX_STACK, Op};
-use crate::simd::{F8, LANES, arr, bits, gather_corners, le, mask, select, splat};
+use crate::simd::{F8, LANES, arr, bits, eq, gather_corners, ge, le, lt, mask, select, splat};
 
 use super::{
-    BISECT_STEPS, CellSampler, GridRay, NEUBAUER_STEPS, Refine, SECANT_STEPS, SampleSettings,
+    BISECT_STEPS, CellSampler, GridRay, NEUBAUER_STEPS, Refine, SECANT_STEPS, SKIP_SLACK,
+    SampleSettings,
 };
 
 pub use crate::ray::packet::Rays8;
@@ -104,6 +105,38 @@ struct Sampler8<'a> {
     rays: &'a Rays8,
     /// Block offsets of a voxel's 8 corners from its low corner.
     offsets: [u32; 8],
+    /// The cell's gradient bound and largest grid coordinate, for `Skip8`.
+    bound: glam::Vec3,
+    hi: f32,
+}
+
+/// The lane twin of [`super::Skip`], in its operation order.
+struct Skip8 {
+    slack: F8,
+    inv: F8,
+}
+
+impl Skip8 {
+    #[inline]
+    fn new(bound: glam::Vec3, rays: &Rays8, a: F8, b: F8, step: F8, hi: f32) -> Skip8 {
+        let (o, d) = (rays.origin.map(|x| x.abs()), rays.dir.map(|x| x.abs()));
+        let rate = splat(bound.x) * d[0] + splat(bound.y) * d[1] + splat(bound.z) * d[2];
+        let reach = splat(1.0)
+            + o[0].max(o[1]).max(o[2])
+            + d[0].max(d[1]).max(d[2]) * a.abs().max(b.abs())
+            + splat(hi);
+        Skip8 {
+            slack: splat(bound.x + bound.y + bound.z) * reach * splat(SKIP_SLACK),
+            inv: splat(1.0) / (rate * step.abs() * splat(1.0 + 4.0 * SKIP_SLACK)),
+        }
+    }
+
+    /// Per lane, how many samples after one of value `v` are proven outside (at most `n`).
+    #[inline]
+    fn count(&self, v: F8, n: F8) -> F8 {
+        let q = (v - v * splat(SKIP_SLACK) - self.slack) * self.inv;
+        select(ge(q, splat(1.0)), q.min(n).floor(), splat(0.0))
+    }
 }
 
 /// Cells with more slots than this are sampled lane by lane with the scalar path.
@@ -131,6 +164,8 @@ impl<'a> Sampler8<'a> {
                 let (s, s2) = (cells.side as u32, (cells.side * cells.side) as u32);
                 [0, 1, s, s + 1, s2, s2 + 1, s2 + s, s2 + s + 1]
             },
+            bound: cells.gradient_bound[c],
+            hi: cells.hi[c].max_element(),
         }
     }
 
@@ -157,40 +192,70 @@ impl<'a> Sampler8<'a> {
         run8(self.prog, &vals[..self.nslots])
     }
 
+    /// The lane twin of `CellSampler::first_hit`: each lane steps through its own fixed
+    /// samples, skipping those its `Skip` bound proves outside, so lanes may be at different
+    /// sample indices; every step samples all lanes still searching at once.
     fn first_hit(&self, a: F8, b: F8, want: u32, s: &SampleSettings) -> Hits8 {
         let n = s.samples.max(2);
-        let step = (b - a) / splat((n - 1) as f32);
-        let mut prev_t = a;
-        let mut prev_v = self.value(a);
-        let entered = bits(le(prev_v, splat(0.0))) & want;
+        let last = splat((n - 1) as f32);
+        let step = (b - a) / last;
+        let sample_t = |i: F8| select(eq(i, last), b, a + step * i);
+        let zero = splat(0.0);
+        let one = splat(1.0);
+        let v0 = self.value(a);
+        let entered = bits(le(v0, zero)) & want;
         let mut found = entered;
-        let mut t_hit = a;
+        let skip = Skip8::new(self.bound, self.rays, a, b, step, self.hi);
+        // Per lane: the last sample taken, its index and value.
+        let (mut i, mut t, mut v) = (zero, a, v0);
         // The bracket of each lane's first sign change.
-        let (mut lo_t, mut lo_v, mut hi_t, mut hi_v) = (a, prev_v, a, prev_v);
-        let mut bracketed = 0u32;
-        for i in 1..n {
-            if found == want {
+        let (mut lo_t, mut lo_v, mut hi_t, mut hi_v) = (a, v0, a, v0);
+        // Lanes still stepping forward, and lanes that met an inside sample after a skip and
+        // take the sample before it.
+        let mut run = want & !found;
+        let mut back = 0u32;
+        let nf = splat(n as f32);
+        while run | back != 0 {
+            let forward = i + one + skip.count(v, nf);
+            // Lanes whose remaining samples are all proven outside miss.
+            run &= bits(lt(forward, nf));
+            if run | back == 0 {
                 break;
             }
-            let t = if i == n - 1 {
-                b
-            } else {
-                a + step * splat(i as f32)
-            };
-            let v = self.value(t);
-            let new = bits(le(v, splat(0.0))) & want & !found;
-            if new != 0 {
-                let m = mask(new);
-                lo_t = select(m, prev_t, lo_t);
-                lo_v = select(m, prev_v, lo_v);
-                hi_t = select(m, t, hi_t);
-                hi_v = select(m, v, hi_v);
-                bracketed |= new;
-                found |= new;
+            let bm = mask(back);
+            let next = select(bm, i - one, forward);
+            let tn = sample_t(next);
+            let vn = self.value(tn);
+            let inside = bits(le(vn, zero));
+            // Back lanes: the sample before the inside one closes the bracket.
+            let closed = back;
+            // Forward lanes inside right after the last sample taken close it with that one.
+            let adjacent = run & inside & bits(eq(next, i + one));
+            let skipped = run & inside & !adjacent;
+            if closed | adjacent != 0 {
+                let cm = mask(closed);
+                let am = mask(adjacent);
+                lo_t = select(cm, tn, select(am, t, lo_t));
+                lo_v = select(cm, vn, select(am, v, lo_v));
+                hi_t = select(am, tn, hi_t);
+                hi_v = select(am, vn, hi_v);
+                found |= closed | adjacent;
             }
-            prev_t = t;
-            prev_v = v;
+            if skipped != 0 {
+                let sm = mask(skipped);
+                hi_t = select(sm, tn, hi_t);
+                hi_v = select(sm, vn, hi_v);
+            }
+            // Lanes stepping on (outside) and back lanes move to the sample just taken.
+            let moved = mask((run & !inside) | skipped);
+            i = select(moved, next, i);
+            t = select(moved, tn, t);
+            v = select(moved, vn, v);
+            back = skipped;
+            run &= !inside;
         }
+        let bracketed = found & !entered;
+        let mut t_hit = a;
         if bracketed != 0 {
             let r = self.refine(lo_t, lo_v, hi_t, hi_v, s.refine);
             t_hit = select(mask(bracketed), r, t_hit);
