@@ -59,6 +59,17 @@ pub fn arr(v: F8) -> [f32; LANES] {
     v.to_array()
 }
 
+/// The smallest lane of a vector holding no NaN, by a tree of comparisons.
+#[inline(always)]
+pub fn min_lane(v: F8) -> f32 {
+    let x = arr(v);
+    let m = |a: f32, b: f32| if b < a { b } else { a };
+    m(
+        m(m(x[0], x[4]), m(x[1], x[5])),
+        m(m(x[2], x[6]), m(x[3], x[7])),
+    )
+}
+
 /// Lane-wise `1 / d` with zero components mapped to an infinity of the same sign, so that no
 /// lane divides by zero.
 #[inline(always)]

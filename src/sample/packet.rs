@@ -169,9 +169,10 @@ impl<'a> Sampler8<'a> {
         }
     }
 
-    /// The CSG value at `origin + dir * t` per lane, clamped into the cell.
+    /// The CSG value at `origin + dir * t` per lane, clamped into the cell. Only the lanes of
+    /// `care` are read by the caller; the others get some finite value.
     #[inline]
-    fn value(&self, t: F8) -> F8 {
+    fn value(&self, t: F8, care: u32) -> F8 {
         let mut f = [splat(0.0); 3];
         let mut v = [splat(0.0); 3];
         for a in 0..3 {
@@ -186,8 +187,20 @@ impl<'a> Sampler8<'a> {
         let base = v[0] + side * (v[1] + side * v[2]);
         let idx: [u32; LANES] = bytemuck::cast(base.trunc_int());
         let mut vals = [splat(0.0); SLOTS];
-        for (val, block) in vals.iter_mut().zip(&self.blocks[..self.nslots]) {
-            *val = interpolate8(&gather_corners(block, &idx, &self.offsets), f);
+        // Neighbouring rays often sample the same voxel (a packet's pixels are usually smaller
+        // than a voxel): then each corner is loaded once and shared by the lanes, with the
+        // same values and the same interpolation as the gather.
+        let first = idx[care.trailing_zeros().min(LANES as u32 - 1) as usize];
+        let same = bits(eq(base, splat(first as f32)));
+        if same & care == care {
+            for (val, block) in vals.iter_mut().zip(&self.blocks[..self.nslots]) {
+                let c = crate::sample::trilinear::corners(block, first as usize, self.side);
+                *val = interpolate8(&c.map(splat), f);
+            }
+        } else {
+            for (val, block) in vals.iter_mut().zip(&self.blocks[..self.nslots]) {
+                *val = interpolate8(&gather_corners(block, &idx, &self.offsets), f);
+            }
         }
         run8(self.prog, &vals[..self.nslots])
     }
@@ -202,7 +215,7 @@ impl<'a> Sampler8<'a> {
         let sample_t = |i: F8| select(eq(i, last), b, a + step * i);
         let zero = splat(0.0);
         let one = splat(1.0);
-        let v0 = self.value(a);
+        let v0 = self.value(a, want);
         let entered = bits(le(v0, zero)) & want;
         let mut found = entered;
         let skip = Skip8::new(self.bound, self.rays, a, b, step, self.hi);
@@ -225,7 +238,7 @@ impl<'a> Sampler8<'a> {
             let bm = mask(back);
             let next = select(bm, i - one, forward);
             let tn = sample_t(next);
-            let vn = self.value(tn);
+            let vn = self.value(tn, run | back);
             let inside = bits(le(vn, zero));
             // Back lanes: the sample before the inside one closes the bracket.
             let closed = back;
@@ -257,7 +270,7 @@ impl<'a> Sampler8<'a> {
         let bracketed = found & !entered;
         let mut t_hit = a;
         if bracketed != 0 {
-            let r = self.refine(lo_t, lo_v, hi_t, hi_v, s.refine);
+            let r = self.refine(lo_t, lo_v, hi_t, hi_v, s.refine, bracketed);
             t_hit = select(mask(bracketed), r, t_hit);
         }
         Hits8 {
@@ -269,14 +282,23 @@ impl<'a> Sampler8<'a> {
 
     /// The lane twin of `super::refine`: the same steps, lanes frozen where the scalar loop
     /// would have stopped.
-    fn refine(&self, mut a: F8, mut fa: F8, mut b: F8, mut fb: F8, how: Refine) -> F8 {
+    #[allow(clippy::too_many_arguments)]
+    fn refine(
+        &self,
+        mut a: F8,
+        mut fa: F8,
+        mut b: F8,
+        mut fb: F8,
+        how: Refine,
+        care: u32,
+    ) -> F8 {
         let zero = splat(0.0);
         match how {
             Refine::None => b,
             Refine::Bisect => {
                 for _ in 0..BISECT_STEPS {
                     let m = splat(0.5) * (a + b);
-                    let fm = self.value(m);
+                    let fm = self.value(m, care);
                     let inside = le(fm, zero);
                     b = select(inside, m, b);
                     a = select(inside, a, m);
@@ -292,7 +314,7 @@ impl<'a> Sampler8<'a> {
                 };
                 for _ in 0..NEUBAUER_STEPS {
                     let x = a + (b - a) * ratio(fa, fb);
-                    let fx = self.value(x);
+                    let fx = self.value(x, care);
                     let inside = le(fx, zero);
                     b = select(inside, x, b);
                     fb = select(inside, fx, fb);
@@ -311,7 +333,7 @@ impl<'a> Sampler8<'a> {
                         break;
                     }
                     let x = (x1 - f1 * (x1 - x0) / denom).max(a).min(b);
-                    let fx = self.value(x);
+                    let fx = self.value(x, care);
                     let inside = le(fx, zero);
                     let upd_b = running & inside;
                     let upd_a = running & !inside;

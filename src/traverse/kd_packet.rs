@@ -19,7 +19,7 @@ use crate::kdtree::KdNode;
 use crate::ray::packet::clip_box8;
 use crate::sample::packet::{first_hit_x8, scalar_lanes};
 use crate::sample::{CellHit, GridRay, SampleSettings};
-use crate::simd::{F8, LANES, arr, bits, eq, inverse, le, lt, mask, select, splat};
+use crate::simd::{F8, LANES, arr, bits, eq, inverse, le, lt, mask, min_lane, select, splat};
 
 pub struct KdPacket;
 
@@ -46,8 +46,6 @@ impl Traversal for KdPacket {
         trace_packet(iso, p, settings, scratch, 0)
     }
 }
-
-const STACK: usize = 64;
 
 /// The packet walk; lanes still alive are finished as single rays once no more than
 /// `single_at` remain, and a cell that no more than `single_at` lanes pass is sampled lane by
@@ -93,8 +91,8 @@ pub(super) fn trace_packet(
     let mut entered = 0u32;
     let mut done = 0u32;
 
-    let mut stack = [(0u32, inf, inf); STACK];
-    let mut sp = 0;
+    let stack = &mut scratch.packet_stack;
+    stack.clear();
     let mut index = 0usize;
     let mut tmin = select(valid, t0, inf);
     let mut tmax = select(valid, t1, -inf);
@@ -103,9 +101,7 @@ pub(super) fn trace_packet(
         if live == 0 {
             // Nothing left here: the next stack entry with a live lane.
             let mut resumed = false;
-            while sp > 0 {
-                sp -= 1;
-                let (i, a, b) = stack[sp];
+            while let Some((i, a, b)) = stack.pop() {
                 if bits(le(a, b)) & !done != 0 {
                     (index, tmin, tmax) = (i as usize, a, b);
                     resumed = true;
@@ -121,7 +117,7 @@ pub(super) fn trace_packet(
         if alive.count_ones() <= single_at {
             // Few lanes left: finish each from where it got to, as a single ray.
             let mut from = select(mask(live), tmin, inf);
-            for &(_, a, b) in &stack[..sp] {
+            for &(_, a, b) in stack.iter() {
                 from = from.min(select(le(a, b), a, inf));
             }
             let from = arr(from);
@@ -153,8 +149,7 @@ pub(super) fn trace_packet(
                 let far_min = select(go_far, tmin.max(ts), inf);
                 let far_max = select(go_far, tmax, -inf);
                 if any_near {
-                    stack[sp] = (far as u32, far_min, far_max);
-                    sp += 1;
+                    stack.push((far as u32, far_min, far_max));
                 } else {
                     (index, tmin, tmax) = (far, far_min, far_max);
                     continue;
@@ -180,14 +175,12 @@ pub(super) fn trace_packet(
             let (enter, exit) = clip_box8(rays, &inv, iso.cells.lo[c], iso.cells.hi[c]);
             let a = enter.max(t0) + splat(0.0);
             let b = exit.min(t1);
-            let key = arr(select(lm & le(a, b), a, inf))
-                .into_iter()
-                .fold(f32::INFINITY, f32::min);
+            let key = min_lane(select(lm & le(a, b), a, inf));
             if key < f32::INFINITY {
                 order.push((key, cell, a, b));
             }
         }
-        order.sort_unstable_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+        sort_cells(order);
         for i in 0..scratch.packet_cells.len() {
             let (_, cell, a, b) = scratch.packet_cells[i];
             let want = live & bits(le(a, b)) & bits(le(a, best_enter));
@@ -226,6 +219,23 @@ pub(super) fn trace_packet(
         tmax = -inf;
     }
     collect(done, best_t, &best_cell, entered)
+}
+
+/// Orders a leaf's cells by their key, then index. Leaves hold a few cells, for which an
+/// insertion sort is cheaper than the general sort's set-up.
+fn sort_cells(order: &mut [(f32, u32, F8, F8)]) {
+    let before = |x: &(f32, u32, F8, F8), y: &(f32, u32, F8, F8)| (x.0, x.1) < (y.0, y.1);
+    if order.len() > 8 {
+        order.sort_unstable_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+        return;
+    }
+    for i in 1..order.len() {
+        let mut j = i;
+        while j > 0 && before(&order[j], &order[j - 1]) {
+            order.swap(j, j - 1);
+            j -= 1;
+        }
+    }
 }
 
 /// The hits of the lanes in `done`.
