@@ -174,13 +174,15 @@ impl<'a> Renderer<'a> {
             let hit = hits[l]?;
             let ray = &p.rays[l];
             // A hit at the box entry of a ray from outside the box is on a cut face.
-            let face = match clip_box(ray.origin, ray.dir, Vec3::ZERO, max) {
-                Some((enter, _, Some(a)))
-                    if hit.entered_inside && enter >= 0.0 && hit.t <= p.t0[l] =>
-                {
-                    Some(entry_face_normal(ray.dir, a))
+            let face = if hit.entered_inside && hit.t <= p.t0[l] {
+                match clip_box(ray.origin, ray.dir, Vec3::ZERO, max) {
+                    Some((enter, _, Some(a))) if enter >= 0.0 => {
+                        Some(entry_face_normal(ray.dir, a))
+                    }
+                    _ => None,
                 }
-                _ => None,
+            } else {
+                None
             };
             let n = normal(&self.iso.cells, &hit, ray, face, self.opts.normals);
             Some(PixelHit {

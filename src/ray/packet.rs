@@ -48,6 +48,26 @@ impl Rays8 {
 /// origin is inside that slab, else nothing. Empty where `enter > exit`.
 #[inline]
 pub fn clip_box8(rays: &Rays8, inv: &[F8; 3], lo: Vec3, hi: Vec3) -> (F8, F8) {
+    clip_box8_with(rays, inv, [false; 3], lo, hi)
+}
+
+/// The axes on which every lane's inverse direction is finite (and so nonzero): there a slab
+/// clip cannot meet a NaN or a zero direction, and `clip_box8_with` takes the short way.
+#[inline]
+pub fn finite_axes(inv: &[F8; 3]) -> [bool; 3] {
+    inv.map(|i| bits(i.is_finite()) == (1 << LANES) - 1)
+}
+
+/// [`clip_box8`] with the axes of `finite` (see [`finite_axes`]) clipped without the zero and
+/// NaN cases, which cannot arise there: the same result, bit for bit, in fewer steps.
+#[inline]
+pub fn clip_box8_with(
+    rays: &Rays8,
+    inv: &[F8; 3],
+    finite: [bool; 3],
+    lo: Vec3,
+    hi: Vec3,
+) -> (F8, F8) {
     let inf = splat(f32::INFINITY);
     let mut enter = -inf;
     let mut exit = inf;
@@ -56,6 +76,12 @@ pub fn clip_box8(rays: &Rays8, inv: &[F8; 3], lo: Vec3, hi: Vec3) -> (F8, F8) {
         let (l, h) = (splat(lo[a]), splat(hi[a]));
         let ta = (l - o) * inv[a];
         let tb = (h - o) * inv[a];
+        if finite[a] {
+            // Finite `ta` and `tb`: the NaN-aware min and max are the plain ones.
+            enter = enter.fast_max(ta.fast_min(tb));
+            exit = exit.fast_min(ta.fast_max(tb));
+            continue;
+        }
         let zero = eq(d, splat(0.0));
         let inside = ge(o, l) & le(o, h);
         let near = select(zero, select(inside, -inf, inf), ta.min(tb));

@@ -283,15 +283,7 @@ impl<'a> Sampler8<'a> {
     /// The lane twin of `super::refine`: the same steps, lanes frozen where the scalar loop
     /// would have stopped.
     #[allow(clippy::too_many_arguments)]
-    fn refine(
-        &self,
-        mut a: F8,
-        mut fa: F8,
-        mut b: F8,
-        mut fb: F8,
-        how: Refine,
-        care: u32,
-    ) -> F8 {
+    fn refine(&self, mut a: F8, mut fa: F8, mut b: F8, mut fb: F8, how: Refine, care: u32) -> F8 {
         let zero = splat(0.0);
         match how {
             Refine::None => b,

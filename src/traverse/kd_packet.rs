@@ -16,7 +16,7 @@
 use super::kd::trace_range;
 use super::{Isosurface, RayPacket, Scratch, Traversal};
 use crate::kdtree::KdNode;
-use crate::ray::packet::clip_box8;
+use crate::ray::packet::{clip_box8_with, finite_axes};
 use crate::sample::packet::{first_hit_x8, scalar_lanes};
 use crate::sample::{CellHit, GridRay, SampleSettings};
 use crate::simd::{F8, LANES, arr, bits, eq, inverse, le, lt, mask, min_lane, select, splat};
@@ -81,6 +81,7 @@ pub(super) fn trace_packet(
     }
     crate::count!(scratch.counters.rays += p.valid.count_ones());
     let inv = rays.dir.map(inverse);
+    let finite = finite_axes(&inv);
     let t0 = F8::from(p.t0);
     let t1 = F8::from(p.t1);
     let inf = splat(f32::INFINITY);
@@ -132,7 +133,7 @@ pub(super) fn trace_packet(
             let axis = node.axis();
             let plane = splat(node.split() as f32);
             // Per lane the single-ray walk's choices: a lane lying in the plane (0 · ∞ = NaN)
-            // stays below it.
+            // stays below it. After that no operand is NaN, so the plain min and max serve.
             let ts = (plane - rays.origin[axis]) * inv[axis];
             let ts = select(ts.is_nan(), if neg[axis] { -inf } else { inf }, ts);
             let below = KdNode::below(index);
@@ -146,7 +147,7 @@ pub(super) fn trace_packet(
             let go_far = lm & le(ts, tmax);
             let (any_near, any_far) = (bits(go_near) != 0, bits(go_far) != 0);
             if any_far {
-                let far_min = select(go_far, tmin.max(ts), inf);
+                let far_min = select(go_far, tmin.fast_max(ts), inf);
                 let far_max = select(go_far, tmax, -inf);
                 if any_near {
                     stack.push((far as u32, far_min, far_max));
@@ -157,7 +158,7 @@ pub(super) fn trace_packet(
             }
             if any_near {
                 index = near;
-                tmax = select(go_near, tmax.min(ts), -inf);
+                tmax = select(go_near, tmax.fast_min(ts), -inf);
                 tmin = select(go_near, tmin, inf);
             } else {
                 tmax = -inf;
@@ -172,7 +173,8 @@ pub(super) fn trace_packet(
         let lm = mask(live);
         for &cell in iso.tree.leaf_run(node) {
             let c = cell as usize;
-            let (enter, exit) = clip_box8(rays, &inv, iso.cells.lo[c], iso.cells.hi[c]);
+            let (enter, exit) =
+                clip_box8_with(rays, &inv, finite, iso.cells.lo[c], iso.cells.hi[c]);
             let a = enter.max(t0) + splat(0.0);
             let b = exit.min(t1);
             let key = min_lane(select(lm & le(a, b), a, inf));
