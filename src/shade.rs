@@ -94,6 +94,35 @@ pub fn normal(
 }
 
 fn gradient(cells: &CellGrid, cell: u32, p: Vec3) -> Vec3 {
+    let slots = cells.cell_slots(cell);
+    if slots.len() > FUSED_SLOTS {
+        return gradient_eval(cells, cell, p);
+    }
+    let prog = cells.program(cell);
+    if prog.is_empty() {
+        return Vec3::ZERO;
+    }
+    // `CellGrid::eval` and the decider's gradient in one pass: the voxel is located and its
+    // corners loaded once, with the same operations, so the result is the same.
+    let c = cell as usize;
+    let ext = cells.hi[c] - cells.lo[c];
+    let local = (p - cells.lo[c]).clamp(Vec3::ZERO, ext);
+    let (base, f) = trilinear::locate(local, ext.as_uvec3(), cells.side);
+    let mut corners = [[0.0f32; 8]; FUSED_SLOTS];
+    let mut vals = [0.0f32; FUSED_SLOTS];
+    for (s, &slot) in slots.iter().enumerate() {
+        corners[s] = trilinear::corners(cells.block(slot), base, cells.side);
+        vals[s] = trilinear::interpolate(&corners[s], f);
+    }
+    let (_, slot, negated) = crate::csg::run(prog, &vals[..slots.len()]);
+    let g = trilinear::gradient(&corners[slot as usize], f);
+    if negated { -g } else { g }
+}
+
+/// Cells with more slots than this take the two-pass gradient.
+const FUSED_SLOTS: usize = 8;
+
+fn gradient_eval(cells: &CellGrid, cell: u32, p: Vec3) -> Vec3 {
     let (_, decider) = cells.eval(cell, p);
     let Some((slot, negated)) = decider else {
         return Vec3::ZERO;
@@ -255,6 +284,32 @@ mod tests {
         }
         assert_eq!(to_srgb8(Vec3::new(0.0, 1.0, 2.0)), [0, 255, 255]);
         assert_eq!(to_srgb8(Vec3::new(-1.0, f32::NAN, 0.5))[0], 0);
+    }
+
+    #[test]
+    fn fused_gradient_matches_the_two_pass_one() {
+        use crate::scene::{BUILTIN, LoadLimits, Scene};
+        let mut checked = 0;
+        for b in BUILTIN {
+            let scene = Scene::load(b.name, &LoadLimits::default()).expect("built-in scenes load");
+            let cells = CellGrid::build(&scene);
+            for cell in (0..cells.len() as u32).step_by(7) {
+                let c = cell as usize;
+                for k in 0..27u32 {
+                    // Corners, face and edge midpoints and the centre of the cell, and points
+                    // just past its faces (clamped into it).
+                    let w = Vec3::new((k % 3) as f32, (k / 3 % 3) as f32, (k / 9) as f32) * 0.5;
+                    let p = cells.lo[c] + (cells.hi[c] - cells.lo[c]) * (w * 1.02 - 0.01);
+                    let (a, b) = (gradient(&cells, cell, p), gradient_eval(&cells, cell, p));
+                    assert_eq!(
+                        a.to_array().map(f32::to_bits),
+                        b.to_array().map(f32::to_bits)
+                    );
+                    checked += 1;
+                }
+            }
+        }
+        assert!(checked > 1000, "{checked} points");
     }
 
     #[test]
