@@ -95,23 +95,49 @@ pub const LEVEL: &str = if cfg!(all(target_feature = "avx2", target_feature = "f
     "scalar, 8 x f32 lanes emulated"
 };
 
-/// `out[k]` lane `i` = `data[base[i] + offsets[k]]`: the 8 corners of 8 voxels, loaded lane by
-/// lane. (AVX2 hardware gathers measured no faster here, so the plain loads stay.)
-#[inline]
+/// `out[k]` lane `i` = `data[base[i] + offsets[k]]`: the 8 corners of 8 voxels. The corners
+/// come in x-neighbour pairs (`offsets[2j + 1] == offsets[2j] + 1`), so each lane's 8 corners
+/// are 4 two-float loads into one vector, and the 8 lane vectors are transposed into corner
+/// vectors in registers. (AVX2 hardware gathers and lane-by-lane inserts measured slower.)
+#[inline(always)]
 pub fn gather_corners(data: &[f32], base: &[u32; LANES], offsets: &[u32; 8]) -> [F8; 8] {
-    let mut c = [[0.0f32; LANES]; 8];
-    for (i, &b) in base.iter().enumerate() {
-        let corner = &data[b as usize..];
-        for (k, &o) in offsets.iter().enumerate() {
-            c[k][i] = corner[o as usize];
-        }
+    debug_assert!((0..4).all(|j| offsets[2 * j + 1] == offsets[2 * j] + 1));
+    let o = [0, 2, 4, 6].map(|k| offsets[k] as usize);
+    let mut per_lane = [splat(0.0); LANES];
+    for (v, &b) in per_lane.iter_mut().zip(base) {
+        let l = &data[b as usize..];
+        let pair = |k: usize| -> [f32; 2] { [l[o[k]], l[o[k] + 1]] };
+        let (p0, p1, p2, p3) = (pair(0), pair(1), pair(2), pair(3));
+        *v = F8::from([p0[0], p0[1], p1[0], p1[1], p2[0], p2[1], p3[0], p3[1]]);
     }
-    c.map(F8::from)
+    F8::transpose(per_lane)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn gathered_corners_are_the_indexed_values() {
+        // A 5³ block, like a cell of 4 voxels per edge, holding distinct values.
+        let side = 5u32;
+        let data: Vec<f32> = (0..side * side * side)
+            .map(|i| i as f32 * 0.5 - 7.0)
+            .collect();
+        let (s, s2) = (side, side * side);
+        let offsets = [0, 1, s, s + 1, s2, s2 + 1, s2 + s, s2 + s + 1];
+        for seed in 0..64u32 {
+            let base: [u32; LANES] = std::array::from_fn(|l| {
+                let k = (seed * 31 + l as u32 * 17) % 64;
+                k % 4 + side * (k / 4 % 4 + side * (k / 16))
+            });
+            let got = gather_corners(&data, &base, &offsets);
+            for (k, &o) in offsets.iter().enumerate() {
+                let want: [f32; LANES] = std::array::from_fn(|l| data[(base[l] + o) as usize]);
+                assert_eq!(arr(got[k]), want, "corner {k}, bases {base:?}");
+            }
+        }
+    }
 
     #[test]
     fn masks_and_bits_round_trip() {

@@ -51,7 +51,7 @@ pub fn first_hit_x8(
     if slots.len() > SLOTS || matches!(s.refine, Refine::Adaptive | Refine::Exact) {
         return scalar_lanes(cells, cell, rays, a, b, want, s);
     }
-    let smp = Sampler8::new(cells, cell, prog, rays);
+    let mut smp = Sampler8::new(cells, cell, prog, rays);
     smp.first_hit(a, b, want, s)
 }
 
@@ -108,7 +108,15 @@ struct Sampler8<'a> {
     /// The cell's gradient bound and largest grid coordinate, for `Skip8`.
     bound: glam::Vec3,
     hi: f32,
+    /// Per lane, the block index of the voxel whose corners `corners` holds (NaN: none yet).
+    /// Successive samples and refinement steps of a lane mostly stay in one voxel, and then
+    /// its corners are not loaded again; they are the same values, so nothing else changes.
+    cached: F8,
+    corners: [[F8; 8]; CACHED],
 }
+
+/// Cells with at most this many slots keep their lanes' last voxel corners (`Sampler8::cached`).
+const CACHED: usize = 4;
 
 /// The lane twin of [`super::Skip`], in its operation order.
 struct Skip8 {
@@ -166,49 +174,73 @@ impl<'a> Sampler8<'a> {
             },
             bound: cells.gradient_bound[c],
             hi: cells.hi[c].max_element(),
+            cached: splat(f32::NAN),
+            corners: [[splat(0.0); 8]; CACHED],
         }
     }
 
     /// The CSG value at `origin + dir * t` per lane, clamped into the cell. Only the lanes of
     /// `care` are read by the caller; the others get some finite value.
     #[inline]
-    fn value(&self, t: F8, care: u32) -> F8 {
+    fn value(&mut self, t: F8, care: u32) -> F8 {
         let mut f = [splat(0.0); 3];
         let mut v = [splat(0.0); 3];
         for a in 0..3 {
             let p = self.rays.origin[a] + self.rays.dir[a] * t;
-            let local = (p - self.lo[a]).max(splat(0.0)).min(self.ext[a]);
-            v[a] = local.floor().max(splat(0.0)).min(self.last[a]);
+            // The NaN-aware `max` first: a lane outside `care` may be NaN here, and it must
+            // still land on a voxel of the cell. After it no lane is NaN, so the plain min
+            // and max give the scalar twin's clamps.
+            let local = (p - self.lo[a]).max(splat(0.0)).fast_min(self.ext[a]);
+            v[a] = local.floor().fast_max(splat(0.0)).fast_min(self.last[a]);
             f[a] = local - v[a];
         }
         // The block index in f32 (exact: blocks hold far fewer than 2^24 samples), converted
         // once on lanes.
         let side = splat(self.side as f32);
         let base = v[0] + side * (v[1] + side * v[2]);
-        let idx: [u32; LANES] = bytemuck::cast(base.trunc_int());
         let mut vals = [splat(0.0); SLOTS];
-        // Neighbouring rays often sample the same voxel (a packet's pixels are usually smaller
-        // than a voxel): then each corner is loaded once and shared by the lanes, with the
-        // same values and the same interpolation as the gather.
-        let first = idx[care.trailing_zeros().min(LANES as u32 - 1) as usize];
-        let same = bits(eq(base, splat(first as f32)));
-        if same & care == care {
-            for (val, block) in vals.iter_mut().zip(&self.blocks[..self.nslots]) {
-                let c = crate::sample::trilinear::corners(block, first as usize, self.side);
-                *val = interpolate8(&c.map(splat), f);
+        let n = self.nslots;
+        if n <= CACHED {
+            if bits(eq(base, self.cached)) & care != care {
+                self.load(base, care);
+            }
+            for (val, c) in vals.iter_mut().zip(&self.corners[..n]) {
+                *val = interpolate8(c, f);
             }
         } else {
-            for (val, block) in vals.iter_mut().zip(&self.blocks[..self.nslots]) {
+            let idx: [u32; LANES] = bytemuck::cast(base.trunc_int());
+            for (val, block) in vals.iter_mut().zip(&self.blocks[..n]) {
                 *val = interpolate8(&gather_corners(block, &idx, &self.offsets), f);
             }
         }
         run8(self.prog, &vals[..self.nslots])
     }
 
+    /// Loads the corners of the voxels at block indices `base` into `corners`.
+    #[inline]
+    fn load(&mut self, base: F8, care: u32) {
+        let n = self.nslots;
+        let idx: [u32; LANES] = bytemuck::cast(base.trunc_int());
+        // Neighbouring rays often sample the same voxel (a packet's pixels are usually smaller
+        // than a voxel): then each corner is loaded once and shared by the lanes.
+        let first = idx[care.trailing_zeros().min(LANES as u32 - 1) as usize];
+        if bits(eq(base, splat(first as f32))) & care == care {
+            for (c, block) in self.corners.iter_mut().zip(&self.blocks[..n]) {
+                *c = crate::sample::trilinear::corners(block, first as usize, self.side).map(splat);
+            }
+            self.cached = splat(first as f32);
+        } else {
+            for (c, block) in self.corners.iter_mut().zip(&self.blocks[..n]) {
+                *c = gather_corners(block, &idx, &self.offsets);
+            }
+            self.cached = base;
+        }
+    }
+
     /// The lane twin of `CellSampler::first_hit`: each lane steps through its own fixed
     /// samples, skipping those its `Skip` bound proves outside, so lanes may be at different
     /// sample indices; every step samples all lanes still searching at once.
-    fn first_hit(&self, a: F8, b: F8, want: u32, s: &SampleSettings) -> Hits8 {
+    fn first_hit(&mut self, a: F8, b: F8, want: u32, s: &SampleSettings) -> Hits8 {
         let n = s.samples.max(2);
         let last = splat((n - 1) as f32);
         let step = (b - a) / last;
@@ -283,7 +315,15 @@ impl<'a> Sampler8<'a> {
     /// The lane twin of `super::refine`: the same steps, lanes frozen where the scalar loop
     /// would have stopped.
     #[allow(clippy::too_many_arguments)]
-    fn refine(&self, mut a: F8, mut fa: F8, mut b: F8, mut fb: F8, how: Refine, care: u32) -> F8 {
+    fn refine(
+        &mut self,
+        mut a: F8,
+        mut fa: F8,
+        mut b: F8,
+        mut fb: F8,
+        how: Refine,
+        care: u32,
+    ) -> F8 {
         let zero = splat(0.0);
         match how {
             Refine::None => b,
@@ -379,13 +419,15 @@ fn run8_with<const N: usize>(prog: &[Op], slots: &[F8]) -> F8 {
     let mut sp = 0;
     for &op in prog {
         match op {
+            // Node values are finite (loaders refuse NaN), and so are interpolated values in
+            // the lanes that are read: the plain min and max agree with the scalar twin there.
             Op::MIN => {
                 sp -= 1;
-                stack[sp - 1] = stack[sp - 1].min(stack[sp]);
+                stack[sp - 1] = stack[sp - 1].fast_min(stack[sp]);
             }
             Op::MAX => {
                 sp -= 1;
-                stack[sp - 1] = stack[sp - 1].max(stack[sp]);
+                stack[sp - 1] = stack[sp - 1].fast_max(stack[sp]);
             }
             Op::NEG => stack[sp - 1] = -stack[sp - 1],
             Op(slot) => {
