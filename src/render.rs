@@ -156,20 +156,24 @@ impl<'a> Renderer<'a> {
             .iter()
             .enumerate()
             .fold(0u32, |m, (l, &c)| m | ((c != u32::MAX) as u32) << l);
+        let w = world.map(arr);
+        let dirs = std::array::from_fn(|l| Vec3::new(w[0][l], w[1][l], w[2][l]));
+        let valid = non_empty(t0, exit) & in_image;
+        if valid == 0 {
+            return (dirs, [None; LANES]);
+        }
         let p = RayPacket {
             rays: soa.lanes(),
             soa,
             t0: arr(t0),
             t1: arr(exit),
-            valid: non_empty(t0, exit) & in_image,
+            valid,
         };
         let hits = self
             .opts
             .traversal
             .imp
             .trace_packet(self.iso, &p, &self.opts.settings, scratch);
-        let w = world.map(arr);
-        let dirs = std::array::from_fn(|l| Vec3::new(w[0][l], w[1][l], w[2][l]));
         let out = std::array::from_fn(|l| {
             let hit = hits[l]?;
             let ray = &p.rays[l];
@@ -234,93 +238,103 @@ impl<'a> Renderer<'a> {
             .map_err(|e| {
                 Error::Usage(format!("cannot start {} threads: {e}", self.opts.threads))
             })?;
-        let tiles: Vec<(u32, u32)> = (0..h.div_ceil(TILE))
-            .flat_map(|ty| (0..w.div_ceil(TILE)).map(move |tx| (tx * TILE, ty * TILE)))
-            .collect();
         let start = Instant::now();
         let primary = PrimaryRays::new(self.camera, &self.iso.cells.grid);
-        #[allow(clippy::type_complexity)]
-        let done: Vec<(Vec<(Option<PixelHit>, Vec3)>, Counters)> = pool.install(|| {
-            tiles
-                .par_iter()
-                .map_init(Scratch::default, |scratch, &(x0, y0)| {
-                    let (tw, th) = ((x0 + TILE).min(w) - x0, (y0 + TILE).min(h) - y0);
-                    let mut out = vec![(None, self.opts.background); (tw * th) as usize];
-                    for by in (0..th).step_by(BLOCK_H as usize) {
-                        for bx in (0..tw).step_by(BLOCK_W as usize) {
-                            let px = |l: usize| (bx + l as u32 % BLOCK_W, by + l as u32 / BLOCK_W);
-                            let inside = |l: usize| px(l).0 < tw && px(l).1 < th;
-                            let cols = std::array::from_fn(|l| {
-                                if inside(l) { x0 + px(l).0 } else { u32::MAX }
-                            });
-                            let rows = std::array::from_fn(|l| {
-                                if inside(l) { y0 + px(l).1 } else { u32::MAX }
-                            });
-                            let (dirs, hits) = self.trace_block(&primary, &cols, &rows, scratch);
-                            for l in 0..LANES {
-                                let Some(hit) = hits[l] else { continue };
-                                let (x, y) = px(l);
-                                let c = match self.opts.shade {
-                                    ShadeMode::Phong => {
-                                        let ray = Ray {
-                                            origin: self.camera.eye,
-                                            dir: dirs[l].as_dvec3(),
-                                        };
-                                        self.shade_pixel(&ray, Some(hit), scratch)
-                                    }
-                                    ShadeMode::Depth => Vec3::ZERO,
-                                };
-                                out[(y * tw + x) as usize] = (Some(hit), c);
-                            }
-                        }
-                    }
-                    (out, std::mem::take(&mut scratch.counters))
-                })
-                .collect()
-        });
         let n = (w * h) as usize;
+        let bg = to_srgb8(self.opts.background);
         let mut frame = Frame {
             width: w,
             height: h,
             depth: vec![f32::INFINITY; n],
             normals: vec![[0.0; 3]; n],
-            rgb: vec![[0; 3]; n],
+            rgb: vec![bg; n],
             hits: 0,
             render_ms: 0.0,
             counters: Counters::default(),
         };
-        let mut colour = vec![Vec3::ZERO; n];
-        for (&(x0, y0), (px, counters)) in tiles.iter().zip(done) {
-            frame.counters.add(&counters);
-            let mut it = px.into_iter();
-            for row in y0..(y0 + TILE).min(h) {
-                for col in x0..(x0 + TILE).min(w) {
-                    let (hit, c) = it.next().expect("a tile holds all its pixels");
-                    let i = (row * w + col) as usize;
-                    colour[i] = c;
-                    if let Some(hit) = hit {
-                        frame.depth[i] = hit.t;
-                        frame.normals[i] = hit.normal.to_array();
-                        frame.hits += 1;
+        // One band of TILE image rows per task, its tiles left to right: each task writes
+        // straight into its own rows of the frame.
+        let band = (TILE * w) as usize;
+        let (counters, hits) = pool.install(|| {
+            frame
+                .depth
+                .par_chunks_mut(band)
+                .zip(frame.normals.par_chunks_mut(band))
+                .zip(frame.rgb.par_chunks_mut(band))
+                .enumerate()
+                .map_init(Scratch::default, |scratch, (i, ((depth, normals), rgb))| {
+                    let mut out = Band {
+                        y0: i as u32 * TILE,
+                        depth,
+                        normals,
+                        rgb,
+                        hits: 0,
+                    };
+                    for x0 in (0..w).step_by(TILE as usize) {
+                        self.tile(&primary, x0, &mut out, scratch);
+                    }
+                    (std::mem::take(&mut scratch.counters), out.hits)
+                })
+                .reduce(
+                    || (Counters::default(), 0),
+                    |(mut a, ha), (b, hb)| {
+                        a.add(&b);
+                        (a, ha + hb)
+                    },
+                )
+        });
+        frame.counters = counters;
+        frame.hits = hits;
+        if self.opts.shade == ShadeMode::Depth {
+            depth_shade(&frame.depth, &mut frame.rgb, self.opts.background);
+        }
+        frame.render_ms = start.elapsed().as_secs_f64() * 1e3;
+        Ok(frame)
+    }
+
+    /// Traces and shades the tile at column `x0` of a band, in 4×2 blocks.
+    fn tile(&self, primary: &PrimaryRays, x0: u32, out: &mut Band, scratch: &mut Scratch) {
+        let (w, h) = (self.opts.width, self.opts.height);
+        let (x1, y1) = ((x0 + TILE).min(w), (out.y0 + TILE).min(h));
+        for by in (out.y0..y1).step_by(BLOCK_H as usize) {
+            for bx in (x0..x1).step_by(BLOCK_W as usize) {
+                let px = |l: usize| (bx + l as u32 % BLOCK_W, by + l as u32 / BLOCK_W);
+                let inside = |l: usize| px(l).0 < x1 && px(l).1 < y1;
+                let cols = std::array::from_fn(|l| if inside(l) { px(l).0 } else { u32::MAX });
+                let rows = std::array::from_fn(|l| if inside(l) { px(l).1 } else { u32::MAX });
+                let (dirs, hits) = self.trace_block(primary, &cols, &rows, scratch);
+                for l in 0..LANES {
+                    let Some(hit) = hits[l] else { continue };
+                    let (x, y) = px(l);
+                    let i = ((y - out.y0) * w + x) as usize;
+                    out.depth[i] = hit.t;
+                    out.normals[i] = hit.normal.to_array();
+                    out.hits += 1;
+                    if self.opts.shade == ShadeMode::Phong {
+                        let ray = Ray {
+                            origin: self.camera.eye,
+                            dir: dirs[l].as_dvec3(),
+                        };
+                        out.rgb[i] = to_srgb8(self.shade_pixel(&ray, Some(hit), scratch));
                     }
                 }
             }
         }
-        if self.opts.shade == ShadeMode::Depth {
-            depth_shade(&frame.depth, &mut colour, self.opts.background);
-        }
-        frame.render_ms = start.elapsed().as_secs_f64() * 1e3;
-        // Most pixels are background: encode it once.
-        let bg = (self.opts.background, to_srgb8(self.opts.background));
-        for (px, &c) in frame.rgb.iter_mut().zip(&colour) {
-            *px = if c == bg.0 { bg.1 } else { to_srgb8(c) };
-        }
-        Ok(frame)
     }
 }
 
+/// A band's rows of the frame, as one task fills them.
+struct Band<'a> {
+    /// The band's first image row.
+    y0: u32,
+    depth: &'a mut [f32],
+    normals: &'a mut [[f32; 3]],
+    rgb: &'a mut [[u8; 3]],
+    hits: u64,
+}
+
 /// Grey by depth between the nearest and farthest hit: near white, far dark grey.
-fn depth_shade(depth: &[f32], colour: &mut [Vec3], background: Vec3) {
+fn depth_shade(depth: &[f32], rgb: &mut [[u8; 3]], background: Vec3) {
     let (lo, hi) = depth
         .iter()
         .filter(|d| d.is_finite())
@@ -328,11 +342,12 @@ fn depth_shade(depth: &[f32], colour: &mut [Vec3], background: Vec3) {
             (a.min(d), b.max(d))
         });
     let range = (hi - lo).max(1e-6);
-    for (c, &d) in colour.iter_mut().zip(depth) {
+    let bg = to_srgb8(background);
+    for (c, &d) in rgb.iter_mut().zip(depth) {
         *c = if d.is_finite() {
-            Vec3::splat(1.0 - 0.85 * (d - lo) / range)
+            to_srgb8(Vec3::splat(1.0 - 0.85 * (d - lo) / range))
         } else {
-            background
+            bg
         };
     }
 }
