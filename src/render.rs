@@ -1,5 +1,6 @@
-//! The frame: primary rays per pixel, traced by the chosen variant, shaded, in 16×16 tiles over
-//! rayon's threads. Each tile writes only its own pixels and tiles are gathered in order, so the
+//! The frame: primary rays per pixel in 4×2 packets, traced by the chosen variant, shaded, in
+//! 16×16 tiles. A band of 16 image rows is one task on rayon's threads and writes its tiles
+//! straight into its own rows of the frame; every pixel depends on nothing but its ray, so the
 //! image is bit for bit the same for every thread count.
 
 use std::time::Instant;
