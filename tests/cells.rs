@@ -195,4 +195,16 @@ fn validate_catches_broken_trees() {
     let mut t = fresh();
     t.leaf_cells = 1;
     assert!(t.validate(&cells).is_err(), "a leaf over the maximum");
+
+    // A node box that leaves out some of its cells would let a walk skip them.
+    let mut t = fresh();
+    t.bounds[0][1].x -= 1.0;
+    assert!(t.validate(&cells).is_err(), "a root box short of its cells");
+    let mut t = fresh();
+    let leaf = t
+        .nodes
+        .iter()
+        .rposition(|n| n.is_leaf() && !t.leaf_run(*n).is_empty());
+    t.bounds[leaf.unwrap()][0].y += 0.5;
+    assert!(t.validate(&cells).is_err(), "a leaf box short of its cells");
 }

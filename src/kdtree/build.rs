@@ -1,6 +1,6 @@
 //! Building the tree: recursive median splits on cell boundaries, axes in turn.
 
-use glam::UVec3;
+use glam::{UVec3, Vec3};
 
 use super::{KdNode, KdTree};
 use crate::cells::CellGrid;
@@ -9,6 +9,10 @@ use crate::error::{Error, Result};
 /// Deepest node the builder makes. The implicit layout needs `2^(depth+1)` slots, so this caps
 /// the array at 32 Mi nodes (128 MiB); a leaf at this depth may hold more than `leaf_cells`.
 pub const MAX_DEPTH: u32 = 24;
+
+/// The box of no cells, a point at infinity: clipping any ray to it leaves nothing (both slab
+/// distances are the same infinity, and a zero direction component is outside the slab).
+pub const EMPTY_BOX: [Vec3; 2] = [Vec3::INFINITY, Vec3::INFINITY];
 
 impl KdTree {
     pub fn build(cells: &CellGrid, leaf_cells: u32) -> Result<KdTree> {
@@ -25,6 +29,7 @@ impl KdTree {
             cells,
             leaf_cells,
             nodes: vec![KdNode::EMPTY],
+            bounds: vec![EMPTY_BOX],
             leaves: vec![0],
             depth: 0,
             reachable: 0,
@@ -33,6 +38,7 @@ impl KdTree {
         b.node(0, 0, &mut items, UVec3::ZERO, cells.cells_per_axis);
         Ok(KdTree {
             nodes: b.nodes,
+            bounds: b.bounds,
             leaves: b.leaves,
             leaf_cells,
             depth: b.depth,
@@ -45,6 +51,7 @@ struct Builder<'a> {
     cells: &'a CellGrid,
     leaf_cells: u32,
     nodes: Vec<KdNode>,
+    bounds: Vec<[Vec3; 2]>,
     leaves: Vec<u32>,
     depth: u32,
     reachable: u32,
@@ -55,7 +62,20 @@ impl Builder<'_> {
     fn node(&mut self, index: usize, depth: u32, items: &mut [u32], lo: UVec3, hi: UVec3) {
         if self.nodes.len() <= index {
             self.nodes.resize(index + 1, KdNode::EMPTY);
+            self.bounds.resize(index + 1, EMPTY_BOX);
         }
+        self.bounds[index] = if items.is_empty() {
+            EMPTY_BOX
+        } else {
+            let mut b = [Vec3::INFINITY, Vec3::NEG_INFINITY];
+            for &c in items.iter() {
+                b = [
+                    b[0].min(self.cells.lo[c as usize]),
+                    b[1].max(self.cells.hi[c as usize]),
+                ];
+            }
+            b
+        };
         self.depth = self.depth.max(depth);
         self.reachable += 1;
         if items.len() <= self.leaf_cells as usize || depth == MAX_DEPTH {

@@ -4,9 +4,10 @@
 //!
 //! Invariants (checked by [`KdTree::validate`]): every reachable inner node's plane lies in
 //! its region and on a cell boundary; every stored cell is in exactly one leaf, inside that
-//! leaf's region; no leaf holds more than `leaf_cells` cells.
+//! leaf's region; no leaf holds more than `leaf_cells` cells; every node's box (`bounds`) is
+//! exactly the box of the cells below it.
 
-mod build;
+pub mod build;
 pub mod node;
 mod validate;
 
@@ -21,6 +22,10 @@ pub struct KdTree {
     /// Leaf runs: a count, then that many cell indices.
     pub leaves: Vec<u32>,
     pub leaf_cells: u32,
+    /// Per node, the box of the cells below it in grid coordinates (`lo`, `hi`; a node without
+    /// cells has [`build::EMPTY_BOX`]). A ray's range in a node is clipped to it, so a walk
+    /// skips the empty space a node's region holds around its cells.
+    pub bounds: Vec<[glam::Vec3; 2]>,
     /// Deepest reachable node (the root is depth 0).
     pub depth: u32,
     /// Reachable nodes (inner and leaves).
@@ -37,6 +42,6 @@ impl KdTree {
     }
 
     pub fn memory_bytes(&self) -> usize {
-        (self.nodes.len() + self.leaves.len()) * 4
+        (self.nodes.len() + self.leaves.len()) * 4 + self.bounds.len() * 24
     }
 }

@@ -2,7 +2,7 @@
 
 use glam::Vec3;
 
-use super::build::MAX_DEPTH;
+use super::build::{EMPTY_BOX, MAX_DEPTH};
 use super::{KdNode, KdTree};
 use crate::cells::CellGrid;
 
@@ -75,6 +75,7 @@ impl KdTree {
         if let Some(c) = seen.iter().position(|s| !s) {
             return Err(format!("cell {c} is in no leaf"));
         }
+        self.check_bounds(cells, 0)?;
         if reachable != self.reachable || depth != self.depth {
             return Err(format!(
                 "counted {reachable} nodes to depth {depth}, the tree says {} to {}",
@@ -82,5 +83,37 @@ impl KdTree {
             ));
         }
         Ok(())
+    }
+
+    /// Node `index`'s box is exactly the box of the cells below it; returns that box.
+    fn check_bounds(&self, cells: &CellGrid, index: usize) -> Result<[Vec3; 2], String> {
+        let node = self.nodes[index];
+        let mut b = [Vec3::INFINITY, Vec3::NEG_INFINITY];
+        if node.is_leaf() {
+            for &c in self.leaf_run(node) {
+                b = [
+                    b[0].min(cells.lo[c as usize]),
+                    b[1].max(cells.hi[c as usize]),
+                ];
+            }
+        } else {
+            let child = KdNode::below(index);
+            for k in [child, child + 1] {
+                let [lo, hi] = self.check_bounds(cells, k)?;
+                if lo != EMPTY_BOX[0] {
+                    b = [b[0].min(lo), b[1].max(hi)];
+                }
+            }
+        }
+        if b[0].x > b[1].x {
+            b = EMPTY_BOX;
+        }
+        let have = self.bounds.get(index).copied();
+        if have != Some(b) {
+            return Err(format!(
+                "node {index}'s box is {have:?}, its cells' box is {b:?}"
+            ));
+        }
+        Ok(b)
     }
 }

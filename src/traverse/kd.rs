@@ -5,7 +5,8 @@
 //! The near child of a split is the one the direction's sign points away from (below for a
 //! positive component), which handles planes behind the origin and an origin on the plane
 //! alike. A direction component of exactly zero never crosses its planes: the ray stays on its
-//! origin's side (below when it lies in the plane) and nothing is divided by it.
+//! origin's side (below when it lies in the plane) and nothing is divided by it. At every
+//! node the range is first clipped to the box of the node's cells (`KdTree::bounds`).
 
 use super::{Isosurface, Scratch, Traversal, consider, first_hit_in};
 use glam::Vec3;
@@ -55,7 +56,14 @@ pub(super) fn trace_range(
     let (mut index, mut t_min, mut t_max) = (0usize, from, to);
     loop {
         crate::count!(scratch.counters.nodes += 1);
-        let node = tree.nodes[index];
+        // Only the part of the range that passes the node's cells' box matters.
+        let [lo, hi] = tree.bounds[index];
+        (t_min, t_max) = clip_range(ray, inv, lo, hi, t_min, t_max);
+        let node = if t_min <= t_max {
+            tree.nodes[index]
+        } else {
+            KdNode::EMPTY
+        };
         if !node.is_leaf() {
             // Follow the ray through the split: the near side (by the direction's sign) for
             // `t` up to the plane, the far side after it, pushed on the stack.
@@ -124,4 +132,25 @@ pub(super) fn trace_range(
         let (i, a, b) = stack[sp];
         (index, t_min, t_max) = (i as usize, a, b);
     }
+}
+
+/// `[t_min, t_max]` clipped to the box `[lo, hi]` (empty where `t_min > t_max`), with `inv`
+/// zero on the ray's zero direction components, which keep the whole line where the origin is
+/// inside that slab and nothing otherwise.
+#[inline]
+fn clip_range(ray: &GridRay, inv: Vec3, lo: Vec3, hi: Vec3, t_min: f32, t_max: f32) -> (f32, f32) {
+    let (mut a, mut b) = (t_min, t_max);
+    for k in 0..3 {
+        let (o, d) = (ray.origin[k], ray.dir[k]);
+        if d == 0.0 {
+            if o < lo[k] || o > hi[k] {
+                return (f32::INFINITY, f32::NEG_INFINITY);
+            }
+            continue;
+        }
+        let (n, f) = ((lo[k] - o) * inv[k], (hi[k] - o) * inv[k]);
+        a = a.max(n.min(f));
+        b = b.min(n.max(f));
+    }
+    (a, b)
 }

@@ -1,7 +1,8 @@
 //! `kd-packet`: eight rays walk the kd-tree together with one shared stack of far children;
 //! each stack entry is a node and per-lane `t` ranges, a lane being inactive where its range is
 //! empty. At a leaf, every cell is sampled for all lanes that pass it at once (SIMD sampling),
-//! each lane keeping its nearest hit; lanes that have hit retire from the mask.
+//! each lane keeping its nearest hit; lanes that have hit retire from the mask. At every node
+//! the lanes' ranges are first clipped to the box of the node's cells (`KdTree::bounds`).
 //!
 //! Policy where lanes disagree: the near child of a split is chosen by the direction's sign on
 //! its axis, so the packet is traced together only when all its lanes share the sign on every
@@ -128,6 +129,16 @@ pub(super) fn trace_packet(
         crate::count!(scratch.counters.packet_steps += 1);
         crate::count!(scratch.counters.active_lanes += live.count_ones());
         crate::count!(scratch.counters.nodes += 1);
+        // Only the part of each lane's range that passes the node's cells' box matters.
+        let [lo, hi] = iso.tree.bounds[index];
+        let (enter, exit) = clip_box8_with(rays, &inv, finite, lo, hi);
+        tmin = tmin.fast_max(enter);
+        tmax = tmax.fast_min(exit);
+        let live = live & bits(le(tmin, tmax));
+        if live == 0 {
+            tmax = -inf;
+            continue;
+        }
         let node = iso.tree.nodes[index];
         if !node.is_leaf() {
             let axis = node.axis();
