@@ -187,10 +187,9 @@ impl<'a> Sampler8<'a> {
         let mut v = [splat(0.0); 3];
         for a in 0..3 {
             let p = self.rays.origin[a] + self.rays.dir[a] * t;
-            // The NaN-aware `max` first: a lane outside `care` may be NaN here, and it must
-            // still land on a voxel of the cell. After it no lane is NaN, so the plain min
-            // and max give the scalar twin's clamps.
-            let local = (p - self.lo[a]).max(splat(0.0)).fast_min(self.ext[a]);
+            // No lane is NaN (`first_hit` gives the lanes it does not want a finite segment),
+            // so the plain min and max give the scalar twin's clamps.
+            let local = (p - self.lo[a]).fast_max(splat(0.0)).fast_min(self.ext[a]);
             v[a] = local.floor().fast_max(splat(0.0)).fast_min(self.last[a]);
             f[a] = local - v[a];
         }
@@ -241,6 +240,10 @@ impl<'a> Sampler8<'a> {
     /// samples, skipping those its `Skip` bound proves outside, so lanes may be at different
     /// sample indices; every step samples all lanes still searching at once.
     fn first_hit(&mut self, a: F8, b: F8, want: u32, s: &SampleSettings) -> Hits8 {
+        // Lanes not wanted may have no segment here (infinite ends); they get `[0, 0]`, so
+        // that every lane's sample points are finite.
+        let wm = mask(want);
+        let (a, b) = (select(wm, a, splat(0.0)), select(wm, b, splat(0.0)));
         let n = s.samples.max(2);
         let last = splat((n - 1) as f32);
         let step = (b - a) / last;
