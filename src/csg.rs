@@ -284,30 +284,37 @@ pub fn run(prog: &[Op], slots: &[f32]) -> (f32, u8, bool) {
 
 #[inline(always)]
 fn run_with<const N: usize>(prog: &[Op], slots: &[f32]) -> (f32, u8, bool) {
-    let mut stack = [(0.0f32, 0u8, false); N];
+    // Value, deciding slot and negation in three stacks, not one of tuples: a tuple written
+    // field by field and read back whole stalls on store forwarding.
+    let mut value = [0.0f32; N];
+    let mut slot_of = [0u8; N];
+    let mut negated = [false; N];
     let mut sp = 0;
     for &op in prog {
         match op {
             Op::MIN | Op::MAX => {
                 sp -= 1;
-                let b = stack[sp];
-                let a = stack[sp - 1];
-                let take_b = if op == Op::MIN { b.0 < a.0 } else { b.0 > a.0 };
+                let (a, b) = (value[sp - 1], value[sp]);
+                let take_b = if op == Op::MIN { b < a } else { b > a };
                 if take_b {
-                    stack[sp - 1] = b;
+                    value[sp - 1] = b;
+                    slot_of[sp - 1] = slot_of[sp];
+                    negated[sp - 1] = negated[sp];
                 }
             }
             Op::NEG => {
-                let top = &mut stack[sp - 1];
-                *top = (-top.0, top.1, !top.2);
+                value[sp - 1] = -value[sp - 1];
+                negated[sp - 1] = !negated[sp - 1];
             }
             Op(slot) => {
-                stack[sp] = (slots[slot as usize], slot, false);
+                value[sp] = slots[slot as usize];
+                slot_of[sp] = slot;
+                negated[sp] = false;
                 sp += 1;
             }
         }
     }
-    stack[0]
+    (value[0], slot_of[0], negated[0])
 }
 
 /// The value only: what the sample loop needs.

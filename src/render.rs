@@ -127,28 +127,33 @@ impl<'a> Renderer<'a> {
     }
 
     /// Traces the primary rays of one 4×2 block (lanes with `cols[l] == u32::MAX` are outside
-    /// the image) as one packet; returns each lane's world direction and hit.
+    /// the image) as one packet, and hands each lane that hits to `emit` with its world
+    /// direction.
     pub fn trace_block(
         &self,
         primary: &PrimaryRays,
         cols: &[u32; LANES],
         rows: &[u32; LANES],
         scratch: &mut Scratch,
-    ) -> ([Vec3; LANES], [Option<PixelHit>; LANES]) {
+        mut emit: impl FnMut(usize, Vec3, PixelHit, &mut Scratch),
+    ) {
         let max = self.iso.cells.grid.grid_max().as_vec3();
         let (world, soa) = primary.block(cols, rows);
+        let dir = |l: usize| {
+            Vec3::new(
+                world[0].as_array()[l],
+                world[1].as_array()[l],
+                world[2].as_array()[l],
+            )
+        };
         if self.eye_in_interior {
             // No stored cell holds the eye, so no cell would report it; the surface is all
             // around, at distance 0 (an eye inside the solid sees a hit at depth 0).
-            let w = world.map(arr);
-            let dirs: [Vec3; LANES] = std::array::from_fn(|l| Vec3::new(w[0][l], w[1][l], w[2][l]));
-            let out = std::array::from_fn(|l| {
-                (cols[l] != u32::MAX).then(|| PixelHit {
-                    t: 0.0,
-                    normal: -dirs[l],
-                })
-            });
-            return (dirs, out);
+            for l in (0..LANES).filter(|&l| cols[l] != u32::MAX) {
+                let d = dir(l);
+                emit(l, d, PixelHit { t: 0.0, normal: -d }, scratch);
+            }
+            return;
         }
         let inv = soa.dir.map(inverse);
         let (enter, exit) = clip_box8(&soa, &inv, Vec3::ZERO, max);
@@ -157,11 +162,9 @@ impl<'a> Renderer<'a> {
             .iter()
             .enumerate()
             .fold(0u32, |m, (l, &c)| m | ((c != u32::MAX) as u32) << l);
-        let w = world.map(arr);
-        let dirs = std::array::from_fn(|l| Vec3::new(w[0][l], w[1][l], w[2][l]));
         let valid = non_empty(t0, exit) & in_image;
         if valid == 0 {
-            return (dirs, [None; LANES]);
+            return;
         }
         let p = RayPacket {
             rays: soa.lanes(),
@@ -175,8 +178,8 @@ impl<'a> Renderer<'a> {
             .traversal
             .imp
             .trace_packet(self.iso, &p, &self.opts.settings, scratch);
-        let out = std::array::from_fn(|l| {
-            let hit = hits[l]?;
+        for (l, hit) in hits.iter().enumerate() {
+            let Some(hit) = hit else { continue };
             let ray = &p.rays[l];
             // A hit at the box entry of a ray from outside the box is on a cut face.
             let face = if hit.entered_inside && hit.t <= p.t0[l] {
@@ -189,13 +192,9 @@ impl<'a> Renderer<'a> {
             } else {
                 None
             };
-            let n = normal(&self.iso.cells, &hit, ray, face, self.opts.normals);
-            Some(PixelHit {
-                t: hit.t,
-                normal: n,
-            })
-        });
-        (dirs, out)
+            let normal = normal(&self.iso.cells, hit, ray, face, self.opts.normals);
+            emit(l, dir(l), PixelHit { t: hit.t, normal }, scratch);
+        }
     }
 
     fn lit(&self, p: DVec3, n: Vec3, to_light: DVec3, dist: f64, scratch: &mut Scratch) -> bool {
@@ -293,7 +292,9 @@ impl<'a> Renderer<'a> {
         Ok(frame)
     }
 
-    /// Traces and shades the tile at column `x0` of a band, in 4×2 blocks.
+    /// Traces and shades the tile at column `x0` of a band, in 4×2 blocks. (Kept out of line:
+    /// it is the unit a profile of the render loop looks for.)
+    #[inline(never)]
     fn tile(&self, primary: &PrimaryRays, x0: u32, out: &mut Band, scratch: &mut Scratch) {
         let (w, h) = (self.opts.width, self.opts.height);
         let (x1, y1) = ((x0 + TILE).min(w), (out.y0 + TILE).min(h));
@@ -303,9 +304,7 @@ impl<'a> Renderer<'a> {
                 let inside = |l: usize| px(l).0 < x1 && px(l).1 < y1;
                 let cols = std::array::from_fn(|l| if inside(l) { px(l).0 } else { u32::MAX });
                 let rows = std::array::from_fn(|l| if inside(l) { px(l).1 } else { u32::MAX });
-                let (dirs, hits) = self.trace_block(primary, &cols, &rows, scratch);
-                for l in 0..LANES {
-                    let Some(hit) = hits[l] else { continue };
+                self.trace_block(primary, &cols, &rows, scratch, |l, dir, hit, scratch| {
                     let (x, y) = px(l);
                     let i = ((y - out.y0) * w + x) as usize;
                     out.depth[i] = hit.t;
@@ -314,11 +313,11 @@ impl<'a> Renderer<'a> {
                     if self.opts.shade == ShadeMode::Phong {
                         let ray = Ray {
                             origin: self.camera.eye,
-                            dir: dirs[l].as_dvec3(),
+                            dir: dir.as_dvec3(),
                         };
                         out.rgb[i] = to_srgb8(self.shade_pixel(&ray, Some(hit), scratch));
                     }
-                }
+                });
             }
         }
     }

@@ -246,12 +246,38 @@ fn srgb_steps() -> &'static [f32; 255] {
     STEPS.get_or_init(|| std::array::from_fn(|k| srgb_decode((k as f32 + 0.5) / 255.0)))
 }
 
+/// Bins of the linear range [0, 1] for [`to_srgb8`]'s first guess.
+const SRGB_BINS: usize = 4096;
+
+/// Per bin, the code at the bin's low end: encoding starts there and steps up past the few
+/// code steps inside the bin, which gives the binary search's answer without its branches.
+fn srgb_bins() -> &'static [u8; SRGB_BINS + 1] {
+    static BINS: std::sync::OnceLock<[u8; SRGB_BINS + 1]> = std::sync::OnceLock::new();
+    BINS.get_or_init(|| {
+        let steps = srgb_steps();
+        std::array::from_fn(|i| {
+            let x = i as f32 / SRGB_BINS as f32;
+            steps.partition_point(|&t| t <= x) as u8
+        })
+    })
+}
+
 /// Linear to sRGB, 8 bits: the code nearest to the encoded value.
 pub fn to_srgb8(c: Vec3) -> [u8; 3] {
-    let steps = srgb_steps();
+    let (steps, bins) = (srgb_steps(), srgb_bins());
     let enc = |x: f32| {
         let x = if x.is_nan() { 0.0 } else { x.clamp(0.0, 1.0) };
-        steps.partition_point(|&t| t <= x) as u8
+        // The bin's low end is at most x (the product rounds, hence the check), so its code
+        // is at most x's; count the steps from there up to x.
+        let mut bin = (x * SRGB_BINS as f32) as usize;
+        if bin as f32 / SRGB_BINS as f32 > x {
+            bin -= 1;
+        }
+        let mut code = bins[bin] as usize;
+        while code < steps.len() && steps[code] <= x {
+            code += 1;
+        }
+        code as u8
     };
     [enc(c.x), enc(c.y), enc(c.z)]
 }
@@ -283,6 +309,14 @@ mod tests {
             );
         }
         assert_eq!(to_srgb8(Vec3::new(0.0, 1.0, 2.0)), [0, 255, 255]);
+        // The binned lookup gives the binary search's code, at and around every step.
+        let steps = srgb_steps();
+        for &t in steps.iter() {
+            for x in [t, t.next_down(), t.next_up(), t * 0.999, t * 1.001] {
+                let want = steps.partition_point(|&s| s <= x.clamp(0.0, 1.0)) as u8;
+                assert_eq!(to_srgb8(Vec3::splat(x))[0], want, "{x}");
+            }
+        }
         assert_eq!(to_srgb8(Vec3::new(-1.0, f32::NAN, 0.5))[0], 0);
     }
 

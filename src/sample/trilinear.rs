@@ -24,8 +24,9 @@ pub fn locate(local: Vec3, ext: UVec3, side: usize) -> (usize, Vec3) {
 }
 
 /// The 8 node values of the voxel at `base`, in the order (x, y, z) = 000, 100, 010, 110,
-/// 001, 101, 011, 111.
-#[inline]
+/// 001, 101, 011, 111. (Always inlined: returned through memory, the 8 scalar stores and the
+/// vector reload that follows stall on store forwarding.)
+#[inline(always)]
 pub fn corners(block: &[f32], base: usize, side: usize) -> [f32; 8] {
     let s2 = side * side;
     [
