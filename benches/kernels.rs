@@ -11,7 +11,7 @@ use glam::Vec3;
 use isocast::cells::CellGrid;
 use isocast::csg::{Op, run_value};
 use isocast::kdtree::{DEFAULT_LEAF_CELLS, KdTree};
-use isocast::sample::packet::{Rays8, first_hit_x8, interpolate8, run8};
+use isocast::sample::packet::{Corners8, Rays8, first_hit_x8, interpolate8, run8};
 use isocast::sample::trilinear::interpolate;
 use isocast::sample::{CellSampler, SampleSettings};
 use isocast::scene::BUILTIN;
@@ -83,6 +83,7 @@ fn cell_sample(c: &mut Criterion) {
             })
         })
     });
+    let mut room = Corners8::default();
     group.bench_function("x8", |bench| {
         bench.iter(|| {
             first_hit_x8(
@@ -93,6 +94,7 @@ fn cell_sample(c: &mut Criterion) {
                 b,
                 fx.want,
                 &settings,
+                &mut room,
             )
         })
     });

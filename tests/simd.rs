@@ -17,7 +17,7 @@ use glam::{DVec3, Vec3};
 use isocast::csg::{Expr, Op, run_value};
 use isocast::ray::packet::{clip_box8, non_empty};
 use isocast::ray::{Ray, clip_box};
-use isocast::sample::packet::{Rays8, first_hit_x8, interpolate8, run8};
+use isocast::sample::packet::{Corners8, Rays8, first_hit_x8, interpolate8, run8};
 use isocast::sample::trilinear::{corners, interpolate};
 use isocast::sample::{CellHit, CellSampler, GridRay, Refine, SampleSettings};
 use isocast::scene::{BUILTIN, CameraSpec, Scene};
@@ -575,8 +575,9 @@ fn check_cell(
     let b = lanes(|l| segs[l].map_or(0.0, |s| s.1));
     let r8 = Rays8::new(rays);
     let scalar = CellSampler::new(&iso.cells, cell);
+    let mut room = Corners8::default();
     for s in all_settings() {
-        let h = first_hit_x8(&iso.cells, cell, &r8, a, b, want, &s);
+        let h = first_hit_x8(&iso.cells, cell, &r8, a, b, want, &s, &mut room);
         let ctx = || {
             format!(
                 "{label}: cell {cell} (lo {:?}, hi {:?}, {} slots, ops {:?}), samples {} refine {:?}",

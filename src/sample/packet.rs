@@ -27,7 +27,22 @@ pub struct Hits8 {
     pub entered: u32,
 }
 
+/// Room for the corner values a cell's lanes keep while they stay in their voxels; reused
+/// from cell to cell (a caller keeps one per thread), so that no cell pays for clearing it.
+pub struct Corners8 {
+    corners: [[F8; 8]; CACHED],
+}
+
+impl Default for Corners8 {
+    fn default() -> Self {
+        Corners8 {
+            corners: [[splat(0.0); 8]; CACHED],
+        }
+    }
+}
+
 /// Samples cell `cell` for the lanes in `want` over their segments `[a, b]`.
+#[allow(clippy::too_many_arguments)]
 pub fn first_hit_x8(
     cells: &CellGrid,
     cell: u32,
@@ -36,6 +51,7 @@ pub fn first_hit_x8(
     b: F8,
     want: u32,
     s: &SampleSettings,
+    room: &mut Corners8,
 ) -> Hits8 {
     let prog = cells.program(cell);
     if prog.is_empty() {
@@ -51,7 +67,7 @@ pub fn first_hit_x8(
     if slots.len() > SLOTS || matches!(s.refine, Refine::Adaptive | Refine::Exact) {
         return scalar_lanes(cells, cell, rays, a, b, want, s);
     }
-    let mut smp = Sampler8::new(cells, cell, prog, rays);
+    let mut smp = Sampler8::new(cells, cell, prog, rays, &mut room.corners);
     smp.first_hit(a, b, want, s)
 }
 
@@ -112,7 +128,7 @@ struct Sampler8<'a> {
     /// Successive samples and refinement steps of a lane mostly stay in one voxel, and then
     /// its corners are not loaded again; they are the same values, so nothing else changes.
     cached: F8,
-    corners: [[F8; 8]; CACHED],
+    corners: &'a mut [[F8; 8]; CACHED],
 }
 
 /// Cells with at most this many slots keep their lanes' last voxel corners (`Sampler8::cached`).
@@ -151,7 +167,13 @@ impl Skip8 {
 const SLOTS: usize = 8;
 
 impl<'a> Sampler8<'a> {
-    fn new(cells: &'a CellGrid, cell: u32, prog: &'a [Op], rays: &'a Rays8) -> Self {
+    fn new(
+        cells: &'a CellGrid,
+        cell: u32,
+        prog: &'a [Op],
+        rays: &'a Rays8,
+        corners: &'a mut [[F8; 8]; CACHED],
+    ) -> Self {
         let c = cell as usize;
         let slots = cells.cell_slots(cell);
         let mut blocks: [&[f32]; SLOTS] = [&[]; SLOTS];
@@ -174,8 +196,9 @@ impl<'a> Sampler8<'a> {
             },
             bound: cells.gradient_bound[c],
             hi: cells.hi[c].max_element(),
+            // Nothing cached yet: whatever `corners` holds is never read before a load.
             cached: splat(f32::NAN),
-            corners: [[splat(0.0); 8]; CACHED],
+            corners,
         }
     }
 

@@ -205,7 +205,16 @@ pub(super) fn trace_packet(
             let h = if want.count_ones() <= single_at {
                 scalar_lanes(&iso.cells, cell, rays, a, b, want, settings)
             } else {
-                first_hit_x8(&iso.cells, cell, rays, a, b, want, settings)
+                first_hit_x8(
+                    &iso.cells,
+                    cell,
+                    rays,
+                    a,
+                    b,
+                    want,
+                    settings,
+                    &mut scratch.corners,
+                )
             };
             if h.hit == 0 {
                 continue;

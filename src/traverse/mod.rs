@@ -35,6 +35,8 @@ pub struct Scratch {
     /// The packet walk's stack of far children: node, per-lane `t` range (kept here so that
     /// no packet pays for setting up a stack of its own).
     pub packet_stack: Vec<(u32, crate::simd::F8, crate::simd::F8)>,
+    /// The packet sampler's corner values.
+    pub corners: crate::sample::packet::Corners8,
     pub counters: Counters,
 }
 
