@@ -129,6 +129,8 @@ struct Sampler8<'a> {
     /// its corners are not loaded again; they are the same values, so nothing else changes.
     cached: F8,
     corners: &'a mut [[F8; 8]; CACHED],
+    /// The program is one field's value (the most common cell): no program to run.
+    one_field: bool,
 }
 
 /// Cells with at most this many slots keep their lanes' last voxel corners (`Sampler8::cached`).
@@ -199,6 +201,7 @@ impl<'a> Sampler8<'a> {
             // Nothing cached yet: whatever `corners` holds is never read before a load.
             cached: splat(f32::NAN),
             corners,
+            one_field: matches!(prog, [Op(0)]) && slots.len() == 1,
         }
     }
 
@@ -212,20 +215,25 @@ impl<'a> Sampler8<'a> {
             let p = self.rays.origin[a] + self.rays.dir[a] * t;
             // No lane is NaN (`first_hit` gives the lanes it does not want a finite segment),
             // so the plain min and max give the scalar twin's clamps.
+            // `local` is at least 0, so its floor is too (the scalar twin's clamp below 0
+            // changes nothing either).
             let local = (p - self.lo[a]).fast_max(splat(0.0)).fast_min(self.ext[a]);
-            v[a] = local.floor().fast_max(splat(0.0)).fast_min(self.last[a]);
+            v[a] = local.floor().fast_min(self.last[a]);
             f[a] = local - v[a];
         }
         // The block index in f32 (exact: blocks hold far fewer than 2^24 samples), converted
         // once on lanes.
         let side = splat(self.side as f32);
         let base = v[0] + side * (v[1] + side * v[2]);
-        let mut vals = [splat(0.0); SLOTS];
         let n = self.nslots;
+        if n <= CACHED && bits(eq(base, self.cached)) & care != care {
+            self.load(base, care);
+        }
+        if self.one_field {
+            return interpolate8(&self.corners[0], f);
+        }
+        let mut vals = [splat(0.0); SLOTS];
         if n <= CACHED {
-            if bits(eq(base, self.cached)) & care != care {
-                self.load(base, care);
-            }
             for (val, c) in vals.iter_mut().zip(&self.corners[..n]) {
                 *val = interpolate8(c, f);
             }
