@@ -11,6 +11,7 @@
 use glam::{DVec3, Vec3};
 
 use crate::cells::CellGrid;
+use crate::csg::Op;
 use crate::sample::{CellHit, GridRay, trilinear};
 use crate::scene::{Light, Material};
 
@@ -108,6 +109,13 @@ fn gradient(cells: &CellGrid, cell: u32, p: Vec3) -> Vec3 {
     let ext = cells.hi[c] - cells.lo[c];
     let local = (p - cells.lo[c]).clamp(Vec3::ZERO, ext);
     let (base, f) = trilinear::locate(local, ext.as_uvec3(), cells.side);
+    if let [Op(0)] = prog {
+        // One field decides alone (the most common cell): no program to run.
+        return trilinear::gradient(
+            &trilinear::corners(cells.block(slots[0]), base, cells.side),
+            f,
+        );
+    }
     let mut corners = [[0.0f32; 8]; FUSED_SLOTS];
     let mut vals = [0.0f32; FUSED_SLOTS];
     for (s, &slot) in slots.iter().enumerate() {
