@@ -89,7 +89,7 @@ pub(super) fn trace_packet(
     let valid = mask(p.valid);
     let mut best_t = inf;
     let mut best_enter = inf;
-    let mut best_cell = [0u32; LANES];
+    let mut best_cell = splat(0.0);
     let mut entered = 0u32;
     let mut done = 0u32;
 
@@ -123,7 +123,7 @@ pub(super) fn trace_packet(
                 from = from.min(select(le(a, b), a, inf));
             }
             let from = arr(from);
-            let found = collect(done, best_t, &best_cell, entered);
+            let found = collect(done, best_t, best_cell, entered);
             return single_rays(iso, p, alive, &from, settings, scratch, found);
         }
         crate::count!(scratch.counters.packet_steps += 1);
@@ -179,8 +179,9 @@ pub(super) fn trace_packet(
         // A leaf: every cell for the lanes that pass it; each lane keeps its nearest hit.
         // Cells in order of their nearest lane entry, so that a lane that hits early skips
         // the cells behind its hit.
-        let order = &mut scratch.packet_cells;
+        let (order, segs) = (&mut scratch.packet_cells, &mut scratch.packet_segs);
         order.clear();
+        segs.clear();
         let lm = mask(live);
         for &cell in iso.tree.leaf_run(node) {
             let c = cell as usize;
@@ -190,12 +191,14 @@ pub(super) fn trace_packet(
             let b = exit.min(t1);
             let key = min_lane(select(lm & le(a, b), a, inf));
             if key < f32::INFINITY {
-                order.push((key, cell, a, b));
+                order.push((key, cell, segs.len() as u32));
+                segs.push((a, b));
             }
         }
         sort_cells(order);
         for i in 0..scratch.packet_cells.len() {
-            let (_, cell, a, b) = scratch.packet_cells[i];
+            let (_, cell, k) = scratch.packet_cells[i];
+            let (a, b) = scratch.packet_segs[k as usize];
             let want = live & bits(le(a, b)) & bits(le(a, best_enter));
             if want == 0 {
                 continue;
@@ -230,23 +233,20 @@ pub(super) fn trace_packet(
             let m = mask(take);
             best_t = select(m, ta, best_t);
             best_enter = select(m, aa, best_enter);
-            for (l, bc) in best_cell.iter_mut().enumerate() {
-                if take & (1 << l) != 0 {
-                    *bc = cell;
-                }
-            }
+            // The cell index rides in the bits of a float lane: a blend, not a branch a lane.
+            best_cell = select(m, F8::from(f32::from_bits(cell)), best_cell);
             entered = (entered & !take) | (h.entered & take);
         }
         done |= bits(lt(best_t, inf)) & live;
         tmax = -inf;
     }
-    collect(done, best_t, &best_cell, entered)
+    collect(done, best_t, best_cell, entered)
 }
 
 /// Orders a leaf's cells by their key, then index. Leaves hold a few cells, for which an
 /// insertion sort is cheaper than the general sort's set-up.
-fn sort_cells(order: &mut [(f32, u32, F8, F8)]) {
-    let before = |x: &(f32, u32, F8, F8), y: &(f32, u32, F8, F8)| (x.0, x.1) < (y.0, y.1);
+fn sort_cells(order: &mut [(f32, u32, u32)]) {
+    let before = |x: &(f32, u32, u32), y: &(f32, u32, u32)| (x.0, x.1) < (y.0, y.1);
     if order.len() > 8 {
         order.sort_unstable_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
         return;
@@ -260,14 +260,10 @@ fn sort_cells(order: &mut [(f32, u32, F8, F8)]) {
     }
 }
 
-/// The hits of the lanes in `done`.
-fn collect(
-    done: u32,
-    best_t: F8,
-    best_cell: &[u32; LANES],
-    entered: u32,
-) -> [Option<CellHit>; LANES] {
+/// The hits of the lanes in `done`; `best_cell` holds cell indices as float bits.
+fn collect(done: u32, best_t: F8, best_cell: F8, entered: u32) -> [Option<CellHit>; LANES] {
     let bt = arr(best_t);
+    let best_cell = arr(best_cell).map(f32::to_bits);
     std::array::from_fn(|l| {
         (done & (1 << l) != 0 && bt[l] < f32::INFINITY).then(|| CellHit {
             t: bt[l],

@@ -30,8 +30,10 @@ pub struct Isosurface {
 pub struct Scratch {
     /// Cells a ray passes in a leaf: entry, exit, cell.
     pub candidates: Vec<(f32, f32, u32)>,
-    /// Cells of a leaf for a packet: nearest lane entry, cell, per-lane segment.
-    pub packet_cells: Vec<(f32, u32, crate::simd::F8, crate::simd::F8)>,
+    /// Cells of a leaf for a packet: nearest lane entry, cell, and where in `packet_segs`
+    /// its per-lane segment is (sorting moves only the small entries).
+    pub packet_cells: Vec<(f32, u32, u32)>,
+    pub packet_segs: Vec<(crate::simd::F8, crate::simd::F8)>,
     /// The packet walk's stack of far children: node, per-lane `t` range (kept here so that
     /// no packet pays for setting up a stack of its own).
     pub packet_stack: Vec<(u32, crate::simd::F8, crate::simd::F8)>,
