@@ -169,6 +169,7 @@ impl<'a> Renderer<'a> {
         let p = RayPacket {
             rays: soa.lanes(),
             soa,
+            inv,
             t0: arr(t0),
             t1: arr(exit),
             valid,

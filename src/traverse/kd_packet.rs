@@ -20,7 +20,7 @@ use crate::kdtree::KdNode;
 use crate::ray::packet::{clip_box8_with, finite_axes};
 use crate::sample::packet::{first_hit_x8, scalar_lanes};
 use crate::sample::{CellHit, GridRay, SampleSettings};
-use crate::simd::{F8, LANES, arr, bits, eq, inverse, le, lt, mask, min_lane, select, splat};
+use crate::simd::{F8, LANES, arr, bits, eq, le, lt, mask, min_lane, select, splat};
 
 pub struct KdPacket;
 
@@ -81,7 +81,7 @@ pub(super) fn trace_packet(
         *n = s != 0;
     }
     crate::count!(scratch.counters.rays += p.valid.count_ones());
-    let inv = rays.dir.map(inverse);
+    let inv = p.inv;
     let finite = finite_axes(&inv);
     let t0 = F8::from(p.t0);
     let t1 = F8::from(p.t1);

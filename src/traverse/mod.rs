@@ -48,6 +48,8 @@ pub struct RayPacket {
     pub rays: [GridRay; LANES],
     /// The same rays as lanes.
     pub soa: crate::ray::packet::Rays8,
+    /// Their inverse directions (`simd::inverse`: zero components give a signed infinity).
+    pub inv: [crate::simd::F8; 3],
     pub t0: [f32; LANES],
     pub t1: [f32; LANES],
     pub valid: u32,
@@ -61,8 +63,10 @@ impl RayPacket {
         t1: [f32; LANES],
         valid: u32,
     ) -> RayPacket {
+        let soa = crate::ray::packet::Rays8::new(&rays);
         RayPacket {
-            soa: crate::ray::packet::Rays8::new(&rays),
+            inv: soa.dir.map(crate::simd::inverse),
+            soa,
             rays,
             t0,
             t1,
