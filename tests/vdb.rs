@@ -458,24 +458,17 @@ fn the_bunny_from_openvdb_renders_the_mesh_surface_and_matches_isocasts_own() {
     let n = 48u32;
     let v = |d: DVec3| format!("{},{},{}", d.x, d.y, d.z);
     let size = n.to_string();
-    let o = isocast(
-        &[
-            "render",
-            "bunny.toml",
-            "--width",
-            &size,
-            "--height",
-            &size,
-            "--eye",
-            &v(spec.eye),
-            "--target",
-            &v(spec.target),
-            "--depth",
-            "d.pfm",
-            "--stats",
-        ],
-        &d,
-    );
+    // Renders a scene file from the test's camera, with the depth written to `depth`.
+    let render = |scene: &str, depth: &str, extra: &[&str]| {
+        let (eye, target) = (v(spec.eye), v(spec.target));
+        let mut args = vec![
+            "render", scene, "--width", &size, "--height", &size, "--eye", &eye, "--target",
+            &target, "--depth", depth,
+        ];
+        args.extend_from_slice(extra);
+        isocast(&args, &d)
+    };
+    let o = render("bunny.toml", "d.pfm", &["--stats"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     eprintln!("bunny.vdb: {}", String::from_utf8_lossy(&o.stdout).trim());
     let (w, _, _, depth) = isocast::image::read_pfm(&d.join("d.pfm")).unwrap();
@@ -523,23 +516,7 @@ fn the_bunny_from_openvdb_renders_the_mesh_surface_and_matches_isocasts_own() {
         ),
     )
     .unwrap();
-    let o = isocast(
-        &[
-            "render",
-            "mesh.toml",
-            "--width",
-            &size,
-            "--height",
-            &size,
-            "--eye",
-            &v(spec.eye),
-            "--target",
-            &v(spec.target),
-            "--depth",
-            "m.pfm",
-        ],
-        &d,
-    );
+    let o = render("mesh.toml", "m.pfm", &[]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let (_, _, _, mesh_depth) = isocast::image::read_pfm(&d.join("m.pfm")).unwrap();
     let (mut err, mut both, mut disagree) = (vec![], 0, 0);
