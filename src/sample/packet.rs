@@ -133,6 +133,10 @@ struct Sampler8<'a> {
     one_field: bool,
 }
 
+/// A load whose lanes moved into at most this many voxels blends each voxel's corners into its
+/// lanes; more take one gather of all lanes (chosen by measurement).
+const GROUPS: usize = 3;
+
 /// Cells with at most this many slots keep their lanes' last voxel corners (`Sampler8::cached`).
 const CACHED: usize = 4;
 
@@ -246,20 +250,41 @@ impl<'a> Sampler8<'a> {
         run8(self.prog, &vals[..self.nslots])
     }
 
-    /// Loads the corners of the voxels at block indices `base` into `corners`.
+    /// Loads the corners of the voxels at block indices `base` into `corners`, for the lanes
+    /// of `care` whose cached voxel is another.
     #[inline]
     fn load(&mut self, base: F8, care: u32) {
         let n = self.nslots;
         let idx: [u32; LANES] = bytemuck::cast(base.trunc_int());
         // Neighbouring rays often sample the same voxel (a packet's pixels are usually smaller
-        // than a voxel): then each corner is loaded once and shared by the lanes.
-        let first = idx[care.trailing_zeros().min(LANES as u32 - 1) as usize];
-        if bits(eq(base, splat(first as f32))) & care == care {
-            for (c, block) in self.corners.iter_mut().zip(&self.blocks[..n]) {
-                *c = crate::sample::trilinear::corners(block, first as usize, self.side).map(splat);
+        // than a voxel), and often only some lanes move on: the lanes that moved fall into a
+        // few voxels, each loaded once and blended into the lanes in it (any lane in it, wanted
+        // or not, so that the cache stays right for all).
+        let mut groups = [(0u32, 0u32); GROUPS];
+        let mut count = 0;
+        let mut rest = !bits(eq(base, self.cached)) & care;
+        while rest != 0 && count < GROUPS {
+            let voxel = idx[rest.trailing_zeros() as usize];
+            let lanes = bits(eq(base, splat(voxel as f32)));
+            groups[count] = (voxel, lanes);
+            count += 1;
+            rest &= !lanes;
+        }
+        if rest == 0 {
+            let mut loaded = 0;
+            for &(voxel, lanes) in &groups[..count] {
+                let m = mask(lanes);
+                for (c, block) in self.corners.iter_mut().zip(&self.blocks[..n]) {
+                    let new = crate::sample::trilinear::corners(block, voxel as usize, self.side);
+                    for (ck, nk) in c.iter_mut().zip(new) {
+                        *ck = select(m, splat(nk), *ck);
+                    }
+                }
+                loaded |= lanes;
             }
-            self.cached = splat(first as f32);
+            self.cached = select(mask(loaded), base, self.cached);
         } else {
+            // The lanes are spread over many voxels: one gather of every lane's corners.
             for (c, block) in self.corners.iter_mut().zip(&self.blocks[..n]) {
                 *c = gather_corners(block, &idx, &self.offsets);
             }
