@@ -1,7 +1,8 @@
 //! Throughput sweeps (`isocast bench`): every combination of scenes, traversal variants,
 //! thread counts, leaf sizes, sample counts and refine methods, each rendered once to warm up
-//! and then `repeat` times; the median time is reported. Rendering is the full frame with
-//! Phong shading, as users run it; loading and building are not timed.
+//! and then `repeat` times, the combinations of a scene taking turns; the median time is
+//! reported. Rendering is the full frame with Phong shading, as users run it; loading and
+//! building are not timed.
 //!
 //! Timings on a shared machine are noisy: compare rows of one sweep (ratios), not sweeps run
 //! at different times.
@@ -93,12 +94,17 @@ impl Sweep {
             * self.refines.len()
     }
 
-    /// Runs the sweep; `progress` is called after each combination with the number done.
-    pub fn run(
-        &self,
-        limits: &LoadLimits,
-        mut progress: impl FnMut(usize, &Row),
-    ) -> Result<Vec<Row>> {
+    /// Frames the sweep renders: every combination once to warm up and `repeat` times timed.
+    pub fn frames(&self) -> usize {
+        self.combinations() * (self.repeat + 1)
+    }
+
+    /// Runs the sweep; `progress` is called after each frame with what it rendered.
+    ///
+    /// The combinations of one scene and leaf size take their timed runs in turns (one frame
+    /// of each, then the next round), so that a machine whose speed drifts over the sweep
+    /// slows every combination alike and the ratios between rows hold.
+    pub fn run(&self, limits: &LoadLimits, mut progress: impl FnMut(&str)) -> Result<Vec<Row>> {
         if self.repeat == 0 {
             return Err(Error::Usage("--repeat must be at least 1".into()));
         }
@@ -107,11 +113,12 @@ impl Sweep {
             let (scene, camera, lights) = view(name, limits, self.width, self.height)?;
             for &leaf in &self.leaf_cells {
                 let (iso, _) = crate::build(&scene, leaf)?;
+                let mut combos = vec![];
                 for &traversal in &self.traversals {
                     for &threads in &self.threads {
                         for &samples in &self.samples {
                             for &refine in &self.refines {
-                                let opts = RenderOptions {
+                                combos.push(RenderOptions {
                                     width: self.width,
                                     height: self.height,
                                     traversal,
@@ -121,50 +128,64 @@ impl Sweep {
                                     shade: ShadeMode::Phong,
                                     shadows: false,
                                     background: glam::Vec3::ZERO,
-                                };
-                                let r =
-                                    Renderer::new(&iso, &camera, &lights, &scene.material, &opts);
-                                let Timed {
-                                    frame: f,
-                                    median_ms: median,
-                                    min_ms,
-                                    max_ms,
-                                } = time_render(&r, self.repeat)?;
-                                let rays = (self.width as u64 * self.height as u64) as f64;
-                                let c = f.counters;
-                                let per_ray = |x: u64| {
-                                    crate::stats::Counters::ENABLED
-                                        .then(|| x as f64 / c.rays.max(1) as f64)
-                                };
-                                let row = Row {
-                                    scene: scene.name.clone(),
-                                    traversal: traversal.name.to_string(),
-                                    threads,
-                                    leaf_cells: leaf,
-                                    samples,
-                                    refine: refine.name().to_string(),
-                                    width: self.width,
-                                    height: self.height,
-                                    repeat: self.repeat,
-                                    cells: iso.cells.len(),
-                                    tree_nodes: iso.tree.nodes.len(),
-                                    hits: f.hits,
-                                    render_ms: median,
-                                    render_ms_min: min_ms,
-                                    render_ms_max: max_ms,
-                                    mrays_per_s: rays / (median * 1e3),
-                                    nodes_per_ray: per_ray(c.nodes),
-                                    cells_per_ray: per_ray(c.cells),
-                                    samples_per_ray: per_ray(c.samples),
-                                    lanes_per_packet_step: crate::stats::Counters::ENABLED.then(
-                                        || c.active_lanes as f64 / c.packet_steps.max(1) as f64,
-                                    ),
-                                };
-                                rows.push(row);
-                                progress(rows.len(), rows.last().expect("just pushed"));
+                                });
                             }
                         }
                     }
+                }
+                let renderers: Vec<Renderer> = combos
+                    .iter()
+                    .map(|o| Renderer::new(&iso, &camera, &lights, &scene.material, o))
+                    .collect();
+                let label = |o: &RenderOptions| {
+                    format!("{} {} x{}", scene.name, o.traversal.name, o.threads)
+                };
+                // Per combination: its times, and the hits and work counts of its last frame
+                // (the same every frame).
+                let mut times = vec![vec![]; renderers.len()];
+                let mut last = vec![];
+                for r in &renderers {
+                    let f = r.render()?; // warm-up
+                    last.push((f.hits, f.counters));
+                    progress(&label(r.opts));
+                }
+                for _ in 0..self.repeat {
+                    for (k, r) in renderers.iter().enumerate() {
+                        let f = r.render()?;
+                        times[k].push(f.render_ms);
+                        last[k] = (f.hits, f.counters);
+                        progress(&label(r.opts));
+                    }
+                }
+                for ((o, &(hits, c)), t) in combos.iter().zip(&last).zip(times) {
+                    let (median, min_ms, max_ms) = spread(t);
+                    let rays = (self.width as u64 * self.height as u64) as f64;
+                    let per_ray = |x: u64| {
+                        crate::stats::Counters::ENABLED.then(|| x as f64 / c.rays.max(1) as f64)
+                    };
+                    rows.push(Row {
+                        scene: scene.name.clone(),
+                        traversal: o.traversal.name.to_string(),
+                        threads: o.threads,
+                        leaf_cells: leaf,
+                        samples: o.settings.samples,
+                        refine: o.settings.refine.name().to_string(),
+                        width: self.width,
+                        height: self.height,
+                        repeat: self.repeat,
+                        cells: iso.cells.len(),
+                        tree_nodes: iso.tree.nodes.len(),
+                        hits,
+                        render_ms: median,
+                        render_ms_min: min_ms,
+                        render_ms_max: max_ms,
+                        mrays_per_s: rays / (median * 1e3),
+                        nodes_per_ray: per_ray(c.nodes),
+                        cells_per_ray: per_ray(c.cells),
+                        samples_per_ray: per_ray(c.samples),
+                        lanes_per_packet_step: crate::stats::Counters::ENABLED
+                            .then(|| c.active_lanes as f64 / c.packet_steps.max(1) as f64),
+                    });
                 }
             }
         }
@@ -214,13 +235,19 @@ pub fn time_render(r: &Renderer, repeat: usize) -> Result<Timed> {
         times.push(f.render_ms);
         last = Some(f);
     }
-    times.sort_by(|a, b| a.total_cmp(b));
+    let (median_ms, min_ms, max_ms) = spread(times);
     Ok(Timed {
         frame: last.expect("repeat >= 1"),
-        median_ms: times[times.len() / 2],
-        min_ms: times[0],
-        max_ms: times[times.len() - 1],
+        median_ms,
+        min_ms,
+        max_ms,
     })
+}
+
+/// Median, smallest and largest of some times (at least one).
+fn spread(mut times: Vec<f64>) -> (f64, f64, f64) {
+    times.sort_by(|a, b| a.total_cmp(b));
+    (times[times.len() / 2], times[0], times[times.len() - 1])
 }
 
 /// The rows as a markdown table, with the machine on top.

@@ -13,7 +13,7 @@ use crate::ray::packet::{PrimaryRays, clip_box8, non_empty};
 use crate::ray::{Camera, Ray, clip_box, entry_face_normal};
 use crate::sample::{CellHit, GridRay, SampleSettings};
 use crate::scene::{Light, Material};
-use crate::shade::{NormalMethod, Phong, normal, to_srgb8};
+use crate::shade::{NormalMethod, Phong, gradient_normals8, normal, to_srgb8};
 use crate::simd::{LANES, arr, inverse, splat};
 use crate::stats::Counters;
 use crate::traverse::{Isosurface, RayPacket, Scratch, Variant};
@@ -179,21 +179,50 @@ impl<'a> Renderer<'a> {
             .traversal
             .imp
             .trace_packet(self.iso, &p, &self.opts.settings, scratch);
+        // A hit at the box entry of a ray from outside the box is on a cut face.
+        let mut faces = [None; LANES];
+        let (mut t, mut cell, mut lanes) = ([0.0; LANES], [0; LANES], 0u32);
         for (l, hit) in hits.iter().enumerate() {
             let Some(hit) = hit else { continue };
             let ray = &p.rays[l];
-            // A hit at the box entry of a ray from outside the box is on a cut face.
-            let face = if hit.entered_inside && hit.t <= p.t0[l] {
-                match clip_box(ray.origin, ray.dir, Vec3::ZERO, max) {
-                    Some((enter, _, Some(a))) if enter >= 0.0 => {
-                        Some(entry_face_normal(ray.dir, a))
-                    }
-                    _ => None,
-                }
+            if hit.entered_inside
+                && hit.t <= p.t0[l]
+                && let Some((enter, _, Some(a))) = clip_box(ray.origin, ray.dir, Vec3::ZERO, max)
+                && enter >= 0.0
+            {
+                faces[l] = Some(entry_face_normal(ray.dir, a));
+            }
+            if faces[l].is_none() {
+                (t[l], cell[l], lanes) = (hit.t, hit.cell, lanes | 1 << l);
+            }
+        }
+        // Gradient normals on lanes; box faces and what the lanes leave go one by one.
+        let (lane_normals, done) = if self.opts.normals == NormalMethod::Gradient {
+            gradient_normals8(
+                &self.iso.cells,
+                &p.soa,
+                &t,
+                &cell,
+                lanes,
+                &mut scratch.corners,
+            )
+        } else {
+            ([splat(0.0); 3], 0)
+        };
+        let lane_normals = lane_normals.map(arr);
+        for (l, hit) in hits.iter().enumerate() {
+            let Some(hit) = hit else { continue };
+            let normal = if done & (1 << l) != 0 {
+                Vec3::new(lane_normals[0][l], lane_normals[1][l], lane_normals[2][l])
             } else {
-                None
+                normal(
+                    &self.iso.cells,
+                    hit,
+                    &p.rays[l],
+                    faces[l],
+                    self.opts.normals,
+                )
             };
-            let normal = normal(&self.iso.cells, hit, ray, face, self.opts.normals);
             emit(l, dir(l), PixelHit { t: hit.t, normal }, scratch);
         }
     }

@@ -12,8 +12,12 @@ use glam::{DVec3, Vec3};
 
 use crate::cells::CellGrid;
 use crate::csg::Op;
+use crate::sample::packet::{
+    CACHED, Corners8, Rays8, decider8, gradient8, interpolate8, load_voxels,
+};
 use crate::sample::{CellHit, GridRay, trilinear};
 use crate::scene::{Light, Material};
+use crate::simd::{F8, LANES, bits, eq, lt, mask, select, splat};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum NormalMethod {
@@ -125,6 +129,80 @@ fn gradient(cells: &CellGrid, cell: u32, p: Vec3) -> Vec3 {
     let (_, slot, negated) = crate::csg::run(prog, &vals[..slots.len()]);
     let g = trilinear::gradient(&corners[slot as usize], f);
     if negated { -g } else { g }
+}
+
+/// The lane twin of [`normal`] with the gradient method, bit for bit: lane `l` of `lanes` hit
+/// cell `cell[l]` at `t[l]` (not on a face of the grid box). Lanes are taken a hit cell at a
+/// time, with `room` for the corners. Returns the normals and the lanes done; the others (no
+/// gradient, or a cell of more fields than `room` holds) are left to [`normal`].
+pub fn gradient_normals8(
+    cells: &CellGrid,
+    rays: &Rays8,
+    t: &[f32; LANES],
+    cell: &[u32; LANES],
+    lanes: u32,
+    room: &mut Corners8,
+) -> ([F8; 3], u32) {
+    let mut g = [splat(0.0); 3];
+    let mut done = 0u32;
+    let mut rest = lanes;
+    let side = splat(cells.side as f32);
+    while rest != 0 {
+        let c = cell[rest.trailing_zeros() as usize];
+        let here = (0..LANES).fold(0, |m, l| m | ((cell[l] == c) as u32) << l) & rest;
+        rest &= !here;
+        let (slots, prog) = (cells.cell_slots(c), cells.program(c));
+        let n = slots.len();
+        if n > CACHED || prog.is_empty() {
+            continue;
+        }
+        let m = mask(here);
+        // Other lanes sample at the ray origin, clamped into the cell like every point.
+        let t = select(m, F8::from(*t), splat(0.0));
+        let (lo, ext) = (
+            cells.lo[c as usize],
+            cells.hi[c as usize] - cells.lo[c as usize],
+        );
+        let mut f = [splat(0.0); 3];
+        let mut v = [splat(0.0); 3];
+        for a in 0..3 {
+            let p = rays.origin[a] + rays.dir[a] * t;
+            let local = (p - splat(lo[a]))
+                .fast_max(splat(0.0))
+                .fast_min(splat(ext[a]));
+            v[a] = local.floor().fast_min(splat(ext[a] - 1.0));
+            f[a] = local - v[a];
+        }
+        let base = v[0] + side * (v[1] + side * v[2]);
+        let mut blocks: [&[f32]; CACHED] = [&[]; CACHED];
+        for (b, &slot) in blocks.iter_mut().zip(slots) {
+            *b = cells.block(slot);
+        }
+        let corners = &mut room.corners[..n];
+        load_voxels(&blocks[..n], cells.side, base, here, corners);
+        let mut vals = [splat(0.0); CACHED];
+        for (val, cs) in vals.iter_mut().zip(corners.iter()) {
+            *val = interpolate8(cs, f);
+        }
+        let (decider, negated) = decider8(prog, &vals[..n]);
+        let mut chosen = corners[0];
+        for (s, cs) in corners.iter().enumerate().skip(1) {
+            let take = eq(decider, splat(s as f32));
+            for (ck, &sk) in chosen.iter_mut().zip(cs) {
+                *ck = select(take, sk, *ck);
+            }
+        }
+        for (ga, d) in g.iter_mut().zip(gradient8(&chosen, f)) {
+            *ga = select(m, select(negated, -d, d), *ga);
+        }
+        done |= here;
+    }
+    // d/dx_world = d/dx_grid / spacing, then unit length where there is a gradient.
+    let spacing = cells.grid.spacing.as_vec3();
+    let g = [0, 1, 2].map(|a| g[a] / splat(spacing[a]));
+    let len = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
+    let ok = bits(lt(splat(0.0), len) & len.is_finite()) & done;
+    (g.map(|x| x / len), ok)
 }
 
 /// Cells with more slots than this take the two-pass gradient.

@@ -5,7 +5,9 @@
 //! 754 leaves a choice (NaN payloads, the sign of a zero from `min`/`max` of `+0` and `-0`)
 //! are named where they are allowed.
 //!
-//! Kernels: `interpolate8` / `trilinear::interpolate`, `run8` / `csg::run_value`,
+//! Kernels: `interpolate8` / `trilinear::interpolate`, `gradient8` / `trilinear::gradient`,
+//! `run8` / `csg::run_value`, `decider8` / `csg::run`, `shade::gradient_normals8` /
+//! `shade::normal`,
 //! `simd::inverse` / `1.0 / x`, `simd::gather_corners` / `trilinear::corners`,
 //! `ray::packet::clip_box8` / `ray::clip_box`, `first_hit_x8` / `CellSampler::first_hit`, and
 //! the packet walks `kd-packet` and `kd-hybrid` / the single-ray `kd`, through
@@ -14,11 +16,13 @@
 mod support;
 
 use glam::{DVec3, Vec3};
-use isocast::csg::{Expr, Op, run_value};
+use isocast::csg::{Expr, Op, run, run_value};
 use isocast::ray::packet::{clip_box8, non_empty};
 use isocast::ray::{Ray, clip_box};
-use isocast::sample::packet::{Corners8, Rays8, first_hit_x8, interpolate8, run8};
-use isocast::sample::trilinear::{corners, interpolate};
+use isocast::sample::packet::{
+    Corners8, Rays8, decider8, first_hit_x8, gradient8, interpolate8, run8,
+};
+use isocast::sample::trilinear::{corners, gradient, interpolate};
 use isocast::sample::{CellHit, CellSampler, GridRay, Refine, SampleSettings};
 use isocast::scene::{BUILTIN, CameraSpec, Scene};
 use isocast::simd::{F8, LANES, arr, gather_corners, inverse};
@@ -196,6 +200,45 @@ fn interpolate8_matches_scalar_on_random_input() {
     check_interpolate("random", &cases);
 }
 
+#[test]
+fn gradient8_matches_scalar() {
+    let mut rng = Rng::new(0x9dad);
+    let mut cases: Vec<InterpCase> = vec![];
+    // Flat, ramps along each axis, ties and signed zeros, then random corners and fractions.
+    cases.push(([0.0; 8], [0.5; 3]));
+    cases.push((
+        [-0.0, 0.0, -0.0, 0.0, 0.0, -0.0, 0.0, -0.0],
+        [0.0, 1.0, -0.0],
+    ));
+    for a in 0..3 {
+        let c: [f32; 8] = std::array::from_fn(|k| ((k >> a) & 1) as f32 * 2.0 - 1.0);
+        cases.push((c, [0.0, 0.5, 1.0]));
+    }
+    for _ in 0..4000 {
+        let c: [f32; 8] = std::array::from_fn(|_| rng.range(-3.0, 3.0) as f32);
+        let f: [f32; 3] = std::array::from_fn(|_| rng.f64() as f32);
+        cases.push((c, f));
+    }
+    for (k, chunk) in cases.chunks(LANES).enumerate() {
+        let case = |l: usize| &chunk[if l < chunk.len() { l } else { 0 }];
+        let c: [F8; 8] = std::array::from_fn(|i| lanes(|l| case(l).0[i]));
+        let f: [F8; 3] = std::array::from_fn(|a| lanes(|l| case(l).1[a]));
+        let got = gradient8(&c, f).map(arr);
+        for (l, (corners, frac)) in chunk.iter().enumerate() {
+            let want = gradient(corners, Vec3::from_array(*frac));
+            for a in 0..3 {
+                assert!(
+                    same_bits(got[a][l], want[a]),
+                    "case {}: corners {corners:?} fractions {frac:?}: axis {a}: {} vs {}",
+                    k * LANES + l,
+                    got[a][l],
+                    want[a]
+                );
+            }
+        }
+    }
+}
+
 // ---------------------------------------------------------------------------------------------
 // CSG programs
 
@@ -267,8 +310,19 @@ fn check_program(label: &str, src: &str, rng: &mut Rng, packs: usize) {
         }
         let slot8: Vec<F8> = (0..n).map(|s| lanes(|l| vals[l][s])).collect();
         let got = arr(run8(&prog, &slot8));
+        let (decider, negated) = decider8(&prog, &slot8);
+        let (decider, negated) = (arr(decider), arr(negated));
         for l in 0..LANES {
             let want = run_value(&prog, &vals[l][..n]);
+            // The deciding slot and its sign, for the gradient normal: ties keep the left
+            // operand in both, so they agree exactly.
+            let (_, slot, neg) = run(&prog, &vals[l][..n]);
+            assert_eq!(
+                (decider[l], negated[l].to_bits() != 0),
+                (slot as f32, neg),
+                "{label}: decider of {src} (ops {prog:?}) pack {k} lane {l}: slots {:?}",
+                &vals[l][..n]
+            );
             // `min` / `max` of +0 and -0 may return either operand (IEEE 754 minNum/maxNum);
             // `f32::min` and `vminps` choose differently on that tie. Only the sign of a zero
             // can differ, and the sample loop only asks `v <= 0`, true for both.
@@ -1312,4 +1366,119 @@ fn packets_lying_in_split_planes_match_single_rays() {
 #[test]
 fn packets_lying_in_split_planes_with_negative_zero_match_single_rays() {
     check_lying_in_split_planes(0x91a7f, -0.0);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Gradient normals on lanes
+
+/// Packets whose lanes hit points of one to three cells (near and on their faces, edges and
+/// corners, where the clamp and the voxel search have their edge cases), compared lane by
+/// lane with the scalar normal. Returns how many lanes the lanes' version took.
+fn check_normals(label: &str, iso: &Isosurface, rng: &mut Rng, cells: &[u32]) -> usize {
+    let mut taken = 0;
+    let mut room = Corners8::default();
+    for round in 0..cells.len() * 6 {
+        let group: Vec<u32> = (0..1 + round % 3)
+            .map(|_| cells[rng.below(cells.len())])
+            .collect();
+        let cell: [u32; LANES] = std::array::from_fn(|l| group[l % group.len()]);
+        let mut t = [0.0f32; LANES];
+        let rays: [GridRay; LANES] = std::array::from_fn(|l| {
+            let c = cell[l] as usize;
+            let (lo, hi) = (iso.cells.lo[c], iso.cells.hi[c]);
+            // A point of the cell, sometimes snapped to a face or just past it (clamped).
+            let mut target = rand_in(rng, lo, hi);
+            if l % 4 == 0 {
+                let a = rng.below(3);
+                target[a] = if rng.below(2) == 0 {
+                    lo[a]
+                } else {
+                    hi[a] + 1e-3
+                };
+            }
+            let origin = target + rng.unit().as_vec3() * rng.range(2.0, 40.0) as f32;
+            let dir = (target - origin) * rng.range(0.05, 3.0) as f32;
+            t[l] = 1.0;
+            GridRay { origin, dir }
+        });
+        let lanes_wanted = (rng.below(255) + 1) as u32;
+        let (normals, done) = isocast::shade::gradient_normals8(
+            &iso.cells,
+            &Rays8::new(&rays),
+            &t,
+            &cell,
+            lanes_wanted,
+            &mut room,
+        );
+        assert_eq!(
+            done & !lanes_wanted,
+            0,
+            "{label}: only wanted lanes are done"
+        );
+        let normals = normals.map(arr);
+        for l in 0..LANES {
+            if lanes_wanted & (1 << l) == 0 {
+                continue;
+            }
+            let hit = CellHit {
+                t: t[l],
+                cell: cell[l],
+                entered_inside: false,
+            };
+            let want = isocast::shade::normal(
+                &iso.cells,
+                &hit,
+                &rays[l],
+                None,
+                isocast::shade::NormalMethod::Gradient,
+            );
+            if done & (1 << l) == 0 {
+                // Left to the scalar normal: a cell of many fields, a solid cell, or no
+                // gradient there (the normal then faces the viewer).
+                let slots = iso.cells.cell_slots(cell[l]).len();
+                let spacing = iso.cells.grid.spacing.as_vec3();
+                let facing = -(rays[l].dir * spacing).normalize();
+                assert!(
+                    slots > 4
+                        || iso.cells.program(cell[l]).is_empty()
+                        || want.to_array().map(f32::to_bits) == facing.to_array().map(f32::to_bits),
+                    "{label}: lane {l} left out, with the scalar normal {want}"
+                );
+                continue;
+            }
+            taken += 1;
+            let got = Vec3::new(normals[0][l], normals[1][l], normals[2][l]);
+            assert_eq!(
+                got.to_array().map(f32::to_bits),
+                want.to_array().map(f32::to_bits),
+                "{label} round {round} lane {l}: cell {} ray {:?}: {got} vs {want}",
+                cell[l],
+                rays[l]
+            );
+        }
+    }
+    taken
+}
+
+#[test]
+fn gradient_normals8_match_normal() {
+    let mut rng = Rng::new(0x40a1);
+    let mut taken = 0;
+    for b in BUILTIN {
+        let iso = build(&builtin(b.name));
+        taken += check_normals(b.name, &iso, &mut rng, &test_cells(&iso, 40));
+    }
+    for k in 0..6 {
+        let scene = parse(&random_scene_toml(&mut rng));
+        let iso = build(&scene);
+        taken += check_normals(
+            &format!("random scene {k}"),
+            &iso,
+            &mut rng,
+            &test_cells(&iso, 24),
+        );
+    }
+    let iso = build(&nine_spheres());
+    taken += check_normals("nine spheres", &iso, &mut rng, &test_cells(&iso, 24));
+    assert!(taken > 5000, "{taken} lanes compared");
 }

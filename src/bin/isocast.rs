@@ -384,13 +384,13 @@ fn bench(a: BenchArgs) -> Result<()> {
         return Err(Error::Usage("--samples must be from 2 to 1000000".into()));
     }
     check_size(a.width, a.height)?;
-    let bar = indicatif::ProgressBar::new(sweep.combinations() as u64);
+    let bar = indicatif::ProgressBar::new(sweep.frames() as u64);
     bar.set_style(
-        indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} {msg} (eta {eta})")
+        indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} frames {msg} (eta {eta})")
             .expect("a valid template"),
     );
-    let rows = sweep.run(&LoadLimits::default(), |_, row| {
-        bar.set_message(format!("{} {} x{}", row.scene, row.traversal, row.threads));
+    let rows = sweep.run(&LoadLimits::default(), |what| {
+        bar.set_message(what.to_string());
         bar.inc(1);
     });
     bar.finish_and_clear();

@@ -30,7 +30,7 @@ pub struct Hits8 {
 /// Room for the corner values a cell's lanes keep while they stay in their voxels; reused
 /// from cell to cell (a caller keeps one per thread), so that no cell pays for clearing it.
 pub struct Corners8 {
-    corners: [[F8; 8]; CACHED],
+    pub(crate) corners: [[F8; 8]; CACHED],
 }
 
 impl Default for Corners8 {
@@ -138,7 +138,7 @@ struct Sampler8<'a> {
 const GROUPS: usize = 3;
 
 /// Cells with at most this many slots keep their lanes' last voxel corners (`Sampler8::cached`).
-const CACHED: usize = 4;
+pub const CACHED: usize = 4;
 
 /// The lane twin of [`super::Skip`], in its operation order.
 struct Skip8 {
@@ -255,41 +255,10 @@ impl<'a> Sampler8<'a> {
     #[inline]
     fn load(&mut self, base: F8, care: u32) {
         let n = self.nslots;
-        let idx: [u32; LANES] = bytemuck::cast(base.trunc_int());
-        // Neighbouring rays often sample the same voxel (a packet's pixels are usually smaller
-        // than a voxel), and often only some lanes move on: the lanes that moved fall into a
-        // few voxels, each loaded once and blended into the lanes in it (any lane in it, wanted
-        // or not, so that the cache stays right for all).
-        let mut groups = [(0u32, 0u32); GROUPS];
-        let mut count = 0;
-        let mut rest = !bits(eq(base, self.cached)) & care;
-        while rest != 0 && count < GROUPS {
-            let voxel = idx[rest.trailing_zeros() as usize];
-            let lanes = bits(eq(base, splat(voxel as f32)));
-            groups[count] = (voxel, lanes);
-            count += 1;
-            rest &= !lanes;
-        }
-        if rest == 0 {
-            let mut loaded = 0;
-            for &(voxel, lanes) in &groups[..count] {
-                let m = mask(lanes);
-                for (c, block) in self.corners.iter_mut().zip(&self.blocks[..n]) {
-                    let new = crate::sample::trilinear::corners(block, voxel as usize, self.side);
-                    for (ck, nk) in c.iter_mut().zip(new) {
-                        *ck = select(m, splat(nk), *ck);
-                    }
-                }
-                loaded |= lanes;
-            }
-            self.cached = select(mask(loaded), base, self.cached);
-        } else {
-            // The lanes are spread over many voxels: one gather of every lane's corners.
-            for (c, block) in self.corners.iter_mut().zip(&self.blocks[..n]) {
-                *c = gather_corners(block, &idx, &self.offsets);
-            }
-            self.cached = base;
-        }
+        let want = !bits(eq(base, self.cached)) & care;
+        let blocks = &self.blocks[..n];
+        let loaded = load_voxels(blocks, self.side, base, want, &mut self.corners[..n]);
+        self.cached = select(mask(loaded), base, self.cached);
     }
 
     /// The lane twin of `CellSampler::first_hit`: each lane steps through its own fixed
@@ -456,6 +425,125 @@ pub fn interpolate8(c: &[F8; 8], f: [F8; 3]) -> F8 {
     let y0 = x00 + (x10 - x00) * f[1];
     let y1 = x01 + (x11 - x01) * f[1];
     y0 + (y1 - y0) * f[2]
+}
+
+/// Loads per lane the 8 corners of the voxel at block index `base` from each of `blocks` into
+/// `corners`, for at least the lanes of `want`, and returns the lanes loaded.
+///
+/// Neighbouring rays often sample the same voxel (a packet's pixels are usually smaller than a
+/// voxel), and often only some lanes move on: the lanes wanted then fall into a few voxels,
+/// each loaded once and blended into the lanes in it (any lane in it, wanted or not, so that a
+/// cache of the lanes' voxels stays right for all). Lanes spread over more voxels take one
+/// gather of all lanes. (Always inlined: called through slices it costs a tenth more.)
+#[inline(always)]
+pub fn load_voxels(
+    blocks: &[&[f32]],
+    side: usize,
+    base: F8,
+    want: u32,
+    corners: &mut [[F8; 8]],
+) -> u32 {
+    let idx: [u32; LANES] = bytemuck::cast(base.trunc_int());
+    let mut groups = [(0u32, 0u32); GROUPS];
+    let mut count = 0;
+    let mut rest = want;
+    while rest != 0 && count < GROUPS {
+        let voxel = idx[rest.trailing_zeros() as usize];
+        let lanes = bits(eq(base, splat(voxel as f32)));
+        groups[count] = (voxel, lanes);
+        count += 1;
+        rest &= !lanes;
+    }
+    if rest == 0 {
+        let mut loaded = 0;
+        for &(voxel, lanes) in &groups[..count] {
+            let m = mask(lanes);
+            for (c, block) in corners.iter_mut().zip(blocks) {
+                let new = crate::sample::trilinear::corners(block, voxel as usize, side);
+                for (ck, nk) in c.iter_mut().zip(new) {
+                    *ck = select(m, splat(nk), *ck);
+                }
+            }
+            loaded |= lanes;
+        }
+        loaded
+    } else {
+        let offsets = {
+            let (s, s2) = (side as u32, (side * side) as u32);
+            [0, 1, s, s + 1, s2, s2 + 1, s2 + s, s2 + s + 1]
+        };
+        for (c, block) in corners.iter_mut().zip(blocks) {
+            *c = gather_corners(block, &idx, &offsets);
+        }
+        (1 << LANES) - 1
+    }
+}
+
+/// The analytic gradient of the trilinear interpolant on lanes, the twin of
+/// `trilinear::gradient` in its operation order.
+#[inline(always)]
+pub fn gradient8(c: &[F8; 8], f: [F8; 3]) -> [F8; 3] {
+    let lerp = |a: F8, b: F8, t: F8| a + (b - a) * t;
+    let [gx, gy, gz] = f;
+    [
+        lerp(
+            lerp(c[1] - c[0], c[3] - c[2], gy),
+            lerp(c[5] - c[4], c[7] - c[6], gy),
+            gz,
+        ),
+        lerp(
+            lerp(c[2] - c[0], c[3] - c[1], gx),
+            lerp(c[6] - c[4], c[7] - c[5], gx),
+            gz,
+        ),
+        lerp(
+            lerp(c[4] - c[0], c[5] - c[1], gx),
+            lerp(c[6] - c[2], c[7] - c[3], gx),
+            gy,
+        ),
+    ]
+}
+
+/// Per lane, the slot that decides a cell program's value (as a float) and whether the
+/// program negates it: the twin of `csg::run`, whose ties keep the left operand.
+#[inline]
+pub fn decider8(prog: &[Op], slots: &[F8]) -> (F8, F8) {
+    // As in `run8`: short programs get a short stack.
+    if prog.len() <= 15 {
+        return decider8_with::<8>(prog, slots);
+    }
+    decider8_with::<MAX_STACK>(prog, slots)
+}
+
+#[inline(always)]
+fn decider8_with<const N: usize>(prog: &[Op], slots: &[F8]) -> (F8, F8) {
+    let mut value = [splat(0.0); N];
+    let mut slot = [splat(0.0); N];
+    let mut negated = [splat(0.0); N];
+    let mut sp = 0;
+    for &op in prog {
+        match op {
+            Op::MIN | Op::MAX => {
+                sp -= 1;
+                let (a, b) = (value[sp - 1], value[sp]);
+                let take_b = if op == Op::MIN { lt(b, a) } else { lt(a, b) };
+                value[sp - 1] = select(take_b, b, a);
+                slot[sp - 1] = select(take_b, slot[sp], slot[sp - 1]);
+                negated[sp - 1] = select(take_b, negated[sp], negated[sp - 1]);
+            }
+            Op::NEG => {
+                value[sp - 1] = -value[sp - 1];
+                negated[sp - 1] = !negated[sp - 1];
+            }
+            Op(s) => {
+                value[sp] = slots[s as usize];
+                slot[sp] = splat(s as f32);
+                negated[sp] = splat(0.0);
+                sp += 1;
+            }
+        }
+    }
+    (slot[0], negated[0])
 }
 
 /// A cell program on lanes: the twin of `csg::run_value`.
