@@ -1,5 +1,6 @@
 //! The frame: primary rays per pixel in 4×2 packets, traced by the chosen variant, shaded, in
-//! 16×16 tiles. A band of 16 image rows is one task on rayon's threads and writes its tiles
+//! 16×16 tiles. A packet's gradient normals and (without shadows) its Phong shading run on
+//! lanes, bit for bit the per-pixel versions, which take the rest. A band of 16 image rows is one task on rayon's threads and writes its tiles
 //! straight into its own rows of the frame; every pixel depends on nothing but its ray, so the
 //! image is bit for bit the same for every thread count.
 
@@ -14,7 +15,7 @@ use crate::ray::{Camera, Ray, clip_box, entry_face_normal};
 use crate::sample::{CellHit, GridRay, SampleSettings};
 use crate::scene::{Light, Material};
 use crate::shade::{NormalMethod, Phong, gradient_normals8, normal, to_srgb8};
-use crate::simd::{LANES, arr, inverse, splat};
+use crate::simd::{F8, LANES, arr, inverse, splat};
 use crate::stats::Counters;
 use crate::traverse::{Isosurface, RayPacket, Scratch, Variant};
 
@@ -334,13 +335,24 @@ impl<'a> Renderer<'a> {
                 let inside = |l: usize| px(l).0 < x1 && px(l).1 < y1;
                 let cols = std::array::from_fn(|l| if inside(l) { px(l).0 } else { u32::MAX });
                 let rows = std::array::from_fn(|l| if inside(l) { px(l).1 } else { u32::MAX });
+                // Without shadows, the block's hits are shaded together on lanes.
+                let lanes_shade = self.opts.shade == ShadeMode::Phong && !self.opts.shadows;
+                let (mut shade, mut t, mut n, mut d) =
+                    (0u32, [0.0; LANES], [[0.0; LANES]; 3], [[0.0; LANES]; 3]);
                 self.trace_block(primary, &cols, &rows, scratch, |l, dir, hit, scratch| {
                     let (x, y) = px(l);
                     let i = ((y - out.y0) * w + x) as usize;
                     out.depth[i] = hit.t;
                     out.normals[i] = hit.normal.to_array();
                     out.hits += 1;
-                    if self.opts.shade == ShadeMode::Phong {
+                    if lanes_shade {
+                        shade |= 1 << l;
+                        t[l] = hit.t;
+                        for a in 0..3 {
+                            n[a][l] = hit.normal[a];
+                            d[a][l] = dir[a];
+                        }
+                    } else if self.opts.shade == ShadeMode::Phong {
                         let ray = Ray {
                             origin: self.camera.eye,
                             dir: dir.as_dvec3(),
@@ -348,6 +360,20 @@ impl<'a> Renderer<'a> {
                         out.rgb[i] = to_srgb8(self.shade_pixel(&ray, Some(hit), scratch));
                     }
                 });
+                if shade != 0 {
+                    let c = self.phong.shade8(
+                        self.camera.eye,
+                        &d.map(F8::from),
+                        F8::from(t),
+                        &n.map(F8::from),
+                    );
+                    let c = c.map(arr);
+                    for l in (0..LANES).filter(|&l| shade & (1 << l) != 0) {
+                        let (x, y) = px(l);
+                        let i = ((y - out.y0) * w + x) as usize;
+                        out.rgb[i] = to_srgb8(Vec3::new(c[0][l], c[1][l], c[2][l]));
+                    }
+                }
             }
         }
     }

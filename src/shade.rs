@@ -17,7 +17,8 @@ use crate::sample::packet::{
 };
 use crate::sample::{CellHit, GridRay, trilinear};
 use crate::scene::{Light, Material};
-use crate::simd::{F8, LANES, bits, eq, lt, mask, select, splat};
+use crate::simd::{F8, LANES, arr, bits, eq, le, lt, mask, select, splat};
+use wide::f64x4;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum NormalMethod {
@@ -304,15 +305,110 @@ impl<'a> Phong<'a> {
         }
         c
     }
+
+    /// The lane twin of [`Phong::shade`] without shadows, bit for bit: lane `l` sees the world
+    /// point `eye + dir[l]·t[l]` (`dir` unit, from the eye) with outward normal `n[l]`. The
+    /// distances to the lights are taken in f64 on two halves of four lanes, as the scalar
+    /// version takes them in f64.
+    pub fn shade8(&self, eye: DVec3, dir: &[F8; 3], t: F8, n: &[F8; 3]) -> [F8; 3] {
+        let m = self.material;
+        let zero = splat(0.0);
+        let dot = |a: &[F8; 3], b: &[F8; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+        let v = dir.map(|d| -d);
+        let facing_away = lt(dot(n, &v), zero);
+        let n = n.map(|c| select(facing_away, -c, c));
+        // The point in f64, per half: eye + dir · t with both widened exactly.
+        let wide = |x: F8| -> [f64x4; 2] {
+            let a = arr(x).map(f64::from);
+            [
+                f64x4::from([a[0], a[1], a[2], a[3]]),
+                f64x4::from([a[4], a[5], a[6], a[7]]),
+            ]
+        };
+        let (tw, dw) = (wide(t), dir.map(wide));
+        let p: [[f64x4; 3]; 2] = std::array::from_fn(|h| {
+            std::array::from_fn(|a| f64x4::splat(eye[a]) + dw[a][h] * tw[h])
+        });
+        let narrow = |x: [f64x4; 2]| -> F8 {
+            let (a, b) = (x[0].to_array(), x[1].to_array());
+            F8::from(std::array::from_fn::<f32, LANES, _>(|l| {
+                if l < 4 { a[l] as f32 } else { b[l - 4] as f32 }
+            }))
+        };
+        let mut c = (m.color * m.ambient).to_array().map(splat);
+        let diffuse = (m.diffuse * m.color).to_array().map(splat);
+        let specular = splat(m.specular * 1.0);
+        for (i, light) in self.lights.iter().enumerate() {
+            let mut dist = [f64x4::splat(0.0); 2];
+            let mut l = [[f64x4::splat(0.0); 2]; 3];
+            for h in 0..2 {
+                let to: [f64x4; 3] =
+                    std::array::from_fn(|a| f64x4::splat(light.position[a]) - p[h][a]);
+                dist[h] = (to[0] * to[0] + to[1] * to[1] + to[2] * to[2]).sqrt();
+                for a in 0..3 {
+                    l[a][h] = to[a] / dist[h];
+                }
+            }
+            let l = l.map(narrow);
+            let ndl = dot(&n, &l);
+            // As `ndl <= 0.0` skips a light in the scalar version (and a NaN does not).
+            let lit = !le(ndl, zero);
+            if bits(lit) == 0 {
+                continue;
+            }
+            let twice = splat(2.0) * ndl;
+            let r: [F8; 3] = std::array::from_fn(|a| twice * n[a] - l[a]);
+            let spec = specular_power8(dot(&r, &v).fast_max(zero), m.shininess);
+            let reference = f64x4::splat(self.reference[i]);
+            let d = narrow([dist[0] / reference, dist[1] / reference]);
+            let quarter = splat(0.25);
+            let f =
+                (splat(1.0) / (quarter + splat(0.5) * d + quarter * d * d)).fast_min(splat(1.0));
+            for a in 0..3 {
+                let term = f * splat(light.color[a]) * (diffuse[a] * ndl + specular * spec);
+                c[a] = select(lit, c[a] + term, c[a]);
+            }
+        }
+        c
+    }
 }
 
 /// `x^n`, by repeated squaring for the usual whole exponents.
 #[inline]
 fn specular_power(x: f32, n: f32) -> f32 {
-    if n.fract() == 0.0 && (0.0..=1024.0).contains(&n) {
-        x.powi(n as i32)
-    } else {
-        x.powf(n)
+    match whole_exponent(n) {
+        Some(k) => power_by_squaring(x, k, |a, b| a * b, 1.0),
+        None => x.powf(n),
+    }
+}
+
+/// The lane twin of [`specular_power`].
+#[inline]
+fn specular_power8(x: F8, n: f32) -> F8 {
+    match whole_exponent(n) {
+        Some(k) => power_by_squaring(x, k, |a, b| a * b, splat(1.0)),
+        None => F8::from(arr(x).map(|x| x.powf(n))),
+    }
+}
+
+fn whole_exponent(n: f32) -> Option<u32> {
+    (n.fract() == 0.0 && (0.0..=1024.0).contains(&n)).then_some(n as u32)
+}
+
+/// `x^k` by binary powers, low bits first: the scalar and lane versions multiply in the same
+/// order, so they agree bit for bit.
+#[inline(always)]
+fn power_by_squaring<T: Copy>(mut x: T, mut k: u32, mul: impl Fn(T, T) -> T, one: T) -> T {
+    let mut acc = one;
+    loop {
+        if k & 1 != 0 {
+            acc = mul(acc, x);
+        }
+        k >>= 1;
+        if k == 0 {
+            return acc;
+        }
+        x = mul(x, x);
     }
 }
 

@@ -1482,3 +1482,61 @@ fn gradient_normals8_match_normal() {
     taken += check_normals("nine spheres", &iso, &mut rng, &test_cells(&iso, 24));
     assert!(taken > 5000, "{taken} lanes compared");
 }
+
+// ---------------------------------------------------------------------------------------------
+// Phong on lanes
+
+#[test]
+fn phong_shade8_matches_shade() {
+    use isocast::scene::{Light, Material};
+    use isocast::shade::Phong;
+    let mut rng = Rng::new(0x9404);
+    let mut lit_lanes = 0;
+    for k in 0..400 {
+        let lights: Vec<Light> = (0..1 + k % 3)
+            .map(|_| Light {
+                position: rng.unit() * rng.range(1.0, 200.0),
+                color: Vec3::new(rng.f32(), rng.f32(), rng.f32()),
+            })
+            .collect();
+        // Whole exponents (powers by squaring, including 0 and 1) and a fractional one.
+        let shininess = [0.0, 1.0, 2.0, 7.0, 32.0, 100.0, 12.5][k % 7];
+        let material = Material {
+            color: Vec3::new(rng.f32(), rng.f32(), rng.f32()),
+            ambient: rng.f32() * 0.2,
+            diffuse: rng.f32(),
+            specular: rng.f32(),
+            shininess,
+        };
+        let phong = Phong::new(&lights, &material, rng.unit() * 5.0);
+        let eye = rng.unit() * rng.range(10.0, 100.0);
+        let dirs: [Vec3; LANES] = std::array::from_fn(|_| rng.unit().as_vec3().normalize());
+        let t: [f32; LANES] = std::array::from_fn(|_| rng.range(0.0, 150.0) as f32);
+        // Normals of either orientation (facing away from the viewer is flipped), and one
+        // lane whose normal is the view direction's exact opposite.
+        let mut normals: [Vec3; LANES] = std::array::from_fn(|_| rng.unit().as_vec3().normalize());
+        normals[7] = -dirs[7];
+        let got = phong
+            .shade8(
+                eye,
+                &std::array::from_fn(|a| lanes(|l| dirs[l][a])),
+                F8::from(t),
+                &std::array::from_fn(|a| lanes(|l| normals[l][a])),
+            )
+            .map(arr);
+        for l in 0..LANES {
+            let p = eye + dirs[l].as_dvec3() * t[l] as f64;
+            let want = phong.shade(p, normals[l], dirs[l], |_, _, _| true);
+            let got = Vec3::new(got[0][l], got[1][l], got[2][l]);
+            if want.cmpgt(material.color * material.ambient).any() {
+                lit_lanes += 1;
+            }
+            assert_eq!(
+                got.to_array().map(f32::to_bits),
+                want.to_array().map(f32::to_bits),
+                "case {k} lane {l}: {got} vs {want}"
+            );
+        }
+    }
+    assert!(lit_lanes > 1000, "{lit_lanes} lit lanes");
+}
