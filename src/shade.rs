@@ -17,7 +17,7 @@ use crate::sample::packet::{
 };
 use crate::sample::{CellHit, GridRay, trilinear};
 use crate::scene::{Light, Material};
-use crate::simd::{F8, LANES, arr, bits, eq, le, lt, mask, select, splat};
+use crate::simd::{F8, LANES, arr, bits, eq, finite, le, lt, mask, select, splat};
 use wide::f64x4;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -202,7 +202,7 @@ pub fn gradient_normals8(
     let spacing = cells.grid.spacing.as_vec3();
     let g = [0, 1, 2].map(|a| g[a] / splat(spacing[a]));
     let len = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
-    let ok = bits(lt(splat(0.0), len) & len.is_finite()) & done;
+    let ok = bits(lt(splat(0.0), len) & finite(len)) & done;
     (g.map(|x| x / len), ok)
 }
 

@@ -40,6 +40,13 @@ pub fn select(m: F8, a: F8, b: F8) -> F8 {
     m.select(a, b)
 }
 
+/// True in the finite lanes: `x - x` is 0 for those and NaN for infinities and NaN, two
+/// instructions (`wide`'s `is_finite` takes integer shifts and masks).
+#[inline(always)]
+pub fn finite(x: F8) -> F8 {
+    eq(x - x, splat(0.0))
+}
+
 /// Bit `i` set where lane `i` of the mask is true.
 #[inline(always)]
 pub fn bits(m: F8) -> u32 {
@@ -137,6 +144,24 @@ mod tests {
                 assert_eq!(arr(got[k]), want, "corner {k}, bases {base:?}");
             }
         }
+    }
+
+    #[test]
+    fn finite_lanes_are_found() {
+        let x = F8::from([
+            0.0,
+            -0.0,
+            1.0,
+            f32::MAX,
+            f32::MIN_POSITIVE * 0.5,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NAN,
+        ]);
+        let want = arr(x).map(f32::is_finite);
+        let got = arr(finite(x)).map(|m| m.to_bits() == u32::MAX);
+        assert_eq!(got, want);
+        assert_eq!(bits(finite(x)), bits(x.is_finite()));
     }
 
     #[test]

@@ -8,7 +8,7 @@ use glam::Vec3;
 use super::Camera;
 use crate::field::Grid;
 use crate::sample::GridRay;
-use crate::simd::{F8, LANES, arr, bits, eq, ge, le, select, splat};
+use crate::simd::{F8, LANES, arr, bits, eq, finite, ge, le, select, splat};
 
 /// Eight grid-space rays in structure-of-arrays form.
 #[derive(Clone, Copy, Debug)]
@@ -55,7 +55,7 @@ pub fn clip_box8(rays: &Rays8, inv: &[F8; 3], lo: Vec3, hi: Vec3) -> (F8, F8) {
 /// clip cannot meet a NaN or a zero direction, and `clip_box8_with` takes the short way.
 #[inline]
 pub fn finite_axes(inv: &[F8; 3]) -> [bool; 3] {
-    inv.map(|i| bits(i.is_finite()) == (1 << LANES) - 1)
+    inv.map(|i| bits(finite(i)) == (1 << LANES) - 1)
 }
 
 /// [`clip_box8`] with the axes of `finite` (see [`finite_axes`]) clipped without the zero and
