@@ -40,11 +40,11 @@ pub fn select(m: F8, a: F8, b: F8) -> F8 {
     m.select(a, b)
 }
 
-/// True in the finite lanes: `x - x` is 0 for those and NaN for infinities and NaN, two
+/// True in the finite lanes: `x · 0` is ±0 for those and NaN for infinities and NaN, two
 /// instructions (`wide`'s `is_finite` takes integer shifts and masks).
 #[inline(always)]
 pub fn finite(x: F8) -> F8 {
-    eq(x - x, splat(0.0))
+    eq(x * splat(0.0), splat(0.0))
 }
 
 /// Bit `i` set where lane `i` of the mask is true.
