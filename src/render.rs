@@ -14,7 +14,7 @@ use crate::ray::packet::{PrimaryRays, clip_box8, non_empty};
 use crate::ray::{Camera, Ray, clip_box, entry_face_normal};
 use crate::sample::{CellHit, GridRay, SampleSettings};
 use crate::scene::{Light, Material};
-use crate::shade::{NormalMethod, Phong, gradient_normals8, normal, to_srgb8};
+use crate::shade::{NormalMethod, Phong, gradient_normals8, normal, to_srgb8, to_srgb8_x8};
 use crate::simd::{F8, LANES, arr, inverse, splat};
 use crate::stats::Counters;
 use crate::traverse::{Isosurface, RayPacket, Scratch, Variant};
@@ -367,11 +367,10 @@ impl<'a> Renderer<'a> {
                         F8::from(t),
                         &n.map(F8::from),
                     );
-                    let c = c.map(arr);
+                    let c = to_srgb8_x8(&c);
                     for l in (0..LANES).filter(|&l| shade & (1 << l) != 0) {
                         let (x, y) = px(l);
-                        let i = ((y - out.y0) * w + x) as usize;
-                        out.rgb[i] = to_srgb8(Vec3::new(c[0][l], c[1][l], c[2][l]));
+                        out.rgb[((y - out.y0) * w + x) as usize] = c[l];
                     }
                 }
             }

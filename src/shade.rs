@@ -464,9 +464,55 @@ pub fn to_srgb8(c: Vec3) -> [u8; 3] {
     [enc(c.x), enc(c.y), enc(c.z)]
 }
 
+/// The lane twin of [`to_srgb8`] for 8 pixels, bit for bit: the bins and the steps looked up
+/// per lane, the clamps and the step count on lanes.
+pub fn to_srgb8_x8(c: &[F8; 3]) -> [[u8; 3]; LANES] {
+    let (steps, bins) = (srgb_steps(), srgb_bins());
+    let mut out = [[0u8; 3]; LANES];
+    let n = splat(SRGB_BINS as f32);
+    for (a, &x) in c.iter().enumerate() {
+        // NaN to 0, then [0, 1]; `x != x` only in NaN lanes.
+        let x = select(eq(x, x), x, splat(0.0))
+            .fast_max(splat(0.0))
+            .fast_min(splat(1.0));
+        let bin = (x * n).trunc();
+        let bin = select(lt(x, bin / n), bin - splat(1.0), bin);
+        let (x, bin) = (arr(x), arr(bin));
+        for l in 0..LANES {
+            let mut code = bins[bin[l] as usize] as usize;
+            while code < steps.len() && steps[code] <= x[l] {
+                code += 1;
+            }
+            out[l][a] = code as u8;
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn srgb_on_lanes_matches_to_srgb8() {
+        // Every code step and its neighbours, the ends, out-of-range values and NaN.
+        let mut xs: Vec<f32> = vec![0.0, -0.0, 1.0, -1.0, 2.0, f32::NAN, f32::INFINITY, 1e-30];
+        for &t in srgb_steps().iter() {
+            xs.extend([t, t.next_down(), t.next_up(), t * 0.999, t * 1.001]);
+        }
+        xs.extend((0..=4096).map(|i| i as f32 / 4096.0));
+        for chunk in xs.chunks(LANES * 3) {
+            let v = |k: usize| chunk.get(k).copied().unwrap_or(0.5);
+            let c: [F8; 3] = std::array::from_fn(|a| {
+                F8::from(std::array::from_fn::<f32, LANES, _>(|l| v(l * 3 + a)))
+            });
+            let got = to_srgb8_x8(&c);
+            for (l, g) in got.iter().enumerate() {
+                let want = to_srgb8(Vec3::new(v(l * 3), v(l * 3 + 1), v(l * 3 + 2)));
+                assert_eq!(*g, want, "{:?}", [v(l * 3), v(l * 3 + 1), v(l * 3 + 2)]);
+            }
+        }
+    }
 
     /// sRGB encoding of a linear value in [0, 1], the formula the step table replaces.
     fn srgb_encode(x: f32) -> f32 {
