@@ -397,3 +397,80 @@ fn accuracy_writes_the_table_the_chart_and_the_rows() {
     let o = isocast(&["accuracy", "sphere", "--refine", "magic"], &d);
     refused(&o, &["--refine", "magic"]);
 }
+
+#[test]
+fn bench_sweeps_every_combination_and_writes_the_rows() {
+    let d = tmp("bench");
+    let o = isocast(
+        &[
+            "bench",
+            "sphere",
+            "box-minus-sphere",
+            "--traversal",
+            "kd,kd-packet",
+            "--threads",
+            "1,2",
+            "--width",
+            "32",
+            "--height",
+            "24",
+            "--repeat",
+            "3",
+            "--csv",
+            "rows.csv",
+            "--json",
+            "rows.json",
+        ],
+        &d,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let table = String::from_utf8(o.stdout).unwrap();
+    assert!(table.starts_with("machine: "), "{table}");
+    // Two scenes × two variants × two thread counts: eight rows under the header.
+    let rows: Vec<&str> = table
+        .lines()
+        .filter(|l| l.starts_with("| ") && !l.starts_with("| scene"))
+        .collect();
+    assert_eq!(rows.len(), 8, "{table}");
+    let mut csv = csv::Reader::from_path(d.join("rows.csv")).expect("the CSV is written");
+    let header = csv.headers().unwrap().clone();
+    let col = |name: &str| {
+        header
+            .iter()
+            .position(|h| h == name)
+            .unwrap_or_else(|| panic!("{name} in {header:?}"))
+    };
+    let (scene, traversal, threads, hits) =
+        (col("scene"), col("traversal"), col("threads"), col("hits"));
+    let (median, min, max, repeat) = (
+        col("render_ms"),
+        col("render_ms_min"),
+        col("render_ms_max"),
+        col("repeat"),
+    );
+    let records: Vec<csv::StringRecord> = csv.records().map(|r| r.unwrap()).collect();
+    assert_eq!(records.len(), 8);
+    for r in &records {
+        let ms = |i: usize| r[i].parse::<f64>().unwrap();
+        assert!(
+            ms(min) <= ms(median) && ms(median) <= ms(max) && ms(min) > 0.0,
+            "{r:?}"
+        );
+        assert_eq!(&r[repeat], "3");
+        // Every variant and thread count sees the same surface.
+        let same_scene = records.iter().filter(|o| o[scene] == r[scene]);
+        assert!(same_scene.clone().all(|o| o[hits] == r[hits]), "{r:?}");
+        assert!(["kd", "kd-packet"].contains(&&r[traversal]) && ["1", "2"].contains(&&r[threads]));
+    }
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("rows.json")).unwrap()).unwrap();
+    assert_eq!(json["rows"].as_array().map(|a| a.len()), Some(8));
+    assert!(json["machine"]["cores"].as_u64().unwrap_or(0) >= 1);
+    for (args, words) in [
+        (vec!["bench", "sphere", "--repeat", "0"], vec!["--repeat"]),
+        (vec!["bench", "sphere", "--traversal", "nope"], vec!["nope"]),
+        (vec!["bench", "sphere", "--threads", "0"], vec!["--threads"]),
+    ] {
+        refused(&isocast(&args, &d), &words);
+    }
+}
