@@ -13,7 +13,7 @@ use glam::{DVec3, Vec3};
 use crate::cells::CellGrid;
 use crate::csg::Op;
 use crate::sample::packet::{
-    CACHED, Corners8, Rays8, decider8, gradient8, interpolate8, load_voxels,
+    CACHED, Corners8, Rays8, decider8, gradient8, interpolate8, load_voxels, locate8,
 };
 use crate::sample::{CellHit, GridRay, trilinear};
 use crate::scene::{Light, Material};
@@ -147,7 +147,6 @@ pub fn gradient_normals8(
     let mut g = [splat(0.0); 3];
     let mut done = 0u32;
     let mut rest = lanes;
-    let side = splat(cells.side as f32);
     while rest != 0 {
         let c = cell[rest.trailing_zeros() as usize];
         let here = (0..LANES).fold(0, |m, l| m | ((cell[l] == c) as u32) << l) & rest;
@@ -160,21 +159,12 @@ pub fn gradient_normals8(
         let m = mask(here);
         // Other lanes sample at the ray origin, clamped into the cell like every point.
         let t = select(m, F8::from(*t), splat(0.0));
-        let (lo, ext) = (
-            cells.lo[c as usize],
-            cells.hi[c as usize] - cells.lo[c as usize],
+        let (lo, hi) = (cells.lo[c as usize], cells.hi[c as usize]);
+        let (ext, last) = (
+            (hi - lo).to_array().map(splat),
+            (hi - lo - Vec3::ONE).to_array().map(splat),
         );
-        let mut f = [splat(0.0); 3];
-        let mut v = [splat(0.0); 3];
-        for a in 0..3 {
-            let p = rays.origin[a] + rays.dir[a] * t;
-            let local = (p - splat(lo[a]))
-                .fast_max(splat(0.0))
-                .fast_min(splat(ext[a]));
-            v[a] = local.floor().fast_min(splat(ext[a] - 1.0));
-            f[a] = local - v[a];
-        }
-        let base = v[0] + side * (v[1] + side * v[2]);
+        let (base, f) = locate8(rays, t, &lo.to_array().map(splat), &ext, &last, cells.side);
         let mut blocks: [&[f32]; CACHED] = [&[]; CACHED];
         for (b, &slot) in blocks.iter_mut().zip(slots) {
             *b = cells.block(slot);

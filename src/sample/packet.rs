@@ -213,22 +213,7 @@ impl<'a> Sampler8<'a> {
     /// `care` are read by the caller; the others get some finite value.
     #[inline]
     fn value(&mut self, t: F8, care: u32) -> F8 {
-        let mut f = [splat(0.0); 3];
-        let mut v = [splat(0.0); 3];
-        for a in 0..3 {
-            let p = self.rays.origin[a] + self.rays.dir[a] * t;
-            // No lane is NaN (`first_hit` gives the lanes it does not want a finite segment),
-            // so the plain min and max give the scalar twin's clamps.
-            // `local` is at least 0, so its floor is too (the scalar twin's clamp below 0
-            // changes nothing either).
-            let local = (p - self.lo[a]).fast_max(splat(0.0)).fast_min(self.ext[a]);
-            v[a] = local.floor().fast_min(self.last[a]);
-            f[a] = local - v[a];
-        }
-        // The block index in f32 (exact: blocks hold far fewer than 2^24 samples), converted
-        // once on lanes.
-        let side = splat(self.side as f32);
-        let base = v[0] + side * (v[1] + side * v[2]);
+        let (base, f) = locate8(self.rays, t, &self.lo, &self.ext, &self.last, self.side);
         let n = self.nslots;
         if n <= CACHED && bits(eq(base, self.cached)) & care != care {
             self.load(base, care);
@@ -425,6 +410,33 @@ pub fn interpolate8(c: &[F8; 8], f: [F8; 3]) -> F8 {
     let y0 = x00 + (x10 - x00) * f[1];
     let y1 = x01 + (x11 - x01) * f[1];
     y0 + (y1 - y0) * f[2]
+}
+
+/// Per lane, the block index (in f32, exact: blocks hold far fewer than 2^24 samples) of the
+/// voxel holding `origin + dir * t` clamped into a cell at `lo` of extent `ext` (`last` is
+/// `ext - 1`), and the fractions inside it: the lane twin of `trilinear::locate`.
+#[inline(always)]
+pub fn locate8(
+    rays: &Rays8,
+    t: F8,
+    lo: &[F8; 3],
+    ext: &[F8; 3],
+    last: &[F8; 3],
+    side: usize,
+) -> (F8, [F8; 3]) {
+    let mut f = [splat(0.0); 3];
+    let mut v = [splat(0.0); 3];
+    for a in 0..3 {
+        let p = rays.origin[a] + rays.dir[a] * t;
+        // No lane is NaN (callers give lanes they do not want a finite point), so the plain
+        // min and max give the scalar twin's clamps. `local` is at least 0, so its floor is
+        // too (the scalar twin's clamp below 0 changes nothing either).
+        let local = (p - lo[a]).fast_max(splat(0.0)).fast_min(ext[a]);
+        v[a] = local.floor().fast_min(last[a]);
+        f[a] = local - v[a];
+    }
+    let side = splat(side as f32);
+    (v[0] + side * (v[1] + side * v[2]), f)
 }
 
 /// Loads per lane the 8 corners of the voxel at block index `base` from each of `blocks` into
