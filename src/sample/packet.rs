@@ -131,6 +131,99 @@ struct Sampler8<'a> {
     corners: &'a mut [[F8; 8]; CACHED],
     /// The program is one field's value (the most common cell): no program to run.
     one_field: bool,
+    /// The program in the short forms most other cells have.
+    form: Form,
+}
+
+/// A cell program in the forms most cells have, `±slot` and `±min(±a, ±b)` or `±max(±a, ±b)`,
+/// run straight rather than by `run8`, whose branch per op is mispredicted wherever cells of
+/// different programs follow each other. A sign is `-0.0` where the program negates (`NEG`
+/// flips the sign bit, as `x ^ -0.0` does) and `0.0` where it does not, so the results are
+/// `run8`'s, bit for bit.
+#[derive(Clone, Copy)]
+enum Form {
+    One {
+        slot: usize,
+        sign: f32,
+    },
+    Two {
+        a: usize,
+        b: usize,
+        sign_a: f32,
+        sign_b: f32,
+        sign: f32,
+        max: bool,
+    },
+    /// Anything longer: `run8`.
+    Program,
+}
+
+impl Form {
+    fn new(prog: &[Op], slots: usize) -> Form {
+        let sign = |neg: bool| if neg { -0.0 } else { 0.0 };
+        // An operand: a slot the cell has, negated or not.
+        let operand = |i: &mut usize| -> Option<(usize, bool)> {
+            let s = match *prog.get(*i)? {
+                op if op == Op::MIN || op == Op::MAX || op == Op::NEG => return None,
+                Op(s) => s as usize,
+            };
+            *i += 1;
+            let neg = prog.get(*i) == Some(&Op::NEG);
+            *i += neg as usize;
+            (s < slots).then_some((s, neg))
+        };
+        let mut i = 0;
+        let Some((a, neg_a)) = operand(&mut i) else {
+            return Form::Program;
+        };
+        if i == prog.len() {
+            return Form::One {
+                slot: a,
+                sign: sign(neg_a),
+            };
+        }
+        let Some((b, neg_b)) = operand(&mut i) else {
+            return Form::Program;
+        };
+        let max = match prog.get(i) {
+            Some(&Op::MIN) => false,
+            Some(&Op::MAX) => true,
+            _ => return Form::Program,
+        };
+        let neg = prog.get(i + 1) == Some(&Op::NEG);
+        if i + 1 + neg as usize != prog.len() {
+            return Form::Program;
+        }
+        Form::Two {
+            a,
+            b,
+            sign_a: sign(neg_a),
+            sign_b: sign(neg_b),
+            sign: sign(neg),
+            max,
+        }
+    }
+
+    /// The program's value from its slots' values (`None`: not a short form).
+    #[inline(always)]
+    fn run(&self, slot: impl Fn(usize) -> F8) -> Option<F8> {
+        match *self {
+            Form::One { slot: s, sign } => Some(slot(s) ^ splat(sign)),
+            Form::Two {
+                a,
+                b,
+                sign_a,
+                sign_b,
+                sign,
+                max,
+            } => {
+                // The operand order of `run8`'s min and max, which decides ties of ±0.
+                let (x, y) = (slot(a) ^ splat(sign_a), slot(b) ^ splat(sign_b));
+                Some(if max { x.fast_max(y) } else { x.fast_min(y) } ^ splat(sign))
+            }
+            Form::Program => None,
+        }
+    }
 }
 
 /// A load whose lanes moved into at most this many voxels blends each voxel's corners into its
@@ -206,6 +299,7 @@ impl<'a> Sampler8<'a> {
             cached: splat(f32::NAN),
             corners,
             one_field: matches!(prog, [Op(0)]) && slots.len() == 1,
+            form: Form::new(prog, slots.len()),
         }
     }
 
@@ -223,7 +317,12 @@ impl<'a> Sampler8<'a> {
         }
         let mut vals = [splat(0.0); SLOTS];
         if n <= CACHED {
-            for (val, c) in vals.iter_mut().zip(&self.corners[..n]) {
+            // A short form interpolates only the slots it reads.
+            let c = &self.corners;
+            if let Some(v) = self.form.run(|s| interpolate8(&c[s], f)) {
+                return v;
+            }
+            for (val, c) in vals.iter_mut().zip(&c[..n]) {
                 *val = interpolate8(c, f);
             }
         } else {
@@ -596,4 +695,61 @@ fn run8_with<const N: usize>(prog: &[Op], slots: &[F8]) -> F8 {
         }
     }
     stack[0]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every short form gives `run8`'s value bit for bit, ties of equal values and of ±0
+    /// included; longer programs are left to `run8`.
+    #[test]
+    fn short_forms_match_run8() {
+        let vals = [
+            F8::from([0.0, -0.0, 1.5, -2.0, 0.0, 3.0, -0.0, 1e-30]),
+            F8::from([-0.0, 0.0, 1.5, 2.0, -1.0, -3.0, -0.0, -1e-30]),
+        ];
+        let operands = [
+            [Op(0)].as_slice(),
+            &[Op(0), Op::NEG],
+            &[Op(1)],
+            &[Op(1), Op::NEG],
+        ];
+        let mut programs: Vec<Vec<Op>> = operands.iter().map(|o| o.to_vec()).collect();
+        for x in operands {
+            for y in operands {
+                for op in [Op::MIN, Op::MAX] {
+                    for neg in [false, true] {
+                        let mut p = [x, y].concat();
+                        p.push(op);
+                        if neg {
+                            p.push(Op::NEG);
+                        }
+                        programs.push(p);
+                    }
+                }
+            }
+        }
+        assert_eq!(programs.len(), 4 + 4 * 4 * 2 * 2);
+        for prog in &programs {
+            let form = Form::new(prog, 2);
+            let got = form
+                .run(|s| vals[s])
+                .unwrap_or_else(|| panic!("{prog:?}: no form"));
+            let want = run8(prog, &vals);
+            assert_eq!(
+                arr(got).map(f32::to_bits),
+                arr(want).map(f32::to_bits),
+                "{prog:?}"
+            );
+        }
+        for prog in [
+            vec![Op(0), Op(1), Op::MIN, Op(2), Op::MAX],
+            vec![Op(0), Op::NEG, Op::NEG],
+            vec![Op(0), Op(1), Op::MIN, Op::NEG, Op::NEG],
+            vec![Op(0), Op(2), Op::MIN],
+        ] {
+            assert!(matches!(Form::new(&prog, 2), Form::Program), "{prog:?}");
+        }
+    }
 }
