@@ -317,6 +317,73 @@ fn run_with<const N: usize>(prog: &[Op], slots: &[f32]) -> (f32, u8, bool) {
     (value[0], slot_of[0], negated[0])
 }
 
+/// A cell program in the short forms most cells have: `±slot`, and `±min(±a, ±b)` or
+/// `±max(±a, ±b)` (`true`: negated). The lane sampler runs these straight rather than through
+/// its interpreter, whose branch per op is mispredicted wherever cells of different programs
+/// follow each other, with the same operations in the same order, so that the results are
+/// the interpreter's bit for bit.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Short {
+    One {
+        slot: usize,
+        neg: bool,
+    },
+    Two {
+        a: usize,
+        b: usize,
+        neg_a: bool,
+        neg_b: bool,
+        neg: bool,
+        max: bool,
+    },
+    /// Anything longer: the interpreter.
+    Program,
+}
+
+impl Short {
+    /// The form of `prog`, whose slots are below `slots`.
+    pub fn new(prog: &[Op], slots: usize) -> Short {
+        // An operand: a slot the cell has, negated or not.
+        let operand = |i: &mut usize| -> Option<(usize, bool)> {
+            let s = prog.get(*i)?.slot().filter(|&s| s < slots)?;
+            *i += 1;
+            let neg = prog.get(*i) == Some(&Op::NEG);
+            *i += neg as usize;
+            Some((s, neg))
+        };
+        let mut i = 0;
+        let Some((a, neg_a)) = operand(&mut i) else {
+            return Short::Program;
+        };
+        if i == prog.len() {
+            return Short::One {
+                slot: a,
+                neg: neg_a,
+            };
+        }
+        let Some((b, neg_b)) = operand(&mut i) else {
+            return Short::Program;
+        };
+        let max = match prog.get(i) {
+            Some(&Op::MIN) => false,
+            Some(&Op::MAX) => true,
+            _ => return Short::Program,
+        };
+        let neg = prog.get(i + 1) == Some(&Op::NEG);
+        if i + 1 + neg as usize != prog.len() {
+            return Short::Program;
+        }
+        Short::Two {
+            a,
+            b,
+            neg_a,
+            neg_b,
+            neg,
+            max,
+        }
+    }
+}
+
 /// The value only: what the sample loop needs.
 #[inline]
 pub fn run_value(prog: &[Op], slots: &[f32]) -> f32 {

@@ -7,7 +7,7 @@
 //! sign-change search and the refinement run on all lanes together.
 
 use crate::cells::CellGrid;
-use crate::csg::{MAX_STACK, Op};
+use crate::csg::{MAX_STACK, Op, Short};
 use crate::simd::{F8, LANES, arr, bits, eq, gather_corners, ge, le, lt, mask, select, splat};
 
 use super::{
@@ -135,11 +135,8 @@ struct Sampler8<'a> {
     form: Form,
 }
 
-/// A cell program in the forms most cells have, `±slot` and `±min(±a, ±b)` or `±max(±a, ±b)`,
-/// run straight rather than by `run8`, whose branch per op is mispredicted wherever cells of
-/// different programs follow each other. A sign is `-0.0` where the program negates (`NEG`
-/// flips the sign bit, as `x ^ -0.0` does) and `0.0` where it does not, so the results are
-/// `run8`'s, bit for bit.
+/// [`csg::Short`] on lanes: a sign is `-0.0` where the program negates (`NEG` flips the sign
+/// bit, as `x ^ -0.0` does) and `0.0` where it does not, so that no lane branches.
 #[derive(Clone, Copy)]
 enum Form {
     One {
@@ -154,53 +151,33 @@ enum Form {
         sign: f32,
         max: bool,
     },
-    /// Anything longer: `run8`.
     Program,
 }
 
 impl Form {
     fn new(prog: &[Op], slots: usize) -> Form {
         let sign = |neg: bool| if neg { -0.0 } else { 0.0 };
-        // An operand: a slot the cell has, negated or not.
-        let operand = |i: &mut usize| -> Option<(usize, bool)> {
-            let s = match *prog.get(*i)? {
-                op if op == Op::MIN || op == Op::MAX || op == Op::NEG => return None,
-                Op(s) => s as usize,
-            };
-            *i += 1;
-            let neg = prog.get(*i) == Some(&Op::NEG);
-            *i += neg as usize;
-            (s < slots).then_some((s, neg))
-        };
-        let mut i = 0;
-        let Some((a, neg_a)) = operand(&mut i) else {
-            return Form::Program;
-        };
-        if i == prog.len() {
-            return Form::One {
-                slot: a,
-                sign: sign(neg_a),
-            };
-        }
-        let Some((b, neg_b)) = operand(&mut i) else {
-            return Form::Program;
-        };
-        let max = match prog.get(i) {
-            Some(&Op::MIN) => false,
-            Some(&Op::MAX) => true,
-            _ => return Form::Program,
-        };
-        let neg = prog.get(i + 1) == Some(&Op::NEG);
-        if i + 1 + neg as usize != prog.len() {
-            return Form::Program;
-        }
-        Form::Two {
-            a,
-            b,
-            sign_a: sign(neg_a),
-            sign_b: sign(neg_b),
-            sign: sign(neg),
-            max,
+        match Short::new(prog, slots) {
+            Short::One { slot, neg } => Form::One {
+                slot,
+                sign: sign(neg),
+            },
+            Short::Two {
+                a,
+                b,
+                neg_a,
+                neg_b,
+                neg,
+                max,
+            } => Form::Two {
+                a,
+                b,
+                sign_a: sign(neg_a),
+                sign_b: sign(neg_b),
+                sign: sign(neg),
+                max,
+            },
+            Short::Program => Form::Program,
         }
     }
 
