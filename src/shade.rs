@@ -164,7 +164,8 @@ pub fn gradient_normals8(
             (hi - lo).to_array().map(splat),
             (hi - lo - Vec3::ONE).to_array().map(splat),
         );
-        let (base, f) = locate8(rays, t, &lo.to_array().map(splat), &ext, &last, cells.side);
+        let side = splat(cells.side as f32);
+        let (base, f) = locate8(rays, t, &lo.to_array().map(splat), &ext, &last, side);
         let mut blocks: [&[f32]; CACHED] = [&[]; CACHED];
         for (b, &slot) in blocks.iter_mut().zip(slots) {
             *b = cells.block(slot);

@@ -114,6 +114,8 @@ struct Sampler8<'a> {
     blocks: [&'a [f32]; SLOTS],
     nslots: usize,
     side: usize,
+    /// `side` on lanes, for the block index.
+    side_f: F8,
     lo: [F8; 3],
     ext: [F8; 3],
     /// The last voxel index along each axis (`ext - 1`).
@@ -262,6 +264,7 @@ impl<'a> Sampler8<'a> {
             blocks,
             nslots: slots.len(),
             side: cells.side,
+            side_f: splat(cells.side as f32),
             lo: cells.lo[c].to_array().map(splat),
             ext: ext.to_array().map(splat),
             last: (ext - glam::Vec3::ONE).to_array().map(splat),
@@ -284,7 +287,7 @@ impl<'a> Sampler8<'a> {
     /// `care` are read by the caller; the others get some finite value.
     #[inline]
     fn value(&mut self, t: F8, care: u32) -> F8 {
-        let (base, f) = locate8(self.rays, t, &self.lo, &self.ext, &self.last, self.side);
+        let (base, f) = locate8(self.rays, t, &self.lo, &self.ext, &self.last, self.side_f);
         let n = self.nslots;
         if n <= CACHED && bits(eq(base, self.cached)) & care != care {
             self.load(base, care);
@@ -303,7 +306,7 @@ impl<'a> Sampler8<'a> {
                 *val = interpolate8(c, f);
             }
         } else {
-            let idx: [u32; LANES] = bytemuck::cast(base.trunc_int());
+            let idx: [u32; LANES] = bytemuck::cast(base.fast_trunc_int());
             for (val, block) in vals.iter_mut().zip(&self.blocks[..n]) {
                 *val = interpolate8(&gather_corners(block, &idx, &self.offsets), f);
             }
@@ -490,7 +493,9 @@ pub fn interpolate8(c: &[F8; 8], f: [F8; 3]) -> F8 {
 
 /// Per lane, the block index (in f32, exact: blocks hold far fewer than 2^24 samples) of the
 /// voxel holding `origin + dir * t` clamped into a cell at `lo` of extent `ext` (`last` is
-/// `ext - 1`), and the fractions inside it: the lane twin of `trilinear::locate`.
+/// `ext - 1`) in blocks of `side` samples a row, and the fractions inside it: the lane twin of
+/// `trilinear::locate`. (Being exact small integers, the indices convert to integers by the
+/// plain truncation, `fast_trunc_int`.)
 #[inline(always)]
 pub fn locate8(
     rays: &Rays8,
@@ -498,7 +503,7 @@ pub fn locate8(
     lo: &[F8; 3],
     ext: &[F8; 3],
     last: &[F8; 3],
-    side: usize,
+    side: F8,
 ) -> (F8, [F8; 3]) {
     let mut f = [splat(0.0); 3];
     let mut v = [splat(0.0); 3];
@@ -511,7 +516,6 @@ pub fn locate8(
         v[a] = local.floor().fast_min(last[a]);
         f[a] = local - v[a];
     }
-    let side = splat(side as f32);
     (v[0] + side * (v[1] + side * v[2]), f)
 }
 
@@ -531,7 +535,7 @@ pub fn load_voxels(
     want: u32,
     corners: &mut [[F8; 8]],
 ) -> u32 {
-    let idx: [u32; LANES] = bytemuck::cast(base.trunc_int());
+    let idx: [u32; LANES] = bytemuck::cast(base.fast_trunc_int());
     let mut groups = [(0u32, 0u32); GROUPS];
     let mut count = 0;
     let mut rest = want;
