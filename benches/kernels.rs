@@ -64,7 +64,7 @@ fn csg(c: &mut Criterion) {
     group.finish();
 }
 
-/// Eight rays through the default scene's busiest cell, default settings (10 samples, secant).
+/// Eight rays through the default scene's busiest cell, default settings (10 samples, bisect).
 fn cell_sample(c: &mut Criterion) {
     let scene = support::scene("sphere-minus-cylinders");
     let iso = support::isosurface(&scene);
