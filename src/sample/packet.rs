@@ -131,7 +131,9 @@ struct Sampler8<'a> {
     /// its corners are not loaded again; they are the same values, so nothing else changes.
     cached: F8,
     corners: &'a mut [[F8; 8]; CACHED],
-    /// The program is one field's value (the most common cell): no program to run.
+    /// The program is one field's value (the most common cell): no program to run. Tested
+    /// ahead of `form`, which covers it too: its match and slot index cost one-field scenes
+    /// 2% more instructions per frame.
     one_field: bool,
     /// The program in the short forms most other cells have.
     form: Form,
