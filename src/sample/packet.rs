@@ -133,7 +133,7 @@ struct Sampler8<'a> {
     corners: &'a mut [[F8; 8]; CACHED],
     /// The program is one field's value (the most common cell): no program to run. Tested
     /// ahead of `form`, which covers it too: its match and slot index cost one-field scenes
-    /// 2% more instructions per frame.
+    /// 2 to 3% more instructions per frame.
     one_field: bool,
     /// The program in the short forms most other cells have.
     form: Form,
