@@ -1,9 +1,12 @@
 //! The frame: primary rays per pixel in 4×2 packets, traced by the chosen variant, shaded, in
-//! 16×16 tiles. A packet's gradient normals and (without shadows) its Phong shading run on
-//! lanes, bit for bit the per-pixel versions, which take the rest. A band of 16 image rows is one task on rayon's threads and writes its tiles
-//! straight into its own rows of the frame; every pixel depends on nothing but its ray, so the
-//! image is bit for bit the same for every thread count.
+//! 16×2 tiles. A packet's gradient normals and (without shadows) its Phong shading run on
+//! lanes, bit for bit the per-pixel versions, which take the rest. A band of two image rows
+//! (one row of packets) is one task on rayon's threads, which are started once per thread count
+//! and kept; a band fills its own rows of the frame, misses included, so nothing frame-sized is
+//! written by one thread alone. Every pixel depends on nothing but its ray, so the image is bit
+//! for bit the same for every thread count.
 
+use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use glam::{DVec3, Vec3};
@@ -19,6 +22,12 @@ use crate::simd::{F8, LANES, arr, inverse, splat};
 use crate::stats::Counters;
 use crate::traverse::{Isosurface, RayPacket, Scratch, Variant};
 
+/// Image rows per task: one row of packets. Short tasks let a thread that is done steal
+/// what is left when another core is slowed (on a shared host, for milliseconds at a time):
+/// with bands of 16 rows, a frame timed band by band once ended with one thread alone on its
+/// last band for 2.4 of 34 ms.
+pub const BAND: u32 = BLOCK_H;
+/// A band is traced in tiles of this many columns.
 pub const TILE: u32 = 16;
 /// Primary rays go in packets of 4×2 pixels.
 pub const BLOCK_W: u32 = 4;
@@ -26,7 +35,7 @@ pub const BLOCK_H: u32 = 2;
 const _: () = assert!(
     (BLOCK_W * BLOCK_H) as usize == LANES
         && TILE.is_multiple_of(BLOCK_W)
-        && TILE.is_multiple_of(BLOCK_H)
+        && BAND.is_multiple_of(BLOCK_H)
 );
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -263,12 +272,7 @@ impl<'a> Renderer<'a> {
                 "the image needs a width and height of at least 1".into(),
             ));
         }
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(self.opts.threads)
-            .build()
-            .map_err(|e| {
-                Error::Usage(format!("cannot start {} threads: {e}", self.opts.threads))
-            })?;
+        let pool = thread_pool(self.opts.threads)?;
         let start = Instant::now();
         let primary = PrimaryRays::new(self.camera, &self.iso.cells.grid);
         let n = (w * h) as usize;
@@ -276,16 +280,18 @@ impl<'a> Renderer<'a> {
         let mut frame = Frame {
             width: w,
             height: h,
-            depth: vec![f32::INFINITY; n],
+            // Zeroed memory is only mapped on first touch, so the bands, on their threads,
+            // fill in the misses' values below: nothing frame-sized is written serially.
+            depth: vec![0.0; n],
             normals: vec![[0.0; 3]; n],
-            rgb: vec![bg; n],
+            rgb: vec![[0; 3]; n],
             hits: 0,
             render_ms: 0.0,
             counters: Counters::default(),
         };
-        // One band of TILE image rows per task, its tiles left to right: each task writes
+        // One band of BAND image rows per task, its tiles left to right: each task writes
         // straight into its own rows of the frame.
-        let band = (TILE * w) as usize;
+        let band = (BAND * w) as usize;
         let (counters, hits) = pool.install(|| {
             frame
                 .depth
@@ -294,8 +300,10 @@ impl<'a> Renderer<'a> {
                 .zip(frame.rgb.par_chunks_mut(band))
                 .enumerate()
                 .map_init(Scratch::default, |scratch, (i, ((depth, normals), rgb))| {
+                    depth.fill(f32::INFINITY);
+                    rgb.fill(bg);
                     let mut out = Band {
-                        y0: i as u32 * TILE,
+                        y0: i as u32 * BAND,
                         depth,
                         normals,
                         rgb,
@@ -328,7 +336,7 @@ impl<'a> Renderer<'a> {
     #[inline(never)]
     fn tile(&self, primary: &PrimaryRays, x0: u32, out: &mut Band, scratch: &mut Scratch) {
         let (w, h) = (self.opts.width, self.opts.height);
-        let (x1, y1) = ((x0 + TILE).min(w), (out.y0 + TILE).min(h));
+        let (x1, y1) = ((x0 + TILE).min(w), (out.y0 + BAND).min(h));
         for by in (out.y0..y1).step_by(BLOCK_H as usize) {
             for bx in (x0..x1).step_by(BLOCK_W as usize) {
                 let px = |l: usize| (bx + l as u32 % BLOCK_W, by + l as u32 / BLOCK_W);
@@ -405,4 +413,21 @@ fn depth_shade(depth: &[f32], rgb: &mut [[u8; 3]], background: Vec3) {
             bg
         };
     }
+}
+
+/// The pool of `threads` workers, started once per thread count and kept for the process:
+/// starting threads for every frame put their start-up into short frames' times.
+fn thread_pool(threads: usize) -> Result<Arc<rayon::ThreadPool>> {
+    static POOLS: Mutex<Vec<(usize, Arc<rayon::ThreadPool>)>> = Mutex::new(Vec::new());
+    let mut pools = POOLS.lock().unwrap_or_else(|e| e.into_inner());
+    if let Some((_, p)) = pools.iter().find(|(n, _)| *n == threads) {
+        return Ok(p.clone());
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map(Arc::new)
+        .map_err(|e| Error::Usage(format!("cannot start {threads} threads: {e}")))?;
+    pools.push((threads, pool.clone()));
+    Ok(pool)
 }
