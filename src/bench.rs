@@ -5,7 +5,9 @@
 //! building are not timed.
 //!
 //! Timings on a shared machine are noisy: compare rows of one sweep (ratios), not sweeps run
-//! at different times.
+//! at different times. On Linux each row also says how much of the machine's CPU time the host
+//! took from it (`steal`, from `/proc/stat`) while its frames ran: a row with much stolen time
+//! is slower for reasons not its own, and thread scaling suffers first.
 
 use serde::Serialize;
 
@@ -49,6 +51,9 @@ pub struct Row {
     pub render_ms_min: f64,
     pub render_ms_max: f64,
     pub mrays_per_s: f64,
+    /// Percent of all cores' time stolen by the host while the timed frames ran (Linux guests;
+    /// absent where `/proc/stat` is not there).
+    pub steal_pct: Option<f64>,
     pub nodes_per_ray: Option<f64>,
     pub cells_per_ray: Option<f64>,
     pub samples_per_ray: Option<f64>,
@@ -143,6 +148,7 @@ impl Sweep {
                 // Per combination: its times, and the hits and work counts of its last frame
                 // (the same every frame).
                 let mut times = vec![vec![]; renderers.len()];
+                let mut steal = vec![Some(CpuTime::default()); renderers.len()];
                 let mut last = vec![];
                 for r in &renderers {
                     let f = r.render()?; // warm-up
@@ -151,13 +157,20 @@ impl Sweep {
                 }
                 for _ in 0..self.repeat {
                     for (k, r) in renderers.iter().enumerate() {
+                        let before = CpuTime::now();
                         let f = r.render()?;
+                        steal[k] = steal[k]
+                            .zip(before.zip(CpuTime::now()))
+                            .map(|(sum, (a, b))| CpuTime {
+                                steal: sum.steal + b.steal.saturating_sub(a.steal),
+                                total: sum.total + b.total.saturating_sub(a.total),
+                            });
                         times[k].push(f.render_ms);
                         last[k] = (f.hits, f.counters);
                         progress(&label(r.opts));
                     }
                 }
-                for ((o, &(hits, c)), t) in combos.iter().zip(&last).zip(times) {
+                for (((o, &(hits, c)), t), st) in combos.iter().zip(&last).zip(times).zip(steal) {
                     let (median, min_ms, max_ms) = spread(t);
                     let rays = (self.width as u64 * self.height as u64) as f64;
                     let per_ray = |x: u64| {
@@ -180,6 +193,7 @@ impl Sweep {
                         render_ms_min: min_ms,
                         render_ms_max: max_ms,
                         mrays_per_s: rays / (median * 1e3),
+                        steal_pct: st.map(|st| 100.0 * st.steal as f64 / st.total.max(1) as f64),
                         nodes_per_ray: per_ray(c.nodes),
                         cells_per_ray: per_ray(c.cells),
                         samples_per_ray: per_ray(c.samples),
@@ -191,6 +205,34 @@ impl Sweep {
         }
         Ok(rows)
     }
+}
+
+/// The machine's CPU time so far, in clock ticks over all cores: all of it, and what the host
+/// ran elsewhere while this guest was ready (the "steal" column of `/proc/stat`).
+#[derive(Clone, Copy, Default)]
+struct CpuTime {
+    steal: u64,
+    total: u64,
+}
+
+impl CpuTime {
+    fn now() -> Option<CpuTime> {
+        let stat = std::fs::read_to_string("/proc/stat").ok()?;
+        parse_cpu_line(stat.lines().next()?)
+    }
+}
+
+/// The first line of `/proc/stat`: `cpu user nice system idle iowait irq softirq steal ...`.
+fn parse_cpu_line(line: &str) -> Option<CpuTime> {
+    let mut f = line.split_whitespace();
+    if f.next()? != "cpu" {
+        return None;
+    }
+    let ticks: Vec<u64> = f.take(8).map(|x| x.parse().ok()).collect::<Option<_>>()?;
+    (ticks.len() == 8).then(|| CpuTime {
+        steal: ticks[7],
+        total: ticks.iter().sum(),
+    })
 }
 
 /// A scene loaded for a sweep, with the camera it states (or the framing default) and its
@@ -253,21 +295,21 @@ fn spread(mut times: Vec<f64>) -> (f64, f64, f64) {
 /// The rows as a markdown table, with the machine on top.
 pub fn markdown(machine: &Machine, rows: &[Row]) -> String {
     let mut s = format!(
-        "machine: {}, {} cores, {}\n\n| scene | traversal | threads | leaf | samples | refine | size | render_ms | Mrays/s |",
+        "machine: {}, {} cores, {}\n\n| scene | traversal | threads | leaf | samples | refine | size | render_ms | Mrays/s | steal % |",
         machine.cpu, machine.cores, machine.simd
     );
     let stats = rows.iter().any(|r| r.nodes_per_ray.is_some());
     if stats {
         s += " nodes/ray | cells/ray | samples/ray | lanes/step |";
     }
-    s += "\n|---|---|---|---|---|---|---|---|---|";
+    s += "\n|---|---|---|---|---|---|---|---|---|---|";
     if stats {
         s += "---|---|---|---|";
     }
     s += "\n";
     for r in rows {
         s += &format!(
-            "| {} | {} | {} | {} | {} | {} | {}x{} | {:.2} | {:.2} |",
+            "| {} | {} | {} | {} | {} | {} | {}x{} | {:.2} | {:.2} | {} |",
             r.scene,
             r.traversal,
             r.threads,
@@ -277,7 +319,8 @@ pub fn markdown(machine: &Machine, rows: &[Row]) -> String {
             r.width,
             r.height,
             r.render_ms,
-            r.mrays_per_s
+            r.mrays_per_s,
+            r.steal_pct.map(|p| format!("{p:.1}")).unwrap_or_default()
         );
         if stats {
             let f = |x: Option<f64>| x.map(|v| format!("{v:.2}")).unwrap_or_default();
@@ -307,4 +350,24 @@ pub fn write_csv(path: &std::path::Path, rows: &[Row]) -> Result<()> {
         w.serialize(r).map_err(err)?;
     }
     w.flush().map_err(|e| Error::io(path, e))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cpu_line_totals_and_steal() {
+        let t =
+            parse_cpu_line("cpu  5615870 88842 257071 2407153 26879 0 13146 1876462 0 0").unwrap();
+        assert_eq!(t.steal, 1876462);
+        assert_eq!(
+            t.total,
+            5615870 + 88842 + 257071 + 2407153 + 26879 + 13146 + 1876462
+        );
+        // Per-core lines, short lines and words are not the total line.
+        assert!(parse_cpu_line("cpu0 1 2 3 4 5 6 7 8").is_none());
+        assert!(parse_cpu_line("cpu 1 2 3").is_none());
+        assert!(parse_cpu_line("cpu 1 2 3 4 5 6 x 8").is_none());
+    }
 }
