@@ -54,6 +54,13 @@ pub struct Row {
     /// Percent of all cores' time stolen by the host while the timed frames ran (Linux guests;
     /// absent where `/proc/stat` is not there).
     pub steal_pct: Option<f64>,
+    /// Speed over the row of the sweep's first traversal with all else the same (its time over
+    /// this row's): the packet walk's gain over single rays, measured in one sweep. Absent
+    /// when the sweep has one traversal.
+    pub vs_first_traversal: Option<f64>,
+    /// Speed over the row with the sweep's first thread count, all else the same: the thread
+    /// scaling. Absent when the sweep has one thread count.
+    pub vs_first_threads: Option<f64>,
     pub nodes_per_ray: Option<f64>,
     pub cells_per_ray: Option<f64>,
     pub samples_per_ray: Option<f64>,
@@ -194,6 +201,8 @@ impl Sweep {
                         render_ms_max: max_ms,
                         mrays_per_s: rays / (median * 1e3),
                         steal_pct: st.map(|st| 100.0 * st.steal as f64 / st.total.max(1) as f64),
+                        vs_first_traversal: None,
+                        vs_first_threads: None,
                         nodes_per_ray: per_ray(c.nodes),
                         cells_per_ray: per_ray(c.cells),
                         samples_per_ray: per_ray(c.samples),
@@ -203,7 +212,35 @@ impl Sweep {
                 }
             }
         }
+        add_ratios(&mut rows, self.traversals.len() > 1, self.threads.len() > 1);
         Ok(rows)
+    }
+}
+
+/// Fills in each row's speed over its reference rows: the same scene, leaf size, sample count
+/// and refine method with the sweep's first traversal (same thread count), and with its first
+/// thread count (same traversal). The first of each is the first row in sweep order.
+fn add_ratios(rows: &mut [Row], traversals: bool, threads: bool) {
+    let same = |a: &Row, b: &Row| {
+        (a.scene.as_str(), a.leaf_cells, a.samples, a.refine.as_str())
+            == (b.scene.as_str(), b.leaf_cells, b.samples, b.refine.as_str())
+    };
+    let ratios: Vec<(Option<f64>, Option<f64>)> = rows
+        .iter()
+        .map(|r| {
+            let over = |pick: &dyn Fn(&Row) -> bool| {
+                rows.iter()
+                    .find(|x| same(x, r) && pick(x))
+                    .map(|x| x.render_ms / r.render_ms)
+            };
+            (
+                over(&|x| x.threads == r.threads).filter(|_| traversals),
+                over(&|x| x.traversal == r.traversal).filter(|_| threads),
+            )
+        })
+        .collect();
+    for (r, (t, n)) in rows.iter_mut().zip(ratios) {
+        (r.vs_first_traversal, r.vs_first_threads) = (t, n);
     }
 }
 
@@ -298,14 +335,23 @@ pub fn markdown(machine: &Machine, rows: &[Row]) -> String {
         "machine: {}, {} cores, {}\n\n| scene | traversal | threads | leaf | samples | refine | size | render_ms | Mrays/s | steal % |",
         machine.cpu, machine.cores, machine.simd
     );
+    // The ratio columns name their reference rows: the first traversal and thread count.
+    let first = rows.first();
+    let by_traversal = rows.iter().any(|r| r.vs_first_traversal.is_some());
+    let by_threads = rows.iter().any(|r| r.vs_first_threads.is_some());
+    if let (true, Some(f)) = (by_traversal, first) {
+        s += &format!(" × {} |", f.traversal);
+    }
+    if let (true, Some(f)) = (by_threads, first) {
+        let n = f.threads;
+        s += &format!(" × {n} thread{} |", if n == 1 { "" } else { "s" });
+    }
     let stats = rows.iter().any(|r| r.nodes_per_ray.is_some());
     if stats {
         s += " nodes/ray | cells/ray | samples/ray | lanes/step |";
     }
     s += "\n|---|---|---|---|---|---|---|---|---|---|";
-    if stats {
-        s += "---|---|---|---|";
-    }
+    s += &"---|".repeat(by_traversal as usize + by_threads as usize + 4 * stats as usize);
     s += "\n";
     for r in rows {
         s += &format!(
@@ -322,8 +368,14 @@ pub fn markdown(machine: &Machine, rows: &[Row]) -> String {
             r.mrays_per_s,
             r.steal_pct.map(|p| format!("{p:.1}")).unwrap_or_default()
         );
+        let f = |x: Option<f64>| x.map(|v| format!("{v:.2}")).unwrap_or_default();
+        if by_traversal {
+            s += &format!(" {} |", f(r.vs_first_traversal));
+        }
+        if by_threads {
+            s += &format!(" {} |", f(r.vs_first_threads));
+        }
         if stats {
-            let f = |x: Option<f64>| x.map(|v| format!("{v:.2}")).unwrap_or_default();
             s += &format!(
                 " {} | {} | {} | {} |",
                 f(r.nodes_per_ray),
@@ -355,6 +407,76 @@ pub fn write_csv(path: &std::path::Path, rows: &[Row]) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn row(scene: &str, traversal: &str, threads: usize, render_ms: f64) -> Row {
+        Row {
+            scene: scene.into(),
+            traversal: traversal.into(),
+            threads,
+            leaf_cells: 4,
+            samples: 10,
+            refine: "bisect".into(),
+            width: 8,
+            height: 8,
+            repeat: 1,
+            cells: 0,
+            tree_nodes: 0,
+            hits: 0,
+            render_ms,
+            render_ms_min: render_ms,
+            render_ms_max: render_ms,
+            mrays_per_s: 0.0,
+            steal_pct: None,
+            vs_first_traversal: None,
+            vs_first_threads: None,
+            nodes_per_ray: None,
+            cells_per_ray: None,
+            samples_per_ray: None,
+            lanes_per_packet_step: None,
+        }
+    }
+
+    #[test]
+    fn ratios_are_over_the_first_traversal_and_thread_count_of_the_same_scene() {
+        let mut rows = vec![
+            row("a", "kd", 1, 100.0),
+            row("a", "kd", 2, 50.0),
+            row("a", "kd-packet", 1, 25.0),
+            row("a", "kd-packet", 2, 20.0),
+            row("b", "kd", 1, 10.0),
+            row("b", "kd-packet", 1, 5.0),
+        ];
+        add_ratios(&mut rows, true, true);
+        let got: Vec<_> = rows
+            .iter()
+            .map(|r| (r.vs_first_traversal, r.vs_first_threads))
+            .collect();
+        assert_eq!(
+            got,
+            [
+                (Some(1.0), Some(1.0)),
+                (Some(1.0), Some(2.0)),
+                (Some(4.0), Some(1.0)),
+                (Some(2.5), Some(1.25)),
+                (Some(1.0), Some(1.0)),
+                (Some(2.0), Some(1.0)),
+            ]
+        );
+        let md = markdown(
+            &Machine {
+                cpu: "cpu".into(),
+                cores: 2,
+                simd: "simd",
+            },
+            &rows,
+        );
+        assert!(md.contains("| × kd | × 1 thread |"), "{md}");
+        assert!(md.contains("| 2.50 | 1.25 |"), "{md}");
+        // One traversal: no column for it, and none in the rows.
+        add_ratios(&mut rows, false, true);
+        assert!(rows.iter().all(|r| r.vs_first_traversal.is_none()));
+        assert!(!markdown(&Machine::here(), &rows).contains("× kd"));
+    }
 
     #[test]
     fn cpu_line_totals_and_steal() {
