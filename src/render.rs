@@ -137,33 +137,32 @@ impl<'a> Renderer<'a> {
     }
 
     /// Traces the primary rays of one 4×2 block (lanes with `cols[l] == u32::MAX` are outside
-    /// the image) as one packet, and hands each lane that hits to `emit` with its world
-    /// direction.
-    pub fn trace_block(
+    /// the image) as one packet.
+    fn trace_block(
         &self,
         primary: &PrimaryRays,
         cols: &[u32; LANES],
         rows: &[u32; LANES],
         scratch: &mut Scratch,
-        mut emit: impl FnMut(usize, Vec3, PixelHit, &mut Scratch),
-    ) {
+    ) -> BlockHits {
         let max = self.iso.cells.grid.grid_max().as_vec3();
         let (world, soa) = primary.block(cols, rows);
-        let dir = |l: usize| {
-            Vec3::new(
-                world[0].as_array()[l],
-                world[1].as_array()[l],
-                world[2].as_array()[l],
-            )
+        let mut out = BlockHits {
+            hit: 0,
+            t: [0.0; LANES],
+            normal: [[0.0; LANES]; 3],
+            dir: world,
         };
         if self.eye_in_interior {
             // No stored cell holds the eye, so no cell would report it; the surface is all
             // around, at distance 0 (an eye inside the solid sees a hit at depth 0).
             for l in (0..LANES).filter(|&l| cols[l] != u32::MAX) {
-                let d = dir(l);
-                emit(l, d, PixelHit { t: 0.0, normal: -d }, scratch);
+                out.hit |= 1 << l;
+                for (n, w) in out.normal.iter_mut().zip(&world) {
+                    n[l] = -w.as_array()[l];
+                }
             }
-            return;
+            return out;
         }
         let inv = soa.dir.map(inverse);
         let (enter, exit) = clip_box8(&soa, &inv, Vec3::ZERO, max);
@@ -174,7 +173,7 @@ impl<'a> Renderer<'a> {
             .fold(0u32, |m, (l, &c)| m | ((c != u32::MAX) as u32) << l);
         let valid = non_empty(t0, exit) & in_image;
         if valid == 0 {
-            return;
+            return out;
         }
         let p = RayPacket {
             rays: soa.lanes(),
@@ -219,22 +218,25 @@ impl<'a> Renderer<'a> {
         } else {
             ([splat(0.0); 3], 0)
         };
-        let lane_normals = lane_normals.map(arr);
+        out.normal = lane_normals.map(arr);
         for (l, hit) in hits.iter().enumerate() {
             let Some(hit) = hit else { continue };
-            let normal = if done & (1 << l) != 0 {
-                Vec3::new(lane_normals[0][l], lane_normals[1][l], lane_normals[2][l])
-            } else {
-                normal(
+            out.hit |= 1 << l;
+            out.t[l] = hit.t;
+            if done & (1 << l) == 0 {
+                let n = normal(
                     &self.iso.cells,
                     hit,
                     &p.rays[l],
                     faces[l],
                     self.opts.normals,
-                )
-            };
-            emit(l, dir(l), PixelHit { t: hit.t, normal }, scratch);
+                );
+                for a in 0..3 {
+                    out.normal[a][l] = n[a];
+                }
+            }
         }
+        out
     }
 
     fn lit(&self, p: DVec3, n: Vec3, to_light: DVec3, dist: f64, scratch: &mut Scratch) -> bool {
@@ -343,47 +345,64 @@ impl<'a> Renderer<'a> {
                 let inside = |l: usize| px(l).0 < x1 && px(l).1 < y1;
                 let cols = std::array::from_fn(|l| if inside(l) { px(l).0 } else { u32::MAX });
                 let rows = std::array::from_fn(|l| if inside(l) { px(l).1 } else { u32::MAX });
-                // Without shadows, the block's hits are shaded together on lanes.
-                let lanes_shade = self.opts.shade == ShadeMode::Phong && !self.opts.shadows;
-                let (mut shade, mut t, mut n, mut d) =
-                    (0u32, [0.0; LANES], [[0.0; LANES]; 3], [[0.0; LANES]; 3]);
-                self.trace_block(primary, &cols, &rows, scratch, |l, dir, hit, scratch| {
+                let b = self.trace_block(primary, &cols, &rows, scratch);
+                if b.hit == 0 {
+                    continue;
+                }
+                let index = |l: usize| {
                     let (x, y) = px(l);
-                    let i = ((y - out.y0) * w + x) as usize;
-                    out.depth[i] = hit.t;
-                    out.normals[i] = hit.normal.to_array();
-                    out.hits += 1;
-                    if lanes_shade {
-                        shade |= 1 << l;
-                        t[l] = hit.t;
-                        for a in 0..3 {
-                            n[a][l] = hit.normal[a];
-                            d[a][l] = dir[a];
-                        }
-                    } else if self.opts.shade == ShadeMode::Phong {
+                    ((y - out.y0) * w + x) as usize
+                };
+                let hit_lanes = || (0..LANES).filter(|&l| b.hit & (1 << l) != 0);
+                for l in hit_lanes() {
+                    let i = index(l);
+                    out.depth[i] = b.t[l];
+                    out.normals[i] = b.normal.map(|n| n[l]);
+                }
+                out.hits += b.hit.count_ones() as u64;
+                if self.opts.shade != ShadeMode::Phong {
+                    continue;
+                }
+                if self.opts.shadows {
+                    // Shadow rays go one by one.
+                    for l in hit_lanes() {
+                        let dir = Vec3::from_array(b.dir.map(|d| d.as_array()[l]));
                         let ray = Ray {
                             origin: self.camera.eye,
                             dir: dir.as_dvec3(),
                         };
-                        out.rgb[i] = to_srgb8(self.shade_pixel(&ray, Some(hit), scratch));
+                        let hit = PixelHit {
+                            t: b.t[l],
+                            normal: Vec3::from_array(b.normal.map(|n| n[l])),
+                        };
+                        out.rgb[index(l)] = to_srgb8(self.shade_pixel(&ray, Some(hit), scratch));
                     }
-                });
-                if shade != 0 {
+                } else {
+                    // Without shadows, the block's hits are shaded together on lanes.
                     let c = self.phong.shade8(
                         self.camera.eye,
-                        &d.map(F8::from),
-                        F8::from(t),
-                        &n.map(F8::from),
+                        &b.dir,
+                        F8::from(b.t),
+                        &b.normal.map(F8::from),
                     );
                     let c = to_srgb8_x8(&c);
-                    for l in (0..LANES).filter(|&l| shade & (1 << l) != 0) {
-                        let (x, y) = px(l);
-                        out.rgb[((y - out.y0) * w + x) as usize] = c[l];
+                    for l in hit_lanes() {
+                        out.rgb[index(l)] = c[l];
                     }
                 }
             }
         }
     }
+}
+
+/// What the primary rays of a 4×2 block found, on lanes as the shading takes them.
+struct BlockHits {
+    /// Lanes that hit: only theirs of `t` and `normal` are set.
+    hit: u32,
+    t: [f32; LANES],
+    normal: [[f32; LANES]; 3],
+    /// Unit world directions.
+    dir: [F8; 3],
 }
 
 /// A band's rows of the frame, as one task fills them.
