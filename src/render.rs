@@ -153,24 +153,20 @@ impl<'a> Renderer<'a> {
             normal: [[0.0; LANES]; 3],
             dir: world,
         };
+        let in_image = cols
+            .iter()
+            .enumerate()
+            .fold(0u32, |m, (l, &c)| m | ((c != u32::MAX) as u32) << l);
         if self.eye_in_interior {
             // No stored cell holds the eye, so no cell would report it; the surface is all
             // around, at distance 0 (an eye inside the solid sees a hit at depth 0).
-            for l in (0..LANES).filter(|&l| cols[l] != u32::MAX) {
-                out.hit |= 1 << l;
-                for (n, w) in out.normal.iter_mut().zip(&world) {
-                    n[l] = -w.as_array()[l];
-                }
-            }
+            out.hit = in_image;
+            out.normal = world.map(|d| arr(-d));
             return out;
         }
         let inv = soa.dir.map(inverse);
         let (enter, exit) = clip_box8(&soa, &inv, Vec3::ZERO, max);
         let t0 = enter.max(splat(0.0));
-        let in_image = cols
-            .iter()
-            .enumerate()
-            .fold(0u32, |m, (l, &c)| m | ((c != u32::MAX) as u32) << l);
         let valid = non_empty(t0, exit) & in_image;
         if valid == 0 {
             return out;
