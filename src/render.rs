@@ -2,9 +2,9 @@
 //! 16×2 tiles. A packet's gradient normals and (without shadows) its Phong shading run on
 //! lanes, bit for bit the per-pixel versions, which take the rest. A band of two image rows
 //! (one row of packets) is one task on rayon's threads, which are started once per thread count
-//! and kept; a band fills its own rows of the frame, misses included, so nothing frame-sized is
-//! written by one thread alone. Every pixel depends on nothing but its ray, so the image is bit
-//! for bit the same for every thread count.
+//! and kept; the frame's buffers are filled on those threads too, and each band writes its
+//! own rows of them. Every pixel depends on nothing but its ray, so the image is bit for bit
+//! the same for every thread count.
 
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
@@ -278,11 +278,9 @@ impl<'a> Renderer<'a> {
         let mut frame = Frame {
             width: w,
             height: h,
-            // Zeroed memory is only mapped on first touch, so the bands, on their threads,
-            // fill in the misses' values below: nothing frame-sized is written serially.
-            depth: vec![0.0; n],
-            normals: vec![[0.0; 3]; n],
-            rgb: vec![[0; 3]; n],
+            depth: Vec::new(),
+            normals: Vec::new(),
+            rgb: Vec::new(),
             hits: 0,
             render_ms: 0.0,
             counters: Counters::default(),
@@ -291,6 +289,11 @@ impl<'a> Renderer<'a> {
         // straight into its own rows of the frame.
         let band = (BAND * w) as usize;
         let (counters, hits) = pool.install(|| {
+            // The buffers are made on the pool's threads, each filling a share: a frame's
+            // 5 MB written by one thread alone took 0.6 ms, 3% of a two-thread frame.
+            frame.depth = (0..n).into_par_iter().map(|_| f32::INFINITY).collect();
+            frame.normals = (0..n).into_par_iter().map(|_| [0.0; 3]).collect();
+            frame.rgb = (0..n).into_par_iter().map(|_| bg).collect();
             frame
                 .depth
                 .par_chunks_mut(band)
@@ -298,8 +301,6 @@ impl<'a> Renderer<'a> {
                 .zip(frame.rgb.par_chunks_mut(band))
                 .enumerate()
                 .map_init(Scratch::default, |scratch, (i, ((depth, normals), rgb))| {
-                    depth.fill(f32::INFINITY);
-                    rgb.fill(bg);
                     let mut out = Band {
                         y0: i as u32 * BAND,
                         depth,
