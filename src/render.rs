@@ -25,7 +25,7 @@ use crate::traverse::{Isosurface, RayPacket, Scratch, Variant};
 /// Image rows per task: one row of packets. Short tasks let a thread that is done steal
 /// what is left when another core is slowed (on a shared host, for milliseconds at a time):
 /// with bands of 16 rows, a frame timed band by band once ended with one thread alone on its
-/// last band for 2.4 of 34 ms.
+/// last band for 2.4 of 35 ms.
 pub const BAND: u32 = BLOCK_H;
 /// A band is traced in tiles of this many columns.
 pub const TILE: u32 = 16;
