@@ -171,6 +171,14 @@ impl<'a> Renderer<'a> {
         if valid == 0 {
             return out;
         }
+        // Lanes that miss the box of all stored cells meet no cell: the walk's first step,
+        // taken here before the packet is made.
+        let [lo, hi] = self.iso.tree.bounds[0];
+        let (ce, cx) = clip_box8(&soa, &inv, lo, hi);
+        if non_empty(t0.fast_max(ce), exit.fast_min(cx)) & valid == 0 {
+            crate::count!(scratch.counters.rays += valid.count_ones());
+            return out;
+        }
         let p = RayPacket {
             rays: soa.lanes(),
             soa,
