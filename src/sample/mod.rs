@@ -244,7 +244,10 @@ impl<'a> CellSampler<'a> {
                     (sample_t(next - 1), at(sample_t(next - 1)))
                 };
                 debug_assert!(prev_v > 0.0, "a skipped sample was inside");
-                let t = refine(&at, prev_t, prev_v, t, vn, s.refine);
+                let t = match s.refine {
+                    Refine::Bisect => self.bisect(ray, prev_t, prev_v, t, vn),
+                    how => refine(&at, prev_t, prev_v, t, vn, how),
+                };
                 return Some(CellHit {
                     t,
                     cell: self.cell,
@@ -253,6 +256,44 @@ impl<'a> CellSampler<'a> {
             }
             (i, v) = (next, vn);
         }
+    }
+}
+
+impl CellSampler<'_> {
+    /// `refine`'s bisection of the bracket `[a, b]` (`f(a) > 0 >= f(b)`), with the corners
+    /// of the last voxel sampled kept: the halvings mostly stay in one voxel, and its corners
+    /// are the same values, so only the loads change.
+    fn bisect(&self, ray: &GridRay, mut a: f32, fa: f32, mut b: f32, fb: f32) -> f32 {
+        let n = self.nslots;
+        if self.prog.is_empty() || n > Self::FAST_SLOTS {
+            let at = |t: f32| self.value(ray.origin + ray.dir * t);
+            return refine(&at, a, fa, b, fb, Refine::Bisect);
+        }
+        let side = self.cells.side;
+        let mut cached = usize::MAX;
+        let mut corners = [[0.0f32; 8]; Self::FAST_SLOTS];
+        let mut vals = [0.0f32; Self::FAST_SLOTS];
+        for _ in 0..BISECT_STEPS {
+            let m = 0.5 * (a + b);
+            // `value`'s steps, with the corners loaded only for a new voxel.
+            let local = (ray.origin + ray.dir * m - self.lo).clamp(Vec3::ZERO, self.ext_f);
+            let (base, f) = trilinear::locate(local, self.ext, side);
+            if base != cached {
+                for (c, block) in corners.iter_mut().zip(&self.blocks[..n]) {
+                    *c = trilinear::corners(block, base, side);
+                }
+                cached = base;
+            }
+            for (v, c) in vals.iter_mut().zip(&corners[..n]) {
+                *v = trilinear::interpolate(c, f);
+            }
+            if csg::run_value(self.prog, &vals[..n]) <= 0.0 {
+                b = m;
+            } else {
+                a = m;
+            }
+        }
+        0.5 * (a + b)
     }
 }
 
