@@ -13,6 +13,7 @@ use glam::{DVec3, Vec3};
 use rayon::prelude::*;
 
 use crate::error::{Error, Result};
+use crate::ray::camera::PixelRect;
 use crate::ray::packet::{PrimaryRays, clip_box8, non_empty};
 use crate::ray::{Camera, Ray, clip_box, entry_face_normal};
 use crate::sample::{CellHit, GridRay, SampleSettings};
@@ -88,6 +89,9 @@ pub struct Renderer<'a> {
     pub opts: &'a RenderOptions,
     /// The eye is in an unstored cell wholly inside the solid: every primary ray hits at 0.
     eye_in_interior: bool,
+    /// The pixels whose rays can meet a stored cell (all of them with the eye inside the
+    /// solid); the others keep the background without a ray being made.
+    seen: PixelRect,
 }
 
 impl<'a> Renderer<'a> {
@@ -101,12 +105,26 @@ impl<'a> Renderer<'a> {
         let g = &iso.cells.grid;
         let centre = (g.world_min() + g.world_max()) * 0.5;
         let eye = ((camera.eye - g.origin) / g.spacing).as_vec3();
+        let eye_in_interior = iso.cells.in_interior(eye);
+        let seen = if eye_in_interior {
+            PixelRect {
+                x0: 0,
+                x1: camera.width,
+                y0: 0,
+                y1: camera.height,
+            }
+        } else {
+            // Every hit is in a stored cell, so inside the box of them all.
+            let [lo, hi] = iso.tree.bounds[0].map(|c| g.origin + c.as_dvec3() * g.spacing);
+            camera.box_pixels(lo.min(hi), lo.max(hi))
+        };
         Renderer {
             iso,
             camera,
             phong: Phong::new(lights, material, centre),
             opts,
-            eye_in_interior: iso.cells.in_interior(eye),
+            eye_in_interior,
+            seen,
         }
     }
 
@@ -176,7 +194,6 @@ impl<'a> Renderer<'a> {
         let [lo, hi] = self.iso.tree.bounds[0];
         let (ce, cx) = clip_box8(&soa, &inv, lo, hi);
         if non_empty(t0.fast_max(ce), exit.fast_min(cx)) & valid == 0 {
-            crate::count!(scratch.counters.rays += valid.count_ones());
             return out;
         }
         let p = RayPacket {
@@ -317,7 +334,9 @@ impl<'a> Renderer<'a> {
                         hits: 0,
                     };
                     for x0 in (0..w).step_by(TILE as usize) {
-                        self.tile(&primary, x0, &mut out, scratch);
+                        if self.seen.meets(x0, x0 + TILE, out.y0, out.y0 + BAND) {
+                            self.tile(&primary, x0, &mut out, scratch);
+                        }
                     }
                     (std::mem::take(&mut scratch.counters), out.hits)
                 })
@@ -346,6 +365,9 @@ impl<'a> Renderer<'a> {
         let (x1, y1) = ((x0 + TILE).min(w), (out.y0 + BAND).min(h));
         for by in (out.y0..y1).step_by(BLOCK_H as usize) {
             for bx in (x0..x1).step_by(BLOCK_W as usize) {
+                if !self.seen.meets(bx, bx + BLOCK_W, by, by + BLOCK_H) {
+                    continue;
+                }
                 let px = |l: usize| (bx + l as u32 % BLOCK_W, by + l as u32 / BLOCK_W);
                 let inside = |l: usize| px(l).0 < x1 && px(l).1 < y1;
                 let cols = std::array::from_fn(|l| if inside(l) { px(l).0 } else { u32::MAX });
