@@ -191,6 +191,9 @@ impl Sweep {
                         shade: ShadeMode::Phong,
                         shadows: false,
                         background: glam::Vec3::ZERO,
+                        // The errors are read off both maps.
+                        keep_depth: true,
+                        keep_normals: true,
                     };
                     let r = Renderer::new(&iso, &camera, &lights, &scene.material, &opts);
                     let t = time_render(&r, self.repeat)?;

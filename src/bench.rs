@@ -140,6 +140,9 @@ impl Sweep {
                                     shade: ShadeMode::Phong,
                                     shadows: false,
                                     background: glam::Vec3::ZERO,
+                                    // The image alone, as `render` makes it without map files.
+                                    keep_depth: false,
+                                    keep_normals: false,
                                 });
                             }
                         }

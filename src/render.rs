@@ -5,9 +5,10 @@
 //! that box end before the walk. A packet's gradient normals and (without shadows) its Phong
 //! shading run on lanes, bit for bit the per-pixel versions, which take the rest. A band of
 //! two image rows (one row of packets) is one task on rayon's threads, which are started once
-//! per thread count and kept; the frame's buffers are filled on those threads too, and each
-//! band writes its own rows of them. Every pixel depends on nothing but its ray, so the image
-//! is bit for bit the same for every thread count.
+//! per thread count and kept; the frame's buffers are filled on those threads too (the depth
+//! and normal maps only where the options keep them), and each band writes its own rows of
+//! them. Every pixel depends on nothing but its ray, so the image is bit for bit the same for
+//! every thread count.
 
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
@@ -62,9 +63,15 @@ pub struct RenderOptions {
     pub shadows: bool,
     /// Linear RGB.
     pub background: Vec3,
+    /// Keep the depth map in the frame (`Frame::depth`); without it (and without depth
+    /// shading, which reads it) the map is not made.
+    pub keep_depth: bool,
+    /// Keep the normal map in the frame (`Frame::normals`); without it the map is not made.
+    pub keep_normals: bool,
 }
 
-/// What a frame produced; `depth` is `+inf` and the normal zero where a ray misses.
+/// What a frame produced; `depth` is `+inf` and the normal zero where a ray misses. A map the
+/// options did not keep is empty.
 pub struct Frame {
     pub width: u32,
     pub height: u32,
@@ -316,16 +323,26 @@ impl<'a> Renderer<'a> {
         // One band of BAND image rows per task, its tiles left to right: each task writes
         // straight into its own rows of the frame.
         let band = (BAND * w) as usize;
+        let keep_depth = self.opts.keep_depth || self.opts.shade == ShadeMode::Depth;
         let (counters, hits) = pool.install(|| {
             // The buffers are made on the pool's threads, each filling a share: a frame's
-            // 5 MB written by one thread alone took 0.6 ms, 3% of a two-thread frame.
-            frame.depth = (0..n).into_par_iter().map(|_| f32::INFINITY).collect();
-            frame.normals = (0..n).into_par_iter().map(|_| [0.0; 3]).collect();
+            // 5 MB written by one thread alone took 0.6 ms, 3% of a two-thread frame. The maps
+            // (4 of those 5 MB) only where they are kept.
+            let len = |keep: bool| if keep { n } else { 0 };
+            frame.depth = (0..len(keep_depth))
+                .into_par_iter()
+                .map(|_| f32::INFINITY)
+                .collect();
+            frame.normals = (0..len(self.opts.keep_normals))
+                .into_par_iter()
+                .map(|_| [0.0; 3])
+                .collect();
             frame.rgb = (0..n).into_par_iter().map(|_| bg).collect();
-            frame
-                .depth
-                .par_chunks_mut(band)
-                .zip(frame.normals.par_chunks_mut(band))
+            let bands = n.div_ceil(band);
+            let normals = band_rows(&mut frame.normals, band, bands);
+            band_rows(&mut frame.depth, band, bands)
+                .into_par_iter()
+                .zip(normals)
                 .zip(frame.rgb.par_chunks_mut(band))
                 .enumerate()
                 .map_init(Scratch::default, |scratch, (i, ((depth, normals), rgb))| {
@@ -384,10 +401,15 @@ impl<'a> Renderer<'a> {
                     ((y - out.y0) * w + x) as usize
                 };
                 let hit_lanes = || (0..LANES).filter(|&l| b.hit & (1 << l) != 0);
-                for l in hit_lanes() {
-                    let i = index(l);
-                    out.depth[i] = b.t[l];
-                    out.normals[i] = b.normal.map(|n| n[l]);
+                if !out.depth.is_empty() {
+                    for l in hit_lanes() {
+                        out.depth[index(l)] = b.t[l];
+                    }
+                }
+                if !out.normals.is_empty() {
+                    for l in hit_lanes() {
+                        out.normals[index(l)] = b.normal.map(|n| n[l]);
+                    }
                 }
                 out.hits += b.hit.count_ones() as u64;
                 if self.opts.shade != ShadeMode::Phong {
@@ -439,10 +461,21 @@ struct BlockHits {
 struct Band<'a> {
     /// The band's first image row.
     y0: u32,
+    /// The band's rows of the maps; empty where a map is not kept.
     depth: &'a mut [f32],
     normals: &'a mut [[f32; 3]],
     rgb: &'a mut [[u8; 3]],
     hits: u64,
+}
+
+/// A map's rows for each of `bands` bands: its chunks of `band` pixels, or an empty slice per
+/// band where the map is not kept.
+fn band_rows<T>(map: &mut [T], band: usize, bands: usize) -> Vec<&mut [T]> {
+    if map.is_empty() {
+        (0..bands).map(|_| &mut [][..]).collect()
+    } else {
+        map.chunks_mut(band).collect()
+    }
 }
 
 /// Grey by depth between the nearest and farthest hit: near white, far dark grey.

@@ -138,3 +138,41 @@ fn thread_count_does_not_change_the_image() {
         }
     }
 }
+
+/// The maps are made only where kept: without them the image is the same bit for bit and the
+/// maps are empty; with one of them, that one alone; depth shading makes the depth it reads.
+#[test]
+fn maps_not_kept_change_nothing_but_the_maps() {
+    use isocast::render::ShadeMode;
+    let scene = builtin("box-minus-sphere");
+    let iso = build(&scene);
+    let cam = camera_for(&scene, None, 61, 37);
+    for shade in [ShadeMode::Phong, ShadeMode::Depth] {
+        let mut o = options(61, 37, "kd-packet");
+        o.shade = shade;
+        let all = render(&iso, &scene, &cam, &o);
+        assert_eq!(all.depth.len(), 61 * 37);
+        assert_eq!(all.normals.len(), 61 * 37);
+        for (keep_depth, keep_normals) in [(false, false), (true, false), (false, true)] {
+            (o.keep_depth, o.keep_normals) = (keep_depth, keep_normals);
+            let f = render(&iso, &scene, &cam, &o);
+            assert_eq!(
+                f.rgb, all.rgb,
+                "{shade:?}, depth {keep_depth}, normals {keep_normals}"
+            );
+            assert_eq!(f.hits, all.hits);
+            let depth_made = keep_depth || shade == ShadeMode::Depth;
+            let bits = |d: &[f32]| d.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            if depth_made {
+                assert_eq!(bits(&f.depth), bits(&all.depth));
+            } else {
+                assert!(f.depth.is_empty());
+            }
+            if keep_normals {
+                assert_eq!(f.normals, all.normals);
+            } else {
+                assert!(f.normals.is_empty());
+            }
+        }
+    }
+}

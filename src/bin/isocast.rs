@@ -703,6 +703,8 @@ fn render(a: RenderArgs) -> Result<()> {
         shade,
         shadows: a.shadows,
         background: a.background.as_vec3(),
+        keep_depth: a.depth.is_some(),
+        keep_normals: a.normals.is_some(),
     };
     let frame = Renderer::new(&iso, &camera, &lights, &scene.material, &opts).render()?;
 

@@ -182,6 +182,8 @@ pub fn options(width: u32, height: u32, traversal: &str) -> RenderOptions {
         shade: ShadeMode::Phong,
         shadows: false,
         background: glam::Vec3::ZERO,
+        keep_depth: true,
+        keep_normals: true,
     }
 }
 
