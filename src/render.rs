@@ -117,12 +117,7 @@ impl<'a> Renderer<'a> {
         let eye = ((camera.eye - g.origin) / g.spacing).as_vec3();
         let eye_in_interior = iso.cells.in_interior(eye);
         let seen = if eye_in_interior {
-            PixelRect {
-                x0: 0,
-                x1: camera.width,
-                y0: 0,
-                y1: camera.height,
-            }
+            PixelRect::whole(camera.width, camera.height)
         } else {
             // Every hit is in a stored cell, so inside the box of them all.
             let [lo, hi] = iso.tree.bounds[0].map(|c| g.origin + c.as_dvec3() * g.spacing);

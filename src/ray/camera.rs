@@ -17,6 +17,16 @@ pub struct PixelRect {
 }
 
 impl PixelRect {
+    /// Every pixel of a `width × height` image.
+    pub fn whole(width: u32, height: u32) -> PixelRect {
+        PixelRect {
+            x0: 0,
+            x1: width,
+            y0: 0,
+            y1: height,
+        }
+    }
+
     /// Whether any pixel of columns `x0..x1`, rows `y0..y1` is in the rectangle.
     #[inline]
     pub fn meets(&self, x0: u32, x1: u32, y0: u32, y1: u32) -> bool {
@@ -88,12 +98,7 @@ impl Camera {
     /// eye's plane or behind it; none for a box that is not finite (an empty one).
     pub fn box_pixels(&self, lo: DVec3, hi: DVec3) -> PixelRect {
         let (w, h) = (self.width, self.height);
-        let all = PixelRect {
-            x0: 0,
-            x1: w,
-            y0: 0,
-            y1: h,
-        };
+        let all = PixelRect::whole(w, h);
         if !(lo.is_finite() && hi.is_finite()) {
             return PixelRect { x1: 0, ..all };
         }

@@ -184,13 +184,20 @@ impl<'a> CellSampler<'a> {
         if self.nslots > Self::FAST_SLOTS {
             return self.cells.eval(self.cell, p).0;
         }
-        let local = (p - self.lo).clamp(Vec3::ZERO, self.ext_f);
-        let (base, f) = trilinear::locate(local, self.ext, self.cells.side);
+        let (base, f) = self.locate(p);
         let mut vals = [0.0f32; Self::FAST_SLOTS];
         for (v, block) in vals.iter_mut().zip(&self.blocks[..self.nslots]) {
             *v = trilinear::interpolate(&trilinear::corners(block, base, self.cells.side), f);
         }
         csg::run_value(self.prog, &vals[..self.nslots])
+    }
+
+    /// The voxel holding grid point `p` clamped into the cell (its block index) and the
+    /// fractions inside it.
+    #[inline]
+    fn locate(&self, p: Vec3) -> (usize, Vec3) {
+        let local = (p - self.lo).clamp(Vec3::ZERO, self.ext_f);
+        trilinear::locate(local, self.ext, self.cells.side)
     }
 
     /// The first surface point on `[t0, t1]`, or `None`.
@@ -276,8 +283,7 @@ impl CellSampler<'_> {
         for _ in 0..BISECT_STEPS {
             let m = 0.5 * (a + b);
             // `value`'s steps, with the corners loaded only for a new voxel.
-            let local = (ray.origin + ray.dir * m - self.lo).clamp(Vec3::ZERO, self.ext_f);
-            let (base, f) = trilinear::locate(local, self.ext, side);
+            let (base, f) = self.locate(ray.origin + ray.dir * m);
             if base != cached {
                 for (c, block) in corners.iter_mut().zip(&self.blocks[..n]) {
                     *c = trilinear::corners(block, base, side);
