@@ -41,6 +41,139 @@ impl Default for Corners8 {
     }
 }
 
+/// How a cell's program makes its value from its slots' values on lanes. The form is chosen
+/// once a cell ([`first_hit_x8`]) and the sampler is compiled for each, so that every sample
+/// runs straight code: no test of the form, no call, no slot array per sample. Each form runs
+/// `run8`'s operations in `run8`'s order (the tests hold them to it), so the values are the
+/// interpreter's bit for bit.
+trait Eval: Copy {
+    /// Whether the slots' corners are kept across samples in `Sampler8::corners` (cells of at
+    /// most [`CACHED`] slots); otherwise they are gathered for every sample.
+    const KEEP: bool;
+    /// The value from `slot(s)`, the value of slot `s`; only the slots the form reads are
+    /// asked for.
+    fn run(&self, slot: impl Fn(usize) -> F8) -> F8;
+}
+
+/// One field's value, the most common cell.
+#[derive(Clone, Copy)]
+struct OneField;
+
+impl Eval for OneField {
+    const KEEP: bool = true;
+    #[inline(always)]
+    fn run(&self, slot: impl Fn(usize) -> F8) -> F8 {
+        slot(0)
+    }
+}
+
+/// [`csg::Short`] on lanes: a sign is `-0.0` where the program negates (`NEG` flips the sign
+/// bit, as `x ^ -0.0` does) and `0.0` where it does not, so that no lane branches.
+#[derive(Clone, Copy)]
+struct One {
+    slot: usize,
+    sign: F8,
+}
+
+impl Eval for One {
+    const KEEP: bool = true;
+    #[inline(always)]
+    fn run(&self, slot: impl Fn(usize) -> F8) -> F8 {
+        slot(self.slot) ^ self.sign
+    }
+}
+
+/// `±min(±a, ±b)` or `±max(±a, ±b)`, signs as in [`One`].
+#[derive(Clone, Copy)]
+struct Two {
+    a: usize,
+    b: usize,
+    sign_a: F8,
+    sign_b: F8,
+    sign: F8,
+    max: bool,
+}
+
+impl Eval for Two {
+    const KEEP: bool = true;
+    #[inline(always)]
+    fn run(&self, slot: impl Fn(usize) -> F8) -> F8 {
+        // The operand order of `run8`'s min and max, which decides ties of ±0.
+        let (x, y) = (slot(self.a) ^ self.sign_a, slot(self.b) ^ self.sign_b);
+        (if self.max {
+            x.fast_max(y)
+        } else {
+            x.fast_min(y)
+        }) ^ self.sign
+    }
+}
+
+/// Any other program, through `run8`; `KEEP` tells whether its `n` slots' corners are kept.
+#[derive(Clone, Copy)]
+struct Program<'a, const KEEP: bool> {
+    prog: &'a [Op],
+    n: usize,
+}
+
+impl<const K: bool> Eval for Program<'_, K> {
+    const KEEP: bool = K;
+    #[inline(always)]
+    fn run(&self, slot: impl Fn(usize) -> F8) -> F8 {
+        let mut vals = [splat(0.0); SLOTS];
+        for (s, v) in vals[..self.n].iter_mut().enumerate() {
+            *v = slot(s);
+        }
+        run8(self.prog, &vals[..self.n])
+    }
+}
+
+/// Runs `$body` with `$e` bound to the form of `prog` (whose cell has `n` slots).
+macro_rules! with_form {
+    ($prog:expr, $n:expr, |$e:ident| $body:expr) => {{
+        let (prog, n): (&[Op], usize) = ($prog, $n);
+        let sign = |neg: bool| splat(if neg { -0.0 } else { 0.0 });
+        if n > CACHED {
+            let $e = Program::<false> { prog, n };
+            $body
+        } else if matches!(prog, [Op(0)]) && n == 1 {
+            let $e = OneField;
+            $body
+        } else {
+            match Short::new(prog, n) {
+                Short::One { slot, neg } => {
+                    let $e = One {
+                        slot,
+                        sign: sign(neg),
+                    };
+                    $body
+                }
+                Short::Two {
+                    a,
+                    b,
+                    neg_a,
+                    neg_b,
+                    neg,
+                    max,
+                } => {
+                    let $e = Two {
+                        a,
+                        b,
+                        sign_a: sign(neg_a),
+                        sign_b: sign(neg_b),
+                        sign: sign(neg),
+                        max,
+                    };
+                    $body
+                }
+                Short::Program => {
+                    let $e = Program::<true> { prog, n };
+                    $body
+                }
+            }
+        }
+    }};
+}
+
 /// Samples cell `cell` for the lanes in `want` over their segments `[a, b]`.
 #[allow(clippy::too_many_arguments)]
 pub fn first_hit_x8(
@@ -67,8 +200,8 @@ pub fn first_hit_x8(
     if slots.len() > SLOTS || matches!(s.refine, Refine::Adaptive | Refine::Exact) {
         return scalar_lanes(cells, cell, rays, a, b, want, s);
     }
-    let mut smp = Sampler8::new(cells, cell, prog, rays, &mut room.corners);
-    smp.first_hit(a, b, want, s)
+    let mut smp = Sampler8::new(cells, cell, rays, &mut room.corners);
+    with_form!(prog, slots.len(), |e| smp.first_hit(e, a, b, want, s))
 }
 
 /// The lanes of `want` one by one with the scalar sampler: the fallback for cells with many
@@ -110,7 +243,6 @@ pub fn scalar_lanes(
 }
 
 struct Sampler8<'a> {
-    prog: &'a [Op],
     blocks: [&'a [f32]; SLOTS],
     nslots: usize,
     side: usize,
@@ -131,80 +263,6 @@ struct Sampler8<'a> {
     /// its corners are not loaded again; they are the same values, so nothing else changes.
     cached: F8,
     corners: &'a mut [[F8; 8]; CACHED],
-    /// The program is one field's value (the most common cell): no program to run. Tested
-    /// ahead of `form`, which covers it too: its match and slot index cost one-field scenes
-    /// 2 to 3% more instructions per frame.
-    one_field: bool,
-    /// The program in the short forms most other cells have.
-    form: Form,
-}
-
-/// [`csg::Short`] on lanes: a sign is `-0.0` where the program negates (`NEG` flips the sign
-/// bit, as `x ^ -0.0` does) and `0.0` where it does not, so that no lane branches.
-#[derive(Clone, Copy)]
-enum Form {
-    One {
-        slot: usize,
-        sign: f32,
-    },
-    Two {
-        a: usize,
-        b: usize,
-        sign_a: f32,
-        sign_b: f32,
-        sign: f32,
-        max: bool,
-    },
-    Program,
-}
-
-impl Form {
-    fn new(prog: &[Op], slots: usize) -> Form {
-        let sign = |neg: bool| if neg { -0.0 } else { 0.0 };
-        match Short::new(prog, slots) {
-            Short::One { slot, neg } => Form::One {
-                slot,
-                sign: sign(neg),
-            },
-            Short::Two {
-                a,
-                b,
-                neg_a,
-                neg_b,
-                neg,
-                max,
-            } => Form::Two {
-                a,
-                b,
-                sign_a: sign(neg_a),
-                sign_b: sign(neg_b),
-                sign: sign(neg),
-                max,
-            },
-            Short::Program => Form::Program,
-        }
-    }
-
-    /// The program's value from its slots' values (`None`: not a short form).
-    #[inline(always)]
-    fn run(&self, slot: impl Fn(usize) -> F8) -> Option<F8> {
-        match *self {
-            Form::One { slot: s, sign } => Some(slot(s) ^ splat(sign)),
-            Form::Two {
-                a,
-                b,
-                sign_a,
-                sign_b,
-                sign,
-                max,
-            } => {
-                // The operand order of `run8`'s min and max, which decides ties of ±0.
-                let (x, y) = (slot(a) ^ splat(sign_a), slot(b) ^ splat(sign_b));
-                Some(if max { x.fast_max(y) } else { x.fast_min(y) } ^ splat(sign))
-            }
-            Form::Program => None,
-        }
-    }
 }
 
 /// A load whose lanes moved into at most this many voxels blends each voxel's corners into its
@@ -250,7 +308,6 @@ impl<'a> Sampler8<'a> {
     fn new(
         cells: &'a CellGrid,
         cell: u32,
-        prog: &'a [Op],
         rays: &'a Rays8,
         corners: &'a mut [[F8; 8]; CACHED],
     ) -> Self {
@@ -262,7 +319,6 @@ impl<'a> Sampler8<'a> {
         }
         let ext = cells.hi[c] - cells.lo[c];
         Sampler8 {
-            prog,
             blocks,
             nslots: slots.len(),
             side: cells.side,
@@ -280,40 +336,25 @@ impl<'a> Sampler8<'a> {
             // Nothing cached yet: whatever `corners` holds is never read before a load.
             cached: splat(f32::NAN),
             corners,
-            one_field: matches!(prog, [Op(0)]) && slots.len() == 1,
-            form: Form::new(prog, slots.len()),
         }
     }
 
-    /// The CSG value at `origin + dir * t` per lane, clamped into the cell. Only the lanes of
-    /// `care` are read by the caller; the others get some finite value.
-    #[inline]
-    fn value(&mut self, t: F8, care: u32) -> F8 {
+    /// The CSG value (form `e`) at `origin + dir * t` per lane, clamped into the cell. Only
+    /// the lanes of `care` are read by the caller; the others get some finite value.
+    #[inline(always)]
+    fn value<E: Eval>(&mut self, e: &E, t: F8, care: u32) -> F8 {
         let (base, f) = locate8(self.rays, t, &self.lo, &self.ext, &self.last, self.side_f);
-        let n = self.nslots;
-        if n <= CACHED && bits(eq(base, self.cached)) & care != care {
-            self.load(base, care);
-        }
-        if self.one_field {
-            return interpolate8(&self.corners[0], f);
-        }
-        let mut vals = [splat(0.0); SLOTS];
-        if n <= CACHED {
-            // A short form interpolates only the slots it reads.
+        if E::KEEP {
+            if bits(eq(base, self.cached)) & care != care {
+                self.load(base, care);
+            }
             let c = &self.corners;
-            if let Some(v) = self.form.run(|s| interpolate8(&c[s], f)) {
-                return v;
-            }
-            for (val, c) in vals.iter_mut().zip(&c[..n]) {
-                *val = interpolate8(c, f);
-            }
+            e.run(|s| interpolate8(&c[s], f))
         } else {
             let idx: [u32; LANES] = bytemuck::cast(base.fast_trunc_int());
-            for (val, block) in vals.iter_mut().zip(&self.blocks[..n]) {
-                *val = interpolate8(&gather_corners(block, &idx, &self.offsets), f);
-            }
+            let (blocks, offsets) = (&self.blocks, &self.offsets);
+            e.run(|s| interpolate8(&gather_corners(blocks[s], &idx, offsets), f))
         }
-        run8(self.prog, &vals[..self.nslots])
     }
 
     /// Loads the corners of the voxels at block indices `base` into `corners`, for the lanes
@@ -330,7 +371,7 @@ impl<'a> Sampler8<'a> {
     /// The lane twin of `CellSampler::first_hit`: each lane steps through its own fixed
     /// samples, skipping those its `Skip` bound proves outside, so lanes may be at different
     /// sample indices; every step samples all lanes still searching at once.
-    fn first_hit(&mut self, a: F8, b: F8, want: u32, s: &SampleSettings) -> Hits8 {
+    fn first_hit<E: Eval>(&mut self, e: E, a: F8, b: F8, want: u32, s: &SampleSettings) -> Hits8 {
         // Lanes not wanted may have no segment here (infinite ends); they get `[0, 0]`, so
         // that every lane's sample points are finite.
         let wm = mask(want);
@@ -341,7 +382,7 @@ impl<'a> Sampler8<'a> {
         let sample_t = |i: F8| select(eq(i, last), b, a + step * i);
         let zero = splat(0.0);
         let one = splat(1.0);
-        let v0 = self.value(a, want);
+        let v0 = self.value(&e, a, want);
         let entered = bits(le(v0, zero)) & want;
         let mut found = entered;
         let skip = Skip8::new(self.bound, self.rays, a, b, step, self.hi);
@@ -364,7 +405,7 @@ impl<'a> Sampler8<'a> {
             let bm = mask(back);
             let next = select(bm, i - one, forward);
             let tn = sample_t(next);
-            let vn = self.value(tn, run | back);
+            let vn = self.value(&e, tn, run | back);
             let inside = bits(le(vn, zero));
             // Back lanes: the sample before the inside one closes the bracket.
             let closed = back;
@@ -396,7 +437,7 @@ impl<'a> Sampler8<'a> {
         let bracketed = found & !entered;
         let mut t_hit = a;
         if bracketed != 0 {
-            let r = self.refine(lo_t, lo_v, hi_t, hi_v, s.refine, bracketed);
+            let r = self.refine(&e, lo_t, lo_v, hi_t, hi_v, s.refine, bracketed);
             t_hit = select(mask(bracketed), r, t_hit);
         }
         Hits8 {
@@ -409,8 +450,9 @@ impl<'a> Sampler8<'a> {
     /// The lane twin of `super::refine`: the same steps, lanes frozen where the scalar loop
     /// would have stopped.
     #[allow(clippy::too_many_arguments)]
-    fn refine(
+    fn refine<E: Eval>(
         &mut self,
+        e: &E,
         mut a: F8,
         mut fa: F8,
         mut b: F8,
@@ -424,7 +466,7 @@ impl<'a> Sampler8<'a> {
             Refine::Bisect => {
                 for _ in 0..BISECT_STEPS {
                     let m = splat(0.5) * (a + b);
-                    let fm = self.value(m, care);
+                    let fm = self.value(e, m, care);
                     let inside = le(fm, zero);
                     b = select(inside, m, b);
                     a = select(inside, a, m);
@@ -440,7 +482,7 @@ impl<'a> Sampler8<'a> {
                 };
                 for _ in 0..NEUBAUER_STEPS {
                     let x = a + (b - a) * ratio(fa, fb);
-                    let fx = self.value(x, care);
+                    let fx = self.value(e, x, care);
                     let inside = le(fx, zero);
                     b = select(inside, x, b);
                     fb = select(inside, fx, fb);
@@ -459,7 +501,7 @@ impl<'a> Sampler8<'a> {
                         break;
                     }
                     let x = (x1 - f1 * (x1 - x0) / denom).max(a).min(b);
-                    let fx = self.value(x, care);
+                    let fx = self.value(e, x, care);
                     let inside = le(fx, zero);
                     let upd_b = running & inside;
                     let upd_a = running & !inside;
@@ -684,8 +726,8 @@ fn run8_with<const N: usize>(prog: &[Op], slots: &[F8]) -> F8 {
 mod tests {
     use super::*;
 
-    /// Every short form gives `run8`'s value bit for bit, ties of equal values and of ±0
-    /// included; longer programs are left to `run8`.
+    /// Every form gives `run8`'s value bit for bit, ties of equal values and of ±0 included;
+    /// longer programs are left to the interpreter.
     #[test]
     fn short_forms_match_run8() {
         let vals = [
@@ -715,10 +757,12 @@ mod tests {
         }
         assert_eq!(programs.len(), 4 + 4 * 4 * 2 * 2);
         for prog in &programs {
-            let form = Form::new(prog, 2);
-            let got = form
-                .run(|s| vals[s])
-                .unwrap_or_else(|| panic!("{prog:?}: no form"));
+            assert_ne!(
+                Short::new(prog, 2),
+                Short::Program,
+                "{prog:?}: no short form"
+            );
+            let got = with_form!(prog, 2, |e| e.run(|s| vals[s]));
             let want = run8(prog, &vals);
             assert_eq!(
                 arr(got).map(f32::to_bits),
@@ -732,7 +776,22 @@ mod tests {
             vec![Op(0), Op(1), Op::MIN, Op::NEG, Op::NEG],
             vec![Op(0), Op(2), Op::MIN],
         ] {
-            assert!(matches!(Form::new(&prog, 2), Form::Program), "{prog:?}");
+            assert_eq!(Short::new(&prog, 2), Short::Program, "{prog:?}");
+        }
+        // The interpreter's forms, with corners kept (3 slots) and gathered (more than
+        // `CACHED`), are `run8` itself.
+        let vals: Vec<F8> = (0..6)
+            .map(|k| vals[k % 2] * splat(k as f32 - 2.5))
+            .collect();
+        for n in [3, CACHED + 2] {
+            let prog = [Op(0), Op(1), Op::MIN, Op(n as u8 - 1), Op::NEG, Op::MAX];
+            let got = with_form!(&prog, n, |e| e.run(|s| vals[s]));
+            let want = run8(&prog, &vals[..n]);
+            assert_eq!(
+                arr(got).map(f32::to_bits),
+                arr(want).map(f32::to_bits),
+                "{n} slots"
+            );
         }
     }
 }
