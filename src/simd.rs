@@ -77,6 +77,24 @@ pub fn min_lane(v: F8) -> f32 {
     )
 }
 
+/// Every lane set to lane `l` of `v` (`l < LANES`): one register permute where AVX2 has it,
+/// rather than a round trip through memory.
+#[inline(always)]
+pub fn broadcast_lane(v: F8, l: usize) -> F8 {
+    #[cfg(target_feature = "avx2")]
+    {
+        use std::arch::x86_64::{__m256, _mm256_permutevar8x32_ps, _mm256_set1_epi32};
+        let v: __m256 = bytemuck::cast(v);
+        // SAFETY: the build targets AVX2 (this block is compiled only then).
+        let r = unsafe { _mm256_permutevar8x32_ps(v, _mm256_set1_epi32(l as i32)) };
+        bytemuck::cast(r)
+    }
+    #[cfg(not(target_feature = "avx2"))]
+    {
+        splat(arr(v)[l])
+    }
+}
+
 /// Lane-wise `1 / d` with zero components mapped to an infinity of the same sign, so that no
 /// lane divides by zero.
 #[inline(always)]
@@ -143,6 +161,28 @@ mod tests {
                 let want: [f32; LANES] = std::array::from_fn(|l| data[(base[l] + o) as usize]);
                 assert_eq!(arr(got[k]), want, "corner {k}, bases {base:?}");
             }
+        }
+    }
+
+    #[test]
+    fn broadcast_lane_is_the_lane_everywhere() {
+        let v = F8::from([
+            1.5,
+            -0.0,
+            0.0,
+            f32::INFINITY,
+            -3.25,
+            7.0,
+            f32::MIN_POSITIVE,
+            -1e30,
+        ]);
+        for l in 0..LANES {
+            let want = [arr(v)[l].to_bits(); LANES];
+            assert_eq!(
+                arr(broadcast_lane(v, l)).map(f32::to_bits),
+                want,
+                "lane {l}"
+            );
         }
     }
 

@@ -8,7 +8,9 @@
 
 use crate::cells::CellGrid;
 use crate::csg::{MAX_STACK, Op, Short};
-use crate::simd::{F8, LANES, arr, bits, eq, gather_corners, ge, le, lt, mask, select, splat};
+use crate::simd::{
+    F8, LANES, arr, bits, broadcast_lane, eq, gather_corners, ge, le, lt, mask, select, splat,
+};
 
 use super::{
     BISECT_STEPS, CellSampler, GridRay, NEUBAUER_STEPS, Refine, SECANT_STEPS, SKIP_SLACK,
@@ -584,8 +586,8 @@ pub fn load_voxels(
     let mut count = 0;
     let mut rest = want;
     while rest != 0 && count < GROUPS {
-        let voxel = idx[rest.trailing_zeros() as usize];
-        let lanes = bits(eq(base, splat(voxel as f32)));
+        let lane = rest.trailing_zeros() as usize;
+        let (voxel, lanes) = (idx[lane], bits(eq(base, broadcast_lane(base, lane))));
         groups[count] = (voxel, lanes);
         count += 1;
         rest &= !lanes;
