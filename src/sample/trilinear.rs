@@ -28,16 +28,20 @@ pub fn locate(local: Vec3, ext: UVec3, side: usize) -> (usize, Vec3) {
 /// vector reload that follows stall on store forwarding.)
 #[inline(always)]
 pub fn corners(block: &[f32], base: usize, side: usize) -> [f32; 8] {
+    // Two bounds checks, one per z layer: each layer's four corners lie in one run of
+    // `side + 2` values.
     let s2 = side * side;
+    let z0 = &block[base..][..side + 2];
+    let z1 = &block[base + s2..][..side + 2];
     [
-        block[base],
-        block[base + 1],
-        block[base + side],
-        block[base + side + 1],
-        block[base + s2],
-        block[base + s2 + 1],
-        block[base + s2 + side],
-        block[base + s2 + side + 1],
+        z0[0],
+        z0[1],
+        z0[side],
+        z0[side + 1],
+        z1[0],
+        z1[1],
+        z1[side],
+        z1[side + 1],
     ]
 }
 
