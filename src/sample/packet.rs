@@ -4,7 +4,9 @@
 //! as the scalar path, in the same operation order (no fused multiply-adds), so the lanes give
 //! bit for bit the scalar results; the tests hold them to that. Corner values are gathered lane
 //! by lane from the slabs; interpolation, the CSG program (min / max / negate on lanes), the
-//! sign-change search and the refinement run on all lanes together.
+//! sign-change search and the refinement run on all lanes together. The sampler is compiled
+//! once for each form a cell's CSG program takes (one field, `±a`, `±min/max(±a, ±b)`, the
+//! interpreter), chosen once a cell: no sample tests its cell's form.
 
 use crate::cells::CellGrid;
 use crate::csg::{MAX_STACK, Op, Short};
