@@ -8,7 +8,7 @@
 //! sign and the expression is folded: `a | outside = a`, `a & outside = outside`, and so on.
 //! Min, max and negation preserve the sign of the result under that replacement, so the
 //! simplified expression has the same zero set and the same deciding field at every point of
-//! the cell. What is left compiles to a postfix [`Program`] over cell-local slots.
+//! the cell. What is left compiles to a postfix program of [`Op`]s over cell-local slots.
 
 use std::fmt;
 

@@ -1,5 +1,5 @@
 //! Work counters: nodes visited, cells tested, samples taken, packet steps and their active
-//! lanes. They exist only with the `stats` feature; without it [`count!`] compiles to nothing,
+//! lanes. They exist only with the `stats` feature; without it [`count!`](crate::count!) compiles to nothing,
 //! so the hot loops carry no counting cost.
 
 /// Per-thread totals, summed over a frame.
