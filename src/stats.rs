@@ -1,6 +1,6 @@
 //! Work counters: nodes visited, cells tested, samples taken, packet steps and their active
-//! lanes. They exist only with the `stats` feature; without it [`count!`](crate::count!) compiles to nothing,
-//! so the hot loops carry no counting cost.
+//! lanes. They exist only with the `stats` feature; without it [`count!`](crate::count!)
+//! compiles to nothing, so the hot loops carry no counting cost.
 
 /// Per-thread totals, summed over a frame.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
