@@ -5,8 +5,8 @@
 //! bit for bit the scalar results; the tests hold them to that. Corner values are gathered lane
 //! by lane from the slabs; interpolation, the CSG program (min / max / negate on lanes), the
 //! sign-change search and the refinement run on all lanes together. The sampler is compiled
-//! once for each form a cell's CSG program takes (one field, `±a`, `±min/max(±a, ±b)`, the
-//! interpreter), chosen once a cell: no sample tests its cell's form.
+//! once for each form a cell's CSG program takes (`±a`, `±min/max(±a, ±b)`, the interpreter),
+//! chosen once a cell: no sample tests its cell's form.
 
 use crate::cells::CellGrid;
 use crate::csg::{MAX_STACK, Op, Short};
@@ -57,18 +57,6 @@ trait Eval: Copy {
     /// The value from `slot(s)`, the value of slot `s`; only the slots the form reads are
     /// asked for.
     fn run(&self, slot: impl Fn(usize) -> F8) -> F8;
-}
-
-/// One field's value, the most common cell.
-#[derive(Clone, Copy)]
-struct OneField;
-
-impl Eval for OneField {
-    const KEEP: bool = true;
-    #[inline(always)]
-    fn run(&self, slot: impl Fn(usize) -> F8) -> F8 {
-        slot(0)
-    }
 }
 
 /// [`csg::Short`] on lanes: a sign is `-0.0` where the program negates (`NEG` flips the sign
@@ -138,9 +126,6 @@ macro_rules! with_form {
         let sign = |neg: bool| splat(if neg { -0.0 } else { 0.0 });
         if n > CACHED {
             let $e = Program::<false> { prog, n };
-            $body
-        } else if matches!(prog, [Op(0)]) && n == 1 {
-            let $e = OneField;
             $body
         } else {
             match Short::new(prog, n) {
