@@ -50,6 +50,11 @@ pub struct Row {
     pub render_ms: f64,
     pub render_ms_min: f64,
     pub render_ms_max: f64,
+    /// The timed frames' times in the order they ran: frame `k` of every row of a scene and
+    /// leaf size ran in the same round of turns. In the JSON file only (a CSV row holds no
+    /// list).
+    #[serde(skip)]
+    pub times_ms: Vec<f64>,
     pub mrays_per_s: f64,
     /// Percent of all cores' time stolen by the host while the timed frames ran (Linux guests;
     /// absent where `/proc/stat` is not there).
@@ -181,7 +186,7 @@ impl Sweep {
                     }
                 }
                 for (((o, &(hits, c)), t), st) in combos.iter().zip(&last).zip(times).zip(steal) {
-                    let (median, min_ms, max_ms) = spread(t);
+                    let (median, min_ms, max_ms) = spread(t.clone());
                     let rays = (self.width as u64 * self.height as u64) as f64;
                     let per_ray = |x: u64| {
                         crate::stats::Counters::ENABLED.then(|| x as f64 / c.rays.max(1) as f64)
@@ -202,6 +207,7 @@ impl Sweep {
                         render_ms: median,
                         render_ms_min: min_ms,
                         render_ms_max: max_ms,
+                        times_ms: t,
                         mrays_per_s: rays / (median * 1e3),
                         steal_pct: st.map(|st| 100.0 * st.steal as f64 / st.total.max(1) as f64),
                         vs_first_traversal: None,
@@ -393,6 +399,14 @@ pub fn markdown(machine: &Machine, rows: &[Row]) -> String {
 }
 
 pub fn write_json(path: &std::path::Path, machine: &Machine, rows: &[Row]) -> Result<()> {
+    let rows: Vec<serde_json::Value> = rows
+        .iter()
+        .map(|r| {
+            let mut v = serde_json::json!(r);
+            v["times_ms"] = serde_json::json!(r.times_ms);
+            v
+        })
+        .collect();
     let v = serde_json::json!({ "machine": machine, "rows": rows });
     let text = serde_json::to_string_pretty(&v).map_err(|e| Error::Usage(e.to_string()))?;
     std::fs::write(path, text).map_err(|e| Error::io(path, e))
@@ -428,6 +442,7 @@ mod tests {
             render_ms,
             render_ms_min: render_ms,
             render_ms_max: render_ms,
+            times_ms: vec![render_ms],
             mrays_per_s: 0.0,
             steal_pct: None,
             vs_first_traversal: None,

@@ -466,6 +466,19 @@ fn bench_sweeps_every_combination_and_writes_the_rows() {
         serde_json::from_str(&std::fs::read_to_string(d.join("rows.json")).unwrap()).unwrap();
     assert_eq!(json["rows"].as_array().map(|a| a.len()), Some(8));
     assert!(json["machine"]["cores"].as_u64().unwrap_or(0) >= 1);
+    // Each JSON row keeps its timed frames, whose median is the row's time.
+    for row in json["rows"].as_array().unwrap() {
+        let mut t: Vec<f64> = row["times_ms"]
+            .as_array()
+            .unwrap_or_else(|| panic!("times_ms in {row}"))
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect();
+        assert_eq!(t.len(), 3, "{row}");
+        t.sort_by(f64::total_cmp);
+        assert_eq!(Some(t[1]), row["render_ms"].as_f64(), "{row}");
+        assert_eq!(Some(t[0]), row["render_ms_min"].as_f64(), "{row}");
+    }
     for (args, words) in [
         (vec!["bench", "sphere", "--repeat", "0"], vec!["--repeat"]),
         (vec!["bench", "sphere", "--traversal", "nope"], vec!["nope"]),

@@ -125,7 +125,7 @@ struct BenchArgs {
     /// Timed runs per combination after one warm-up; the median is reported.
     #[arg(long, default_value_t = 5)]
     repeat: usize,
-    /// Write every row, with every parameter, as JSON.
+    /// Write every row, with every parameter and each timed frame's time, as JSON.
     #[arg(long)]
     json: Option<PathBuf>,
     /// Write every row as CSV.
