@@ -486,4 +486,14 @@ fn bench_sweeps_every_combination_and_writes_the_rows() {
     ] {
         refused(&isocast(&args, &d), &words);
     }
+    // An output path that cannot be written is refused before the sweep: no table is printed.
+    for flag in ["--json", "--csv"] {
+        let o = isocast(&["bench", "sphere", flag, "no-such-dir/rows"], &d);
+        refused(&o, &["no-such-dir/rows"]);
+        assert!(
+            o.stdout.is_empty(),
+            "{}",
+            String::from_utf8_lossy(&o.stdout)
+        );
+    }
 }

@@ -384,6 +384,10 @@ fn bench(a: BenchArgs) -> Result<()> {
         return Err(Error::Usage("--samples must be from 2 to 1000000".into()));
     }
     check_size(a.width, a.height)?;
+    // Fail on an unwritable JSON or CSV path now, not after the sweep.
+    for p in a.json.iter().chain(&a.csv) {
+        std::fs::File::create(p).map_err(|e| Error::io(p, e))?;
+    }
     let bar = indicatif::ProgressBar::new(sweep.frames() as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} frames {msg} (eta {eta})")
