@@ -496,4 +496,20 @@ fn bench_sweeps_every_combination_and_writes_the_rows() {
             String::from_utf8_lossy(&o.stdout)
         );
     }
+    // So is a render's: no file is written when one of them cannot be.
+    for flag in ["--depth", "--normals"] {
+        let o = isocast(
+            &[
+                "render",
+                "sphere",
+                "--out",
+                "img.png",
+                flag,
+                "no-such-dir/map.pfm",
+            ],
+            &d,
+        );
+        refused(&o, &["no-such-dir/map.pfm"]);
+        assert!(!d.join("img.png").exists());
+    }
 }

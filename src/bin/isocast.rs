@@ -384,10 +384,7 @@ fn bench(a: BenchArgs) -> Result<()> {
         return Err(Error::Usage("--samples must be from 2 to 1000000".into()));
     }
     check_size(a.width, a.height)?;
-    // Fail on an unwritable JSON or CSV path now, not after the sweep.
-    for p in a.json.iter().chain(&a.csv) {
-        std::fs::File::create(p).map_err(|e| Error::io(p, e))?;
-    }
+    check_writable(a.json.iter().chain(&a.csv))?;
     let bar = indicatif::ProgressBar::new(sweep.frames() as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} frames {msg} (eta {eta})")
@@ -467,10 +464,7 @@ fn accuracy(a: AccuracyArgs) -> Result<()> {
         return Err(Error::Usage("--samples must be from 2 to 1000000".into()));
     }
     check_size(a.width, a.height)?;
-    // Fail on an unwritable chart or CSV path now, not after the sweep.
-    for p in std::iter::once(&a.out).chain(&a.csv) {
-        std::fs::File::create(p).map_err(|e| Error::io(p, e))?;
-    }
+    check_writable(std::iter::once(&a.out).chain(&a.csv))?;
     let bar = indicatif::ProgressBar::new(sweep.combinations() as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} {msg} (eta {eta})")
@@ -504,6 +498,25 @@ fn accuracy(a: AccuracyArgs) -> Result<()> {
     Ok(())
 }
 
+/// Fails now, not after a long run, where an output file cannot be written. A file that is
+/// there is left as it is until the run writes it; one the check makes is removed again.
+fn check_writable<'a>(paths: impl IntoIterator<Item = &'a PathBuf>) -> Result<()> {
+    for p in paths {
+        let existed = p.exists();
+        std::fs::OpenOptions::new()
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .open(p)
+            .map_err(|e| Error::io(p, e))?;
+        if !existed {
+            // The run writes it later; if it fails first, nothing is left behind.
+            let _ = std::fs::remove_file(p);
+        }
+    }
+    Ok(())
+}
+
 fn voxelize(a: VoxelizeArgs) -> Result<()> {
     use isocast::field::mesh::{self, voxelize::Encoding};
     let encoding = Encoding::parse(&a.encoding).ok_or_else(|| {
@@ -526,6 +539,7 @@ fn voxelize(a: VoxelizeArgs) -> Result<()> {
             a.band
         )));
     }
+    check_writable([&a.out])?;
     let v = mesh::voxelize::voxelize(
         &a.mesh,
         a.resolution,
@@ -667,6 +681,8 @@ fn render(a: RenderArgs) -> Result<()> {
             "--background components must be from 0 to 1".into(),
         ));
     }
+
+    check_writable(std::iter::once(&a.out).chain(&a.depth).chain(&a.normals))?;
 
     let mut cam = scene
         .camera
