@@ -502,6 +502,12 @@ fn accuracy(a: AccuracyArgs) -> Result<()> {
 /// there is left as it is until the run writes it; one the check makes is removed again.
 fn check_writable<'a>(paths: impl IntoIterator<Item = &'a PathBuf>) -> Result<()> {
     for p in paths {
+        if p.is_dir() {
+            return Err(Error::Usage(format!(
+                "{}: is a directory, expected a file to write",
+                p.display()
+            )));
+        }
         let existed = p.exists();
         std::fs::OpenOptions::new()
             .write(true)
