@@ -46,3 +46,26 @@ impl Error {
         }
     }
 }
+
+/// Fails now, not after a long run, where the output file `path` cannot be written. A file
+/// that is there is left as it is until the run writes it; one the check makes is removed
+/// again, so that a run failing later leaves nothing behind.
+pub fn check_writable(path: &Path) -> Result<()> {
+    if path.is_dir() {
+        return Err(Error::Usage(format!(
+            "{}: is a directory, expected a file to write",
+            path.display()
+        )));
+    }
+    let existed = path.exists();
+    std::fs::OpenOptions::new()
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .open(path)
+        .map_err(|e| Error::io(path, e))?;
+    if !existed {
+        let _ = std::fs::remove_file(path);
+    }
+    Ok(())
+}

@@ -498,29 +498,11 @@ fn accuracy(a: AccuracyArgs) -> Result<()> {
     Ok(())
 }
 
-/// Fails now, not after a long run, where an output file cannot be written. A file that is
-/// there is left as it is until the run writes it; one the check makes is removed again.
+/// [`isocast::error::check_writable`] for each of `paths`.
 fn check_writable<'a>(paths: impl IntoIterator<Item = &'a PathBuf>) -> Result<()> {
-    for p in paths {
-        if p.is_dir() {
-            return Err(Error::Usage(format!(
-                "{}: is a directory, expected a file to write",
-                p.display()
-            )));
-        }
-        let existed = p.exists();
-        std::fs::OpenOptions::new()
-            .write(true)
-            .create(true)
-            .truncate(false)
-            .open(p)
-            .map_err(|e| Error::io(p, e))?;
-        if !existed {
-            // The run writes it later; if it fails first, nothing is left behind.
-            let _ = std::fs::remove_file(p);
-        }
-    }
-    Ok(())
+    paths
+        .into_iter()
+        .try_for_each(|p| isocast::error::check_writable(p))
 }
 
 fn voxelize(a: VoxelizeArgs) -> Result<()> {
@@ -545,7 +527,6 @@ fn voxelize(a: VoxelizeArgs) -> Result<()> {
             a.band
         )));
     }
-    check_writable([&a.out])?;
     let v = mesh::voxelize::voxelize(
         &a.mesh,
         a.resolution,

@@ -40,12 +40,7 @@ pub fn voxelize(
     let start = std::time::Instant::now();
     let bad = |msg: String| Error::Usage(format!("{}: {msg}", mesh.display()));
     // Refused before the work, not after it.
-    if out.is_dir() {
-        return Err(Error::Usage(format!(
-            "{}: is a directory, expected an .nrrd file to write",
-            out.display()
-        )));
-    }
+    crate::error::check_writable(out)?;
     let tri = TriMesh::read(mesh, max_bytes)?;
     let (lo, hi) = tri.bounds();
     let grid = fit_grid(lo, hi, resolution, band).map_err(bad)?;
