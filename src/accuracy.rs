@@ -194,6 +194,7 @@ impl Sweep {
                         // The errors are read off both maps.
                         keep_depth: true,
                         keep_normals: true,
+                        keep_time: false,
                     };
                     let r = Renderer::new(&iso, &camera, &lights, &scene.material, &opts);
                     let t = time_render(&r, self.repeat)?;

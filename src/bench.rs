@@ -148,6 +148,7 @@ impl Sweep {
                                     // The image alone, as `render` makes it without map files.
                                     keep_depth: false,
                                     keep_normals: false,
+                                    keep_time: false,
                                 });
                             }
                         }

@@ -6,7 +6,7 @@
 //! shading run on lanes, bit for bit the per-pixel versions, which take the rest. A band of
 //! two image rows (one row of packets) is one task on rayon's threads, which are started once
 //! per thread count and kept; the frame's buffers are filled on those threads too (the depth
-//! and normal maps only where the options keep them), and each band writes its own rows of
+//! and normal maps, and the packets' times, only where the options keep them), and each band writes its own rows of
 //! them. Every pixel depends on nothing but its ray, so the image is bit for bit the same for
 //! every thread count.
 
@@ -68,6 +68,9 @@ pub struct RenderOptions {
     pub keep_depth: bool,
     /// Keep the normal map in the frame (`Frame::normals`); without it the map is not made.
     pub keep_normals: bool,
+    /// Time each packet and keep the times in the frame (`Frame::time`); without it no
+    /// packet is timed.
+    pub keep_time: bool,
 }
 
 /// What a frame produced; `depth` is `+inf` and the normal zero where a ray misses. A map the
@@ -77,6 +80,10 @@ pub struct Frame {
     pub height: u32,
     pub depth: Vec<f32>,
     pub normals: Vec<[f32; 3]>,
+    /// Per pixel, the nanoseconds its 4×2 packet took to trace, find its normals and shade
+    /// (the same over the packet's pixels; 0 where no ray was made). The clock is read twice a
+    /// packet, a few dozen nanoseconds of each packet's time.
+    pub time: Vec<f32>,
     pub rgb: Vec<[u8; 3]>,
     pub hits: u64,
     /// Tracing and shading only.
@@ -310,6 +317,7 @@ impl<'a> Renderer<'a> {
             height: h,
             depth: Vec::new(),
             normals: Vec::new(),
+            time: Vec::new(),
             rgb: Vec::new(),
             hits: 0,
             render_ms: 0.0,
@@ -332,29 +340,39 @@ impl<'a> Renderer<'a> {
                 .into_par_iter()
                 .map(|_| [0.0; 3])
                 .collect();
+            frame.time = (0..len(self.opts.keep_time))
+                .into_par_iter()
+                .map(|_| 0.0)
+                .collect();
             frame.rgb = (0..n).into_par_iter().map(|_| bg).collect();
             let bands = n.div_ceil(band);
             let normals = band_rows(&mut frame.normals, band, bands);
+            let time = band_rows(&mut frame.time, band, bands);
             band_rows(&mut frame.depth, band, bands)
                 .into_par_iter()
                 .zip(normals)
+                .zip(time)
                 .zip(frame.rgb.par_chunks_mut(band))
                 .enumerate()
-                .map_init(Scratch::default, |scratch, (i, ((depth, normals), rgb))| {
-                    let mut out = Band {
-                        y0: i as u32 * BAND,
-                        depth,
-                        normals,
-                        rgb,
-                        hits: 0,
-                    };
-                    for x0 in (0..w).step_by(TILE as usize) {
-                        if self.seen.meets(x0, x0 + TILE, out.y0, out.y0 + BAND) {
-                            self.tile(&primary, x0, &mut out, scratch);
+                .map_init(
+                    Scratch::default,
+                    |scratch, (i, (((depth, normals), time), rgb))| {
+                        let mut out = Band {
+                            y0: i as u32 * BAND,
+                            depth,
+                            normals,
+                            time,
+                            rgb,
+                            hits: 0,
+                        };
+                        for x0 in (0..w).step_by(TILE as usize) {
+                            if self.seen.meets(x0, x0 + TILE, out.y0, out.y0 + BAND) {
+                                self.tile(&primary, x0, &mut out, scratch);
+                            }
                         }
-                    }
-                    (std::mem::take(&mut scratch.counters), out.hits)
-                })
+                        (std::mem::take(&mut scratch.counters), out.hits)
+                    },
+                )
                 .reduce(
                     || (Counters::default(), 0),
                     |(mut a, ha), (b, hb)| {
@@ -383,59 +401,70 @@ impl<'a> Renderer<'a> {
                 if !self.seen.meets(bx, bx + BLOCK_W, by, by + BLOCK_H) {
                     continue;
                 }
-                let px = |l: usize| (bx + l as u32 % BLOCK_W, by + l as u32 / BLOCK_W);
-                let inside = |l: usize| px(l).0 < x1 && px(l).1 < y1;
-                let cols = std::array::from_fn(|l| if inside(l) { px(l).0 } else { u32::MAX });
-                let rows = std::array::from_fn(|l| if inside(l) { px(l).1 } else { u32::MAX });
-                let b = self.trace_block(primary, &cols, &rows, scratch);
-                if b.hit == 0 {
-                    continue;
-                }
-                let index = |l: usize| {
-                    let (x, y) = px(l);
-                    ((y - out.y0) * w + x) as usize
-                };
-                let hit_lanes = || (0..LANES).filter(|&l| b.hit & (1 << l) != 0);
-                if !out.depth.is_empty() {
-                    for l in hit_lanes() {
-                        out.depth[index(l)] = b.t[l];
+                let start = (!out.time.is_empty()).then(Instant::now);
+                'block: {
+                    let px = |l: usize| (bx + l as u32 % BLOCK_W, by + l as u32 / BLOCK_W);
+                    let inside = |l: usize| px(l).0 < x1 && px(l).1 < y1;
+                    let cols = std::array::from_fn(|l| if inside(l) { px(l).0 } else { u32::MAX });
+                    let rows = std::array::from_fn(|l| if inside(l) { px(l).1 } else { u32::MAX });
+                    let b = self.trace_block(primary, &cols, &rows, scratch);
+                    if b.hit == 0 {
+                        break 'block;
+                    }
+                    let index = |l: usize| {
+                        let (x, y) = px(l);
+                        ((y - out.y0) * w + x) as usize
+                    };
+                    let hit_lanes = || (0..LANES).filter(|&l| b.hit & (1 << l) != 0);
+                    if !out.depth.is_empty() {
+                        for l in hit_lanes() {
+                            out.depth[index(l)] = b.t[l];
+                        }
+                    }
+                    if !out.normals.is_empty() {
+                        for l in hit_lanes() {
+                            out.normals[index(l)] = b.normal.map(|n| n[l]);
+                        }
+                    }
+                    out.hits += b.hit.count_ones() as u64;
+                    if self.opts.shade != ShadeMode::Phong {
+                        break 'block;
+                    }
+                    if self.opts.shadows {
+                        // Shadow rays go one by one.
+                        for l in hit_lanes() {
+                            let dir = Vec3::from_array(b.dir.map(|d| d.as_array()[l]));
+                            let ray = Ray {
+                                origin: self.camera.eye,
+                                dir: dir.as_dvec3(),
+                            };
+                            let hit = PixelHit {
+                                t: b.t[l],
+                                normal: Vec3::from_array(b.normal.map(|n| n[l])),
+                            };
+                            out.rgb[index(l)] =
+                                to_srgb8(self.shade_pixel(&ray, Some(hit), scratch));
+                        }
+                    } else {
+                        // Without shadows, the block's hits are shaded together on lanes.
+                        let c = self.phong.shade8(
+                            self.camera.eye,
+                            &b.dir,
+                            F8::from(b.t),
+                            &b.normal.map(F8::from),
+                        );
+                        let c = to_srgb8_x8(&c);
+                        for l in hit_lanes() {
+                            out.rgb[index(l)] = c[l];
+                        }
                     }
                 }
-                if !out.normals.is_empty() {
-                    for l in hit_lanes() {
-                        out.normals[index(l)] = b.normal.map(|n| n[l]);
-                    }
-                }
-                out.hits += b.hit.count_ones() as u64;
-                if self.opts.shade != ShadeMode::Phong {
-                    continue;
-                }
-                if self.opts.shadows {
-                    // Shadow rays go one by one.
-                    for l in hit_lanes() {
-                        let dir = Vec3::from_array(b.dir.map(|d| d.as_array()[l]));
-                        let ray = Ray {
-                            origin: self.camera.eye,
-                            dir: dir.as_dvec3(),
-                        };
-                        let hit = PixelHit {
-                            t: b.t[l],
-                            normal: Vec3::from_array(b.normal.map(|n| n[l])),
-                        };
-                        out.rgb[index(l)] = to_srgb8(self.shade_pixel(&ray, Some(hit), scratch));
-                    }
-                } else {
-                    // Without shadows, the block's hits are shaded together on lanes.
-                    let c = self.phong.shade8(
-                        self.camera.eye,
-                        &b.dir,
-                        F8::from(b.t),
-                        &b.normal.map(F8::from),
-                    );
-                    let c = to_srgb8_x8(&c);
-                    for l in hit_lanes() {
-                        out.rgb[index(l)] = c[l];
-                    }
+                // The packet's time over its pixels.
+                let Some(start) = start else { continue };
+                let ns = start.elapsed().as_nanos() as f32;
+                for y in by..(by + BLOCK_H).min(y1) {
+                    let row = ((y - out.y0) * w) as usize;
+                    out.time[row + bx as usize..row + (bx + BLOCK_W).min(x1) as usize].fill(ns);
                 }
             }
         }
@@ -459,6 +488,7 @@ struct Band<'a> {
     /// The band's rows of the maps; empty where a map is not kept.
     depth: &'a mut [f32],
     normals: &'a mut [[f32; 3]],
+    time: &'a mut [f32],
     rgb: &'a mut [[u8; 3]],
     hits: u64,
 }

@@ -102,6 +102,64 @@ fn render_writes_the_three_files_and_stats() {
 }
 
 #[test]
+fn render_writes_each_packets_time_over_its_pixels() {
+    let d = tmp("time-map");
+    let o = isocast(
+        &[
+            "render",
+            "box-minus-sphere",
+            "--width",
+            "48",
+            "--height",
+            "32",
+            "--fov",
+            "20",
+            "--depth",
+            "d.pfm",
+            "--time-map",
+            "t.pfm",
+            "--threads",
+            "1",
+        ],
+        &d,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (_, _, _, depth) = isocast::image::read_pfm(&d.join("d.pfm")).unwrap();
+    let (w, h, c, time) = isocast::image::read_pfm(&d.join("t.pfm")).unwrap();
+    assert_eq!((w, h, c), (48, 32, 1));
+    // One time per 4×2 packet, over all of its pixels.
+    for by in (0..32).step_by(2) {
+        for bx in (0..48).step_by(4) {
+            let t = time[by * 48 + bx];
+            for (x, y) in (0..8).map(|l| (bx + l % 4, by + l / 4)) {
+                assert_eq!(
+                    time[y * 48 + x],
+                    t,
+                    "pixel ({x}, {y}) of packet ({bx}, {by})"
+                );
+            }
+        }
+    }
+    // Every hit took time; a pixel without a ray (0) is one that cannot see a cell.
+    assert!(time.iter().all(|t| t.is_finite() && *t >= 0.0));
+    for (t, z) in time.iter().zip(&depth) {
+        if z.is_finite() {
+            assert!(*t > 0.0, "a hit with no time");
+        }
+    }
+    let unseen = time.iter().filter(|t| **t == 0.0).count();
+    assert!(
+        unseen > 0 && unseen < 48 * 32,
+        "{unseen} pixels without a ray"
+    );
+    assert!(
+        time.iter()
+            .zip(&depth)
+            .all(|(t, z)| *t > 0.0 || z.is_infinite())
+    );
+}
+
+#[test]
 fn render_without_a_scene_draws_the_default_to_isocast_png() {
     let d = tmp("default");
     let o = isocast(&["render", "--width", "32", "--height", "24"], &d);
@@ -497,7 +555,7 @@ fn bench_sweeps_every_combination_and_writes_the_rows() {
         );
     }
     // So is a render's: no file is written when one of them cannot be.
-    for flag in ["--depth", "--normals"] {
+    for flag in ["--depth", "--normals", "--time-map"] {
         let o = isocast(
             &[
                 "render",

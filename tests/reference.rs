@@ -166,6 +166,7 @@ fn float64_reference_matches_exact_intersections() {
         height: r.height,
         depth: r.depth.iter().map(|&d| d as f32).collect(),
         normals: r.normals.iter().map(|n| n.as_vec3().to_array()).collect(),
+        time: vec![],
         rgb: vec![],
         hits: 0,
         render_ms: 0.0,

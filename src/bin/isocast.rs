@@ -168,6 +168,11 @@ struct RenderArgs {
     /// Unit outward normal per pixel (three-channel PFM, 0 0 0 where nothing is hit).
     #[arg(long)]
     normals: Option<PathBuf>,
+    /// Nanoseconds per pixel that its 4×2 packet took to trace, find normals and shade
+    /// (one-channel PFM, 0 where no ray was made); the ratio of two variants' maps shows where
+    /// one gains on the other.
+    #[arg(long)]
+    time_map: Option<PathBuf>,
     /// Print one JSON line of statistics on standard output.
     #[arg(long)]
     stats: bool,
@@ -669,7 +674,12 @@ fn render(a: RenderArgs) -> Result<()> {
         ));
     }
 
-    check_writable(std::iter::once(&a.out).chain(&a.depth).chain(&a.normals))?;
+    check_writable(
+        std::iter::once(&a.out)
+            .chain(&a.depth)
+            .chain(&a.normals)
+            .chain(&a.time_map),
+    )?;
 
     let mut cam = scene
         .camera
@@ -712,6 +722,7 @@ fn render(a: RenderArgs) -> Result<()> {
         background: a.background.as_vec3(),
         keep_depth: a.depth.is_some(),
         keep_normals: a.normals.is_some(),
+        keep_time: a.time_map.is_some(),
     };
     let frame = Renderer::new(&iso, &camera, &lights, &scene.material, &opts).render()?;
 
@@ -722,6 +733,9 @@ fn render(a: RenderArgs) -> Result<()> {
     if let Some(p) = &a.normals {
         let flat: Vec<f32> = frame.normals.iter().flatten().copied().collect();
         isocast::image::write_pfm(p, frame.width, frame.height, 3, &flat)?;
+    }
+    if let Some(p) = &a.time_map {
+        isocast::image::write_pfm(p, frame.width, frame.height, 1, &frame.time)?;
     }
     if a.stats {
         let rays = a.width as u64 * a.height as u64;

@@ -184,6 +184,7 @@ pub fn options(width: u32, height: u32, traversal: &str) -> RenderOptions {
         background: glam::Vec3::ZERO,
         keep_depth: true,
         keep_normals: true,
+        keep_time: false,
     }
 }
 
