@@ -6,9 +6,9 @@
 //! shading run on lanes, bit for bit the per-pixel versions, which take the rest. A band of
 //! two image rows (one row of packets) is one task on rayon's threads, which are started once
 //! per thread count and kept; the frame's buffers are filled on those threads too (the depth
-//! and normal maps, and the packets' times, only where the options keep them), and each band writes its own rows of
-//! them. Every pixel depends on nothing but its ray, so the image is bit for bit the same for
-//! every thread count.
+//! and normal maps, and the packets' times, only where the options keep them), and each band
+//! writes its own rows of them. Every pixel depends on nothing but its ray, so the image is bit
+//! for bit the same for every thread count.
 
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
@@ -81,8 +81,8 @@ pub struct Frame {
     pub depth: Vec<f32>,
     pub normals: Vec<[f32; 3]>,
     /// Per pixel, the nanoseconds its 4×2 packet took to trace, find its normals and shade
-    /// (the same over the packet's pixels; 0 where no ray was made). The clock is read twice a
-    /// packet, a few dozen nanoseconds of each packet's time.
+    /// (the same over the packet's pixels; 0 where no ray was made). The clock is read before
+    /// and after each packet, so a time holds part of one clock reading too.
     pub time: Vec<f32>,
     pub rgb: Vec<[u8; 3]>,
     pub hits: u64,
