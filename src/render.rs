@@ -367,7 +367,11 @@ impl<'a> Renderer<'a> {
                         };
                         for x0 in (0..w).step_by(TILE as usize) {
                             if self.seen.meets(x0, x0 + TILE, out.y0, out.y0 + BAND) {
-                                self.tile(&primary, x0, &mut out, scratch);
+                                if self.opts.keep_time {
+                                    self.tile::<true>(&primary, x0, &mut out, scratch);
+                                } else {
+                                    self.tile::<false>(&primary, x0, &mut out, scratch);
+                                }
                             }
                         }
                         (std::mem::take(&mut scratch.counters), out.hits)
@@ -393,7 +397,15 @@ impl<'a> Renderer<'a> {
     /// Traces and shades the tile at column `x0` of a band, in 4×2 blocks. (Kept out of line:
     /// it is the unit a profile of the render loop looks for.)
     #[inline(never)]
-    fn tile(&self, primary: &PrimaryRays, x0: u32, out: &mut Band, scratch: &mut Scratch) {
+    /// With `TIMED`, each packet's time goes to `out.time`; the untimed loop reads no clock and
+    /// tests nothing for it.
+    fn tile<const TIMED: bool>(
+        &self,
+        primary: &PrimaryRays,
+        x0: u32,
+        out: &mut Band,
+        scratch: &mut Scratch,
+    ) {
         let (w, h) = (self.opts.width, self.opts.height);
         let (x1, y1) = ((x0 + TILE).min(w), (out.y0 + BAND).min(h));
         for by in (out.y0..y1).step_by(BLOCK_H as usize) {
@@ -401,7 +413,7 @@ impl<'a> Renderer<'a> {
                 if !self.seen.meets(bx, bx + BLOCK_W, by, by + BLOCK_H) {
                     continue;
                 }
-                let start = (!out.time.is_empty()).then(Instant::now);
+                let start = TIMED.then(Instant::now);
                 'block: {
                     let px = |l: usize| (bx + l as u32 % BLOCK_W, by + l as u32 / BLOCK_W);
                     let inside = |l: usize| px(l).0 < x1 && px(l).1 < y1;
