@@ -580,18 +580,22 @@ pub fn load_voxels(
         rest &= !lanes;
     }
     if rest == 0 {
-        let mut loaded = 0;
-        for &(voxel, lanes) in &groups[..count] {
-            let m = mask(lanes);
-            for (c, block) in corners.iter_mut().zip(blocks) {
+        // Each slot's corners are blended in registers and stored once, whole: a blend into
+        // memory would compile to masked stores, which some x86 cores run microcoded, far
+        // slower than a plain store.
+        for (c, block) in corners.iter_mut().zip(blocks) {
+            let mut v = *c;
+            for &(voxel, lanes) in &groups[..count] {
+                let m = mask(lanes);
                 let new = crate::sample::trilinear::corners(block, voxel as usize, side);
-                for (ck, nk) in c.iter_mut().zip(new) {
-                    *ck = select(m, splat(nk), *ck);
+                for (vk, nk) in v.iter_mut().zip(new) {
+                    *vk = select(m, splat(nk), *vk);
                 }
             }
-            loaded |= lanes;
+            *c = v;
         }
-        loaded
+        // The groups may take in lanes outside `want` that are at the same voxels.
+        groups[..count].iter().fold(0, |m, &(_, lanes)| m | lanes)
     } else {
         let offsets = {
             let (s, s2) = (side as u32, (side * side) as u32);
