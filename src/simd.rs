@@ -95,6 +95,31 @@ pub fn broadcast_lane(v: F8, l: usize) -> F8 {
     }
 }
 
+/// Lane `l` of the result is lane `(l - r) mod 8` of `v` (`r < LANES`).
+#[inline(always)]
+pub fn rotate_lanes(v: F8, r: usize) -> F8 {
+    let from = |l: usize| ((l + LANES - r) % LANES) as i32;
+    #[cfg(target_feature = "avx2")]
+    {
+        use std::arch::x86_64::{__m256, _mm256_permutevar8x32_ps, _mm256_setr_epi32};
+        let v: __m256 = bytemuck::cast(v);
+        let (i0, i1, i2, i3) = (from(0), from(1), from(2), from(3));
+        let (i4, i5, i6, i7) = (from(4), from(5), from(6), from(7));
+        // SAFETY: the build targets AVX2 (this block is compiled only then).
+        let r = unsafe {
+            _mm256_permutevar8x32_ps(v, _mm256_setr_epi32(i0, i1, i2, i3, i4, i5, i6, i7))
+        };
+        bytemuck::cast(r)
+    }
+    #[cfg(not(target_feature = "avx2"))]
+    {
+        let x = arr(v);
+        F8::from(std::array::from_fn::<f32, LANES, _>(|l| {
+            x[from(l) as usize]
+        }))
+    }
+}
+
 /// Lane-wise `1 / d` with zero components mapped to an infinity of the same sign, so that no
 /// lane divides by zero.
 #[inline(always)]
@@ -182,6 +207,28 @@ mod tests {
                 arr(broadcast_lane(v, l)).map(f32::to_bits),
                 want,
                 "lane {l}"
+            );
+        }
+    }
+
+    #[test]
+    fn rotate_lanes_moves_each_lane_up_by_r() {
+        let x = [
+            1.5,
+            -0.0,
+            0.0,
+            f32::INFINITY,
+            -3.25,
+            7.0,
+            f32::MIN_POSITIVE,
+            -1e30,
+        ];
+        for r in 0..LANES {
+            let want: [u32; LANES] = std::array::from_fn(|l| x[(l + LANES - r) % LANES].to_bits());
+            assert_eq!(
+                arr(rotate_lanes(F8::from(x), r)).map(f32::to_bits),
+                want,
+                "rotation by {r}"
             );
         }
     }

@@ -11,7 +11,8 @@
 use crate::cells::CellGrid;
 use crate::csg::{MAX_STACK, Op, Short};
 use crate::simd::{
-    F8, LANES, arr, bits, broadcast_lane, eq, gather_corners, ge, le, lt, mask, select, splat,
+    F8, LANES, arr, bits, broadcast_lane, eq, gather_corners, ge, le, lt, mask, rotate_lanes,
+    select, splat,
 };
 
 use super::{
@@ -569,17 +570,23 @@ pub fn load_voxels(
     corners: &mut [[F8; 8]],
 ) -> u32 {
     let idx: [u32; LANES] = bytemuck::cast(base.fast_trunc_int());
-    let mut groups = [(0u32, 0u32); GROUPS];
-    let mut count = 0;
-    let mut rest = want;
-    while rest != 0 && count < GROUPS {
-        let lane = rest.trailing_zeros() as usize;
-        let (voxel, lanes) = (idx[lane], bits(eq(base, broadcast_lane(base, lane))));
-        groups[count] = (voxel, lanes);
-        count += 1;
-        rest &= !lanes;
+    // The first wanted lane at each voxel leads its group. Comparing each lane with all
+    // others at once, by rotations, is shorter than finding the groups one after another,
+    // where each waits for the lanes the one before took.
+    let mut later = 0u32;
+    for r in 1..LANES {
+        later |= bits(eq(base, rotate_lanes(base, r))) & (want << r);
     }
-    if rest == 0 {
+    let mut leaders = want & !later;
+    if leaders.count_ones() as usize <= GROUPS {
+        let mut groups = [(0u32, 0u32); GROUPS];
+        let mut count = 0;
+        while leaders != 0 {
+            let lane = leaders.trailing_zeros() as usize;
+            groups[count] = (idx[lane], bits(eq(base, broadcast_lane(base, lane))));
+            count += 1;
+            leaders &= leaders - 1;
+        }
         // Each slot's corners are blended in registers and stored once, whole: a blend into
         // memory would compile to masked stores, which some x86 cores run microcoded, far
         // slower than a plain store.
