@@ -412,25 +412,32 @@ fn srgb_decode(s: f32) -> f32 {
     }
 }
 
-/// The linear values at which the 8-bit code steps from k − 1 to k, for k = 1..=255: encoding
-/// becomes a binary search instead of a `powf` per channel.
-fn srgb_steps() -> &'static [f32; 255] {
-    static STEPS: std::sync::OnceLock<[f32; 255]> = std::sync::OnceLock::new();
-    STEPS.get_or_init(|| std::array::from_fn(|k| srgb_decode((k as f32 + 0.5) / 255.0)))
+/// Entry `k` is the linear value at which the 8-bit code steps from k to k + 1, for
+/// k = 0..=254, and entry 255 is infinite (the top code never steps): encoding becomes a
+/// look-up instead of a `powf` per channel.
+fn srgb_steps() -> &'static [f32; 256] {
+    static STEPS: std::sync::OnceLock<[f32; 256]> = std::sync::OnceLock::new();
+    STEPS.get_or_init(|| {
+        std::array::from_fn(|k| match k {
+            255 => f32::INFINITY,
+            _ => srgb_decode((k as f32 + 0.5) / 255.0),
+        })
+    })
 }
 
 /// Bins of the linear range [0, 1] for [`to_srgb8`]'s first guess.
 const SRGB_BINS: usize = 4096;
 
-/// Per bin, the code at the bin's low end: encoding starts there and steps up past the few
-/// code steps inside the bin, which gives the binary search's answer without its branches.
+/// Per bin, the code at the bin's low end. Steps are at least 1 / (255 · 12.92) apart, more
+/// than a bin is wide, so at most one lies inside a bin: one comparison then finishes the
+/// code, with no search and no branch.
 fn srgb_bins() -> &'static [u8; SRGB_BINS + 1] {
     static BINS: std::sync::OnceLock<[u8; SRGB_BINS + 1]> = std::sync::OnceLock::new();
     BINS.get_or_init(|| {
         let steps = srgb_steps();
         std::array::from_fn(|i| {
             let x = i as f32 / SRGB_BINS as f32;
-            steps.partition_point(|&t| t <= x) as u8
+            steps[..255].partition_point(|&t| t <= x) as u8
         })
     })
 }
@@ -440,23 +447,15 @@ pub fn to_srgb8(c: Vec3) -> [u8; 3] {
     let (steps, bins) = (srgb_steps(), srgb_bins());
     let enc = |x: f32| {
         let x = if x.is_nan() { 0.0 } else { x.clamp(0.0, 1.0) };
-        // The bin's low end is at most x (the product rounds, hence the check), so its code
-        // is at most x's; count the steps from there up to x.
-        let mut bin = (x * SRGB_BINS as f32) as usize;
-        if bin as f32 / SRGB_BINS as f32 > x {
-            bin -= 1;
-        }
-        let mut code = bins[bin] as usize;
-        while code < steps.len() && steps[code] <= x {
-            code += 1;
-        }
-        code as u8
+        // The bin count is a power of two, so the product is exact and the bin holds x.
+        let code = bins[(x * SRGB_BINS as f32) as usize] as usize;
+        (code + (steps[code] <= x) as usize) as u8
     };
     [enc(c.x), enc(c.y), enc(c.z)]
 }
 
 /// The lane twin of [`to_srgb8`] for 8 pixels, bit for bit: the bins and the steps looked up
-/// per lane, the clamps and the step count on lanes.
+/// per lane, the clamps and the bin on lanes.
 pub fn to_srgb8_x8(c: &[F8; 3]) -> [[u8; 3]; LANES] {
     let (steps, bins) = (srgb_steps(), srgb_bins());
     let mut out = [[0u8; 3]; LANES];
@@ -466,15 +465,10 @@ pub fn to_srgb8_x8(c: &[F8; 3]) -> [[u8; 3]; LANES] {
         let x = select(eq(x, x), x, splat(0.0))
             .fast_max(splat(0.0))
             .fast_min(splat(1.0));
-        let bin = (x * n).trunc();
-        let bin = select(lt(x, bin / n), bin - splat(1.0), bin);
-        let (x, bin) = (arr(x), arr(bin));
+        let (x, bin) = (arr(x), arr((x * n).trunc()));
         for l in 0..LANES {
-            let mut code = bins[bin[l] as usize] as usize;
-            while code < steps.len() && steps[code] <= x[l] {
-                code += 1;
-            }
-            out[l][a] = code as u8;
+            let code = bins[bin[l] as usize] as usize;
+            out[l][a] = (code + (steps[code] <= x[l]) as usize) as u8;
         }
     }
     out
@@ -505,6 +499,20 @@ mod tests {
         }
     }
 
+    #[test]
+    fn no_srgb_bin_holds_two_steps() {
+        // The one comparison after the bin look-up relies on it.
+        let steps = &srgb_steps()[..255];
+        for i in 0..SRGB_BINS {
+            let (lo, hi) = (
+                i as f32 / SRGB_BINS as f32,
+                (i + 1) as f32 / SRGB_BINS as f32,
+            );
+            let inside = steps.iter().filter(|&&t| lo < t && t < hi).count();
+            assert!(inside <= 1, "bin {i} holds {inside} steps");
+        }
+    }
+
     /// sRGB encoding of a linear value in [0, 1], the formula the step table replaces.
     fn srgb_encode(x: f32) -> f32 {
         if x <= 0.003_130_8 {
@@ -529,7 +537,7 @@ mod tests {
         }
         assert_eq!(to_srgb8(Vec3::new(0.0, 1.0, 2.0)), [0, 255, 255]);
         // The binned lookup gives the binary search's code, at and around every step.
-        let steps = srgb_steps();
+        let steps = &srgb_steps()[..255];
         for &t in steps.iter() {
             for x in [t, t.next_down(), t.next_up(), t * 0.999, t * 1.001] {
                 let want = steps.partition_point(|&s| s <= x.clamp(0.0, 1.0)) as u8;
