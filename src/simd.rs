@@ -145,21 +145,15 @@ pub const LEVEL: &str = if cfg!(all(target_feature = "avx2", target_feature = "f
     "scalar, 8 x f32 lanes emulated"
 };
 
-/// `out[k]` lane `i` = `data[base[i] + offsets[k]]`: the 8 corners of 8 voxels. The corners
-/// come in x-neighbour pairs (`offsets[2j + 1] == offsets[2j] + 1`), so each lane's 8 corners
-/// are 4 two-float loads into one vector, and the 8 lane vectors are transposed into corner
-/// vectors in registers. (AVX2 hardware gathers and lane-by-lane inserts measured slower.)
+/// `out[k]` lane `i` = corner `k` of the voxel at `base[i]` of a block of `side`³ values, in
+/// the order of [`crate::sample::trilinear::corners`]. Each lane's 8 corners are loaded into
+/// one vector with two bounds checks, one per z layer, and the 8 lane vectors are transposed
+/// into corner vectors in registers. (AVX2 hardware gathers and lane-by-lane inserts
+/// measured slower.)
 #[inline(always)]
-pub fn gather_corners(data: &[f32], base: &[u32; LANES], offsets: &[u32; 8]) -> [F8; 8] {
-    debug_assert!((0..4).all(|j| offsets[2 * j + 1] == offsets[2 * j] + 1));
-    let o = [0, 2, 4, 6].map(|k| offsets[k] as usize);
-    let mut per_lane = [splat(0.0); LANES];
-    for (v, &b) in per_lane.iter_mut().zip(base) {
-        let l = &data[b as usize..];
-        let pair = |k: usize| -> [f32; 2] { [l[o[k]], l[o[k] + 1]] };
-        let (p0, p1, p2, p3) = (pair(0), pair(1), pair(2), pair(3));
-        *v = F8::from([p0[0], p0[1], p1[0], p1[1], p2[0], p2[1], p3[0], p3[1]]);
-    }
+pub fn gather_corners(data: &[f32], base: &[u32; LANES], side: usize) -> [F8; 8] {
+    let per_lane =
+        base.map(|b| F8::from(crate::sample::trilinear::corners(data, b as usize, side)));
     F8::transpose(per_lane)
 }
 
@@ -181,7 +175,7 @@ mod tests {
                 let k = (seed * 31 + l as u32 * 17) % 64;
                 k % 4 + side * (k / 4 % 4 + side * (k / 16))
             });
-            let got = gather_corners(&data, &base, &offsets);
+            let got = gather_corners(&data, &base, side as usize);
             for (k, &o) in offsets.iter().enumerate() {
                 let want: [f32; LANES] = std::array::from_fn(|l| data[(base[l] + o) as usize]);
                 assert_eq!(arr(got[k]), want, "corner {k}, bases {base:?}");

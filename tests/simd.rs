@@ -478,8 +478,6 @@ fn gather_corners_matches_scalar_corners() {
             .map(|_| f32::from_bits(rng.u64() as u32))
             .collect();
         let s2 = side * side;
-        let offsets =
-            [0, 1, side, side + 1, s2, s2 + 1, s2 + side, s2 + side + 1].map(|o| o as u32);
         let voxel = |rng: &mut Rng| {
             let v = [0; 3].map(|_| rng.below(side - 1));
             v[0] + side * (v[1] + side * v[2])
@@ -497,7 +495,7 @@ fn gather_corners_matches_scalar_corners() {
                 }),
                 _ => std::array::from_fn(|_| voxel(&mut rng)),
             };
-            let got = gather_corners(&block, &base.map(|b| b as u32), &offsets).map(arr);
+            let got = gather_corners(&block, &base.map(|b| b as u32), side).map(arr);
             for (l, &b) in base.iter().enumerate() {
                 let want = corners(&block, b, side);
                 for c in 0..8 {

@@ -243,8 +243,6 @@ struct Sampler8<'a> {
     /// The last voxel index along each axis (`ext - 1`).
     last: [F8; 3],
     rays: &'a Rays8,
-    /// Block offsets of a voxel's 8 corners from its low corner.
-    offsets: [u32; 8],
     /// The cell's gradient bound and largest grid coordinate, for `Skip8`.
     bound: glam::Vec3,
     hi: f32,
@@ -317,10 +315,6 @@ impl<'a> Sampler8<'a> {
             ext: ext.to_array().map(splat),
             last: (ext - glam::Vec3::ONE).to_array().map(splat),
             rays,
-            offsets: {
-                let (s, s2) = (cells.side as u32, (cells.side * cells.side) as u32);
-                [0, 1, s, s + 1, s2, s2 + 1, s2 + s, s2 + s + 1]
-            },
             bound: cells.gradient_bound[c],
             hi: cells.hi[c].max_element(),
             // Nothing cached yet: whatever `corners` holds is never read before a load.
@@ -342,8 +336,8 @@ impl<'a> Sampler8<'a> {
             e.run(|s| interpolate8(&c[s], f))
         } else {
             let idx: [u32; LANES] = bytemuck::cast(base.fast_trunc_int());
-            let (blocks, offsets) = (&self.blocks, &self.offsets);
-            e.run(|s| interpolate8(&gather_corners(blocks[s], &idx, offsets), f))
+            let (blocks, side) = (&self.blocks, self.side);
+            e.run(|s| interpolate8(&gather_corners(blocks[s], &idx, side), f))
         }
     }
 
@@ -577,42 +571,53 @@ pub fn load_voxels(
     for r in 1..LANES {
         later |= bits(eq(base, rotate_lanes(base, r))) & (want << r);
     }
-    let mut leaders = want & !later;
-    if leaders.count_ones() as usize <= GROUPS {
-        let mut groups = [(0u32, 0u32); GROUPS];
-        let mut count = 0;
-        while leaders != 0 {
-            let lane = leaders.trailing_zeros() as usize;
-            groups[count] = (idx[lane], bits(eq(base, broadcast_lane(base, lane))));
-            count += 1;
-            leaders &= leaders - 1;
+    let leaders = want & !later;
+    let count = leaders.count_ones() as usize;
+    if count <= GROUPS {
+        // The first three leaders without a loop (a spare one is lane 7's group, unused):
+        // the loops below then run a fixed number of times, and branch only once, on
+        // `count`, where a loop's exit would be mispredicted once per slot.
+        let r1 = leaders & leaders.wrapping_sub(1);
+        let r2 = r1 & r1.wrapping_sub(1);
+        let lanes = [leaders, r1, r2].map(|r| (r.trailing_zeros() as usize).min(LANES - 1));
+        let groups = lanes.map(|l| (idx[l], bits(eq(base, broadcast_lane(base, l)))));
+        match count {
+            0 | 1 => blend_groups::<1>(blocks, side, &groups, corners),
+            2 => blend_groups::<2>(blocks, side, &groups, corners),
+            _ => blend_groups::<3>(blocks, side, &groups, corners),
         }
-        // Each slot's corners are blended in registers and stored once, whole: a blend into
-        // memory would compile to masked stores, which some x86 cores run microcoded, far
-        // slower than a plain store.
-        for (c, block) in corners.iter_mut().zip(blocks) {
-            let mut v = *c;
-            for &(voxel, lanes) in &groups[..count] {
-                let m = mask(lanes);
-                let new = crate::sample::trilinear::corners(block, voxel as usize, side);
-                for (vk, nk) in v.iter_mut().zip(new) {
-                    *vk = select(m, splat(nk), *vk);
-                }
-            }
-            *c = v;
-        }
-        // The groups may take in lanes outside `want` that are at the same voxels.
-        groups[..count].iter().fold(0, |m, &(_, lanes)| m | lanes)
     } else {
-        let offsets = {
-            let (s, s2) = (side as u32, (side * side) as u32);
-            [0, 1, s, s + 1, s2, s2 + 1, s2 + s, s2 + s + 1]
-        };
         for (c, block) in corners.iter_mut().zip(blocks) {
-            *c = gather_corners(block, &idx, &offsets);
+            *c = gather_corners(block, &idx, side);
         }
         (1 << LANES) - 1
     }
+}
+
+/// Blends the corners of the first `G` of `groups` (voxel, lanes) into each slot's corners,
+/// and returns the lanes they set: all lanes at those voxels, wanted or not.
+#[inline(always)]
+fn blend_groups<const G: usize>(
+    blocks: &[&[f32]],
+    side: usize,
+    groups: &[(u32, u32); GROUPS],
+    corners: &mut [[F8; 8]],
+) -> u32 {
+    // Each slot's corners are blended in registers and stored once, whole: a blend into
+    // memory would compile to masked stores, which some x86 cores run microcoded, far slower
+    // than a plain store.
+    for (c, block) in corners.iter_mut().zip(blocks) {
+        let mut v = *c;
+        for &(voxel, lanes) in &groups[..G] {
+            let m = mask(lanes);
+            let new = crate::sample::trilinear::corners(block, voxel as usize, side);
+            for (vk, nk) in v.iter_mut().zip(new) {
+                *vk = select(m, splat(nk), *vk);
+            }
+        }
+        *c = v;
+    }
+    groups[..G].iter().fold(0, |m, &(_, lanes)| m | lanes)
 }
 
 /// The analytic gradient of the trilinear interpolant on lanes, the twin of
