@@ -431,8 +431,9 @@ const SRGB_BINS: usize = 4096;
 /// Per bin, the code at the bin's low end. Steps are at least 1 / (255 · 12.92) apart, more
 /// than a bin is wide, so at most one lies inside a bin: one comparison then finishes the
 /// code, with no search and no branch.
-fn srgb_bins() -> &'static [u8; SRGB_BINS + 1] {
-    static BINS: std::sync::OnceLock<[u8; SRGB_BINS + 1]> = std::sync::OnceLock::new();
+/// Three bytes of padding follow the last bin, so that a 4-byte read at any bin stays inside.
+fn srgb_bins() -> &'static [u8; SRGB_BINS + 4] {
+    static BINS: std::sync::OnceLock<[u8; SRGB_BINS + 4]> = std::sync::OnceLock::new();
     BINS.get_or_init(|| {
         let steps = srgb_steps();
         std::array::from_fn(|i| {
@@ -454,8 +455,8 @@ pub fn to_srgb8(c: Vec3) -> [u8; 3] {
     [enc(c.x), enc(c.y), enc(c.z)]
 }
 
-/// The lane twin of [`to_srgb8`] for 8 pixels, bit for bit: the bins and the steps looked up
-/// per lane, the clamps and the bin on lanes.
+/// The lane twin of [`to_srgb8`] for 8 pixels, bit for bit, all on lanes: the bins and the
+/// steps are gathered (looked up lane by lane in builds without AVX2).
 pub fn to_srgb8_x8(c: &[F8; 3]) -> [[u8; 3]; LANES] {
     let (steps, bins) = (srgb_steps(), srgb_bins());
     let mut out = [[0u8; 3]; LANES];
@@ -465,10 +466,37 @@ pub fn to_srgb8_x8(c: &[F8; 3]) -> [[u8; 3]; LANES] {
         let x = select(eq(x, x), x, splat(0.0))
             .fast_max(splat(0.0))
             .fast_min(splat(1.0));
-        let (x, bin) = (arr(x), arr((x * n).trunc()));
-        for l in 0..LANES {
-            let code = bins[bin[l] as usize] as usize;
-            out[l][a] = (code + (steps[code] <= x[l]) as usize) as u8;
+        // `x · n` is exact (a power of two), in [0, SRGB_BINS].
+        let bin = (x * n).fast_trunc_int();
+        #[cfg(target_feature = "avx2")]
+        let code: [i32; LANES] = {
+            use std::arch::x86_64::*;
+            // SAFETY: the build targets AVX2 (this block is compiled only then). Each lane
+            // reads 4 bytes at a bin in 0..=SRGB_BINS, inside `bins` with its padding, and
+            // then the step of a code in 0..=255, inside `steps`.
+            let up = unsafe {
+                let bin: __m256i = bytemuck::cast(bin);
+                let raw = _mm256_i32gather_epi32::<1>(bins.as_ptr().cast(), bin);
+                let code = _mm256_and_si256(raw, _mm256_set1_epi32(0xff));
+                let step = _mm256_i32gather_ps::<4>(steps.as_ptr(), code);
+                // A true lane is -1: subtracting it steps the code up.
+                _mm256_sub_epi32(
+                    code,
+                    _mm256_castps_si256(_mm256_cmp_ps::<_CMP_LE_OQ>(step, bytemuck::cast(x))),
+                )
+            };
+            bytemuck::cast(up)
+        };
+        #[cfg(not(target_feature = "avx2"))]
+        let code: [i32; LANES] = {
+            let (x, bin): ([f32; LANES], [i32; LANES]) = (arr(x), bytemuck::cast(bin));
+            std::array::from_fn(|l| {
+                let code = bins[bin[l] as usize] as usize;
+                (code + (steps[code] <= x[l]) as usize) as i32
+            })
+        };
+        for (o, &c) in out.iter_mut().zip(&code) {
+            o[a] = c as u8;
         }
     }
     out

@@ -152,8 +152,11 @@ pub const LEVEL: &str = if cfg!(all(target_feature = "avx2", target_feature = "f
 /// measured slower.)
 #[inline(always)]
 pub fn gather_corners(data: &[f32], base: &[u32; LANES], side: usize) -> [F8; 8] {
-    let per_lane =
-        base.map(|b| F8::from(crate::sample::trilinear::corners(data, b as usize, side)));
+    // A loop rather than `base.map`, which the compiler left as a call.
+    let mut per_lane = [splat(0.0); LANES];
+    for (v, &b) in per_lane.iter_mut().zip(base) {
+        *v = F8::from(crate::sample::trilinear::corners(data, b as usize, side));
+    }
     F8::transpose(per_lane)
 }
 
