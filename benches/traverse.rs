@@ -46,7 +46,7 @@ fn traverse(c: &mut Criterion) {
                         let h = v
                             .imp
                             .trace_packet(&iso, black_box(p), &settings, &mut scratch);
-                        hits += h.iter().filter(|h| h.is_some()).count() as u32;
+                        hits += h.hits.iter().filter(|h| h.is_some()).count() as u32;
                     }
                     hits
                 })

@@ -216,11 +216,12 @@ impl<'a> Renderer<'a> {
             t1: arr(exit),
             valid,
         };
-        let hits = self
-            .opts
-            .traversal
-            .imp
-            .trace_packet(self.iso, &p, &self.opts.settings, scratch);
+        let found =
+            self.opts
+                .traversal
+                .imp
+                .trace_packet(self.iso, &p, &self.opts.settings, scratch);
+        let hits = found.hits;
         // A hit at the box entry of a ray from outside the box is on a cut face.
         let mut faces = [None; LANES];
         let (mut t, mut cell, mut lanes) = ([0.0; LANES], [0; LANES], 0u32);
@@ -247,6 +248,7 @@ impl<'a> Renderer<'a> {
                 &cell,
                 lanes,
                 &mut scratch.corners,
+                (found.grad, found.graded),
             )
         } else {
             ([splat(0.0); 3], 0)

@@ -12,9 +12,7 @@ use glam::{DVec3, Vec3};
 
 use crate::cells::CellGrid;
 use crate::csg::Op;
-use crate::sample::packet::{
-    CACHED, Corners8, Rays8, decider8, gradient8, interpolate8, load_voxels, locate8,
-};
+use crate::sample::packet::{CACHED, Corners8, Rays8, load_voxels, locate8, slot_gradient8};
 use crate::sample::{CellHit, GridRay, trilinear};
 use crate::scene::{Light, Material};
 use crate::simd::{F8, LANES, arr, bits, eq, finite, le, lt, mask, select, splat};
@@ -133,9 +131,11 @@ fn gradient(cells: &CellGrid, cell: u32, p: Vec3) -> Vec3 {
 }
 
 /// The lane twin of [`normal`] with the gradient method, bit for bit: lane `l` of `lanes` hit
-/// cell `cell[l]` at `t[l]` (not on a face of the grid box). Lanes are taken a hit cell at a
-/// time, with `room` for the corners. Returns the normals and the lanes done; the others (no
-/// gradient, or a cell of more fields than `room` holds) are left to [`normal`].
+/// cell `cell[l]` at `t[l]` (not on a face of the grid box). The lanes of `known.1` come with
+/// their gradient in grid units (`known.0`, as the packet sampler found it); the others are
+/// taken a hit cell at a time, with `room` for the corners. Returns the normals and the lanes
+/// done; the others (no gradient, or a cell of more fields than `room` holds) are left to
+/// [`normal`].
 pub fn gradient_normals8(
     cells: &CellGrid,
     rays: &Rays8,
@@ -143,10 +143,11 @@ pub fn gradient_normals8(
     cell: &[u32; LANES],
     lanes: u32,
     room: &mut Corners8,
+    known: ([F8; 3], u32),
 ) -> ([F8; 3], u32) {
-    let mut g = [splat(0.0); 3];
-    let mut done = 0u32;
-    let mut rest = lanes;
+    let mut done = known.1 & lanes;
+    let mut g = known.0.map(|x| select(mask(done), x, splat(0.0)));
+    let mut rest = lanes & !done;
     while rest != 0 {
         let c = cell[rest.trailing_zeros() as usize];
         let here = (0..LANES).fold(0, |m, l| m | ((cell[l] == c) as u32) << l) & rest;
@@ -172,20 +173,8 @@ pub fn gradient_normals8(
         }
         let corners = &mut room.corners[..n];
         load_voxels(&blocks[..n], cells.side, base, here, corners);
-        let mut vals = [splat(0.0); CACHED];
-        for (val, cs) in vals.iter_mut().zip(corners.iter()) {
-            *val = interpolate8(cs, f);
-        }
-        let (decider, negated) = decider8(prog, &vals[..n]);
-        let mut chosen = corners[0];
-        for (s, cs) in corners.iter().enumerate().skip(1) {
-            let take = eq(decider, splat(s as f32));
-            for (ck, &sk) in chosen.iter_mut().zip(cs) {
-                *ck = select(take, sk, *ck);
-            }
-        }
-        for (ga, d) in g.iter_mut().zip(gradient8(&chosen, f)) {
-            *ga = select(m, select(negated, -d, d), *ga);
+        for (ga, d) in g.iter_mut().zip(slot_gradient8(prog, corners, f)) {
+            *ga = select(m, d, *ga);
         }
         done |= here;
     }

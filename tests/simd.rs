@@ -25,8 +25,9 @@ use isocast::sample::packet::{
 use isocast::sample::trilinear::{corners, gradient, interpolate};
 use isocast::sample::{CellHit, CellSampler, GridRay, Refine, SampleSettings};
 use isocast::scene::{BUILTIN, CameraSpec, Scene};
+use isocast::shade::gradient_normals8;
 use isocast::simd::{F8, LANES, arr, gather_corners, inverse};
-use isocast::traverse::{self, Isosurface, RayPacket, Scratch};
+use isocast::traverse::{self, Isosurface, PacketHits, RayPacket, Scratch};
 use support::*;
 
 /// Equal bits, or both NaN: which NaN payload an operation returns is not part of any
@@ -959,7 +960,9 @@ fn check_packet(
     });
     for name in ["kd-packet", "kd-hybrid"] {
         let v = traverse::find(name).expect("packet variants are registered");
-        let got = v.imp.trace_packet(iso, p, settings, scratch);
+        let found = v.imp.trace_packet(iso, p, settings, scratch);
+        check_gradients(&format!("{label}: {name}"), iso, p, &found);
+        let got = found.hits;
         for l in 0..LANES {
             if same_hit(&got[l], &want[l])
                 || cell_dependent_tie(iso, &p.rays[l], &got[l], &want[l], settings)
@@ -986,6 +989,38 @@ fn check_packet(
         }
     }
     want.iter().filter(|h| h.is_some()).count()
+}
+
+/// The gradients a packet variant hands over for its `graded` lanes give the normals that
+/// `gradient_normals8` finds from scratch, bit for bit; returns the number of graded lanes.
+fn check_gradients(label: &str, iso: &Isosurface, p: &RayPacket, found: &PacketHits) -> usize {
+    let (mut t, mut cell, mut hit) = ([0.0; LANES], [0; LANES], 0u32);
+    for (l, h) in found.hits.iter().enumerate() {
+        if let Some(h) = h {
+            (t[l], cell[l], hit) = (h.t, h.cell, hit | 1 << l);
+        }
+    }
+    assert_eq!(
+        found.graded & !hit,
+        0,
+        "{label}: a graded lane without a hit"
+    );
+    let mut room = Corners8::default();
+    let known = (found.grad, found.graded);
+    let (given, given_done) =
+        gradient_normals8(&iso.cells, &p.soa, &t, &cell, hit, &mut room, known);
+    let none = ([F8::splat(0.0); 3], 0);
+    let (fresh, fresh_done) =
+        gradient_normals8(&iso.cells, &p.soa, &t, &cell, hit, &mut room, none);
+    assert_eq!(given_done, fresh_done, "{label}: lanes with a normal");
+    let (given, fresh) = (given.map(arr), fresh.map(arr));
+    for l in 0..LANES {
+        if fresh_done & (1 << l) != 0 {
+            let bits = |n: &[[f32; LANES]; 3]| n.map(|a| a[l].to_bits());
+            assert_eq!(bits(&given), bits(&fresh), "{label}: lane {l} normal");
+        }
+    }
+    found.graded.count_ones() as usize
 }
 
 /// Every 4×2 block of a camera's primary rays, blocks at the image edge with lanes missing.
@@ -1034,6 +1069,44 @@ fn inside_camera(rng: &mut Rng) -> CameraSpec {
         target: eye + rng.unit(),
         up: rng.unit(),
         fov_y: 70.0,
+    }
+}
+
+#[test]
+fn packet_samplers_hand_over_the_renderers_gradients() {
+    // With the default settings the packet sampler keeps its cells' corners, so it grades
+    // most hits; each graded normal must be the one found from scratch.
+    let settings = SampleSettings::default();
+    for b in BUILTIN {
+        let scene = builtin(b.name);
+        let iso = build_with(&scene, 4);
+        let (w, h) = (64, 48);
+        let cam = camera_for(&scene, None, w, h);
+        let mut scratch = Scratch::default();
+        let (mut hits, mut graded) = (0, 0);
+        for v in ["kd-packet", "kd-hybrid"] {
+            let imp = traverse::find(v)
+                .expect("packet variants are registered")
+                .imp;
+            for by in (0..h).step_by(2) {
+                for bx in (0..w).step_by(4) {
+                    let rays: [Option<GridRay>; LANES] = std::array::from_fn(|l| {
+                        let (x, y) = (bx + l as u32 % 4, by + l as u32 / 4);
+                        Some(cam.ray(x, y).to_grid(&scene.grid))
+                    });
+                    let p = packet(&iso, &rays);
+                    let found = imp.trace_packet(&iso, &p, &settings, &mut scratch);
+                    hits += found.hits.iter().filter(|h| h.is_some()).count();
+                    let label = format!("{} {v} block ({bx}, {by})", b.name);
+                    graded += check_gradients(&label, &iso, &p, &found);
+                }
+            }
+        }
+        assert!(
+            graded * 2 > hits,
+            "{}: {graded} of {hits} hits graded",
+            b.name
+        );
     }
 }
 
@@ -1400,13 +1473,14 @@ fn check_normals(label: &str, iso: &Isosurface, rng: &mut Rng, cells: &[u32]) ->
             GridRay { origin, dir }
         });
         let lanes_wanted = (rng.below(255) + 1) as u32;
-        let (normals, done) = isocast::shade::gradient_normals8(
+        let (normals, done) = gradient_normals8(
             &iso.cells,
             &Rays8::new(&rays),
             &t,
             &cell,
             lanes_wanted,
             &mut room,
+            ([F8::splat(0.0); 3], 0),
         );
         assert_eq!(
             done & !lanes_wanted,

@@ -30,6 +30,11 @@ pub struct Hits8 {
     pub hit: u32,
     /// Lanes whose first sample was already inside.
     pub entered: u32,
+    /// Lanes of `hit` whose `grad` is set: the field's gradient at the hit in grid units, as
+    /// [`shade::gradient_normals8`](crate::shade::gradient_normals8) finds it, taken while the
+    /// hit voxel's corners are at hand (cells whose corners are kept).
+    pub graded: u32,
+    pub grad: [F8; 3],
 }
 
 /// Room for the corner values a cell's lanes keep while they stay in their voxels; reused
@@ -182,6 +187,8 @@ pub fn first_hit_x8(
             t: arr(a),
             hit: want,
             entered: want,
+            graded: 0,
+            grad: [splat(0.0); 3],
         };
     }
     let slots = cells.cell_slots(cell);
@@ -212,6 +219,8 @@ pub fn scalar_lanes(
         t: [f32::INFINITY; LANES],
         hit: 0,
         entered: 0,
+        graded: 0,
+        grad: [splat(0.0); 3],
     };
     for l in 0..LANES {
         if want & (1 << l) == 0 {
@@ -251,6 +260,7 @@ struct Sampler8<'a> {
     /// its corners are not loaded again; they are the same values, so nothing else changes.
     cached: F8,
     corners: &'a mut [[F8; 8]; CACHED],
+    prog: &'a [Op],
 }
 
 /// A load whose lanes moved into at most this many voxels blends each voxel's corners into its
@@ -320,6 +330,7 @@ impl<'a> Sampler8<'a> {
             // Nothing cached yet: whatever `corners` holds is never read before a load.
             cached: splat(f32::NAN),
             corners,
+            prog: cells.program(cell),
         }
     }
 
@@ -424,11 +435,30 @@ impl<'a> Sampler8<'a> {
             let r = self.refine(&e, lo_t, lo_v, hi_t, hi_v, s.refine, bracketed);
             t_hit = select(mask(bracketed), r, t_hit);
         }
+        let (graded, grad) = if E::KEEP && found != 0 {
+            (found, self.gradient(t_hit, found))
+        } else {
+            (0, [splat(0.0); 3])
+        };
         Hits8 {
             t: arr(t_hit),
             hit: found,
             entered,
+            graded,
+            grad,
         }
+    }
+
+    /// The gradient at `t` of the lanes in `lanes`, from the kept corners (loaded where a
+    /// lane's hit voxel is not the one kept): the steps of `gradient_normals8`, so its bits.
+    #[inline]
+    fn gradient(&mut self, t: F8, lanes: u32) -> [F8; 3] {
+        let t = select(mask(lanes), t, splat(0.0));
+        let (base, f) = locate8(self.rays, t, &self.lo, &self.ext, &self.last, self.side_f);
+        if bits(eq(base, self.cached)) & lanes != lanes {
+            self.load(base, lanes);
+        }
+        slot_gradient8(self.prog, &self.corners[..self.nslots], f)
     }
 
     /// The lane twin of `super::refine`: the same steps, lanes frozen where the scalar loop
@@ -618,6 +648,26 @@ fn blend_groups<const G: usize>(
         *c = v;
     }
     groups[..G].iter().fold(0, |m, &(_, lanes)| m | lanes)
+}
+
+/// The gradient of a cell program on lanes at fractions `f` of the voxels whose slot corners
+/// are `corners`: the gradient of the slot that decides the value, negated where the program
+/// negates it (the lane twin of `shade::normal`'s gradient before scaling).
+#[inline]
+pub fn slot_gradient8(prog: &[Op], corners: &[[F8; 8]], f: [F8; 3]) -> [F8; 3] {
+    let mut vals = [splat(0.0); CACHED];
+    for (val, cs) in vals.iter_mut().zip(corners) {
+        *val = interpolate8(cs, f);
+    }
+    let (decider, negated) = decider8(prog, &vals[..corners.len()]);
+    let mut chosen = corners[0];
+    for (s, cs) in corners.iter().enumerate().skip(1) {
+        let take = eq(decider, splat(s as f32));
+        for (ck, &sk) in chosen.iter_mut().zip(cs) {
+            *ck = select(take, sk, *ck);
+        }
+    }
+    gradient8(&chosen, f).map(|d| select(negated, -d, d))
 }
 
 /// The analytic gradient of the trilinear interpolant on lanes, the twin of

@@ -4,9 +4,8 @@
 //! for one or two rays, which single rays do not.
 
 use super::kd_packet::trace_packet;
-use super::{Isosurface, RayPacket, Scratch, Traversal};
+use super::{Isosurface, PacketHits, RayPacket, Scratch, Traversal};
 use crate::sample::{CellHit, GridRay, SampleSettings};
-use crate::simd::LANES;
 
 /// Lanes at or below which the packet splits into single rays (chosen by measurement; see
 /// docs/PERFORMANCE.md).
@@ -33,7 +32,7 @@ impl Traversal for KdHybrid {
         p: &RayPacket,
         settings: &SampleSettings,
         scratch: &mut Scratch,
-    ) -> [Option<CellHit>; LANES] {
+    ) -> PacketHits {
         trace_packet(iso, p, settings, scratch, SINGLE_AT)
     }
 }

@@ -15,7 +15,7 @@
 //! the single-ray walk does; each lane visits exactly the nodes the single-ray walk visits.
 
 use super::kd::trace_range;
-use super::{Isosurface, RayPacket, Scratch, Traversal};
+use super::{Isosurface, PacketHits, RayPacket, Scratch, Traversal};
 use crate::kdtree::KdNode;
 use crate::ray::packet::{clip_box8_with, finite_axes};
 use crate::sample::packet::{first_hit_x8, scalar_lanes};
@@ -43,7 +43,7 @@ impl Traversal for KdPacket {
         p: &RayPacket,
         settings: &SampleSettings,
         scratch: &mut Scratch,
-    ) -> [Option<CellHit>; LANES] {
+    ) -> PacketHits {
         trace_packet(iso, p, settings, scratch, 0)
     }
 }
@@ -57,10 +57,10 @@ pub(super) fn trace_packet(
     settings: &SampleSettings,
     scratch: &mut Scratch,
     single_at: u32,
-) -> [Option<CellHit>; LANES] {
+) -> PacketHits {
     let out = [None; LANES];
     if p.valid == 0 {
-        return out;
+        return PacketHits::new(out);
     }
     let rays = &p.soa;
     // All lanes must agree on the direction's sign on every axis to walk together.
@@ -68,7 +68,7 @@ pub(super) fn trace_packet(
     for (a, n) in neg.iter_mut().enumerate() {
         let s = bits(rays.dir[a].is_sign_negative()) & p.valid;
         if s != 0 && s != p.valid {
-            return single_rays(
+            return PacketHits::new(single_rays(
                 iso,
                 p,
                 p.valid,
@@ -76,7 +76,7 @@ pub(super) fn trace_packet(
                 settings,
                 scratch,
                 out,
-            );
+            ));
         }
         *n = s != 0;
     }
@@ -90,6 +90,8 @@ pub(super) fn trace_packet(
     let mut best_t = inf;
     let mut best_enter = inf;
     let mut best_cell = splat(0.0);
+    let mut best_grad = [splat(0.0); 3];
+    let mut graded = 0u32;
     let mut entered = 0u32;
     let mut done = 0u32;
 
@@ -123,8 +125,13 @@ pub(super) fn trace_packet(
                 from = from.min(select(le(a, b), a, inf));
             }
             let from = arr(from);
+            // Lanes with a hit are done, so every graded lane keeps its hit.
             let found = collect(done, best_t, best_cell, entered);
-            return single_rays(iso, p, alive, &from, settings, scratch, found);
+            return PacketHits {
+                hits: single_rays(iso, p, alive, &from, settings, scratch, found),
+                graded: graded & !alive,
+                grad: best_grad,
+            };
         }
         crate::count!(scratch.counters.packet_steps += 1);
         crate::count!(scratch.counters.active_lanes += live.count_ones());
@@ -236,11 +243,19 @@ pub(super) fn trace_packet(
             // The cell index rides in the bits of a float lane: a blend, not a branch a lane.
             best_cell = select(m, F8::from(f32::from_bits(cell)), best_cell);
             entered = (entered & !take) | (h.entered & take);
+            graded = (graded & !take) | (h.graded & take);
+            for (g, &hg) in best_grad.iter_mut().zip(&h.grad) {
+                *g = select(m, hg, *g);
+            }
         }
         done |= bits(lt(best_t, inf)) & live;
         tmax = -inf;
     }
-    collect(done, best_t, best_cell, entered)
+    PacketHits {
+        hits: collect(done, best_t, best_cell, entered),
+        graded: graded & done,
+        grad: best_grad,
+    }
 }
 
 /// Orders a leaf's cells by their key, then index. Leaves hold a few cells, for which an

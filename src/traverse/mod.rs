@@ -75,6 +75,26 @@ impl RayPacket {
     }
 }
 
+/// What a packet's rays found: each lane's hit and, for the lanes of `graded` (some of those
+/// that hit), the field's gradient at the hit in grid units, where the sampler had it at
+/// hand (`sample::packet::Hits8`). The renderer finds the other lanes' normals itself.
+pub struct PacketHits {
+    pub hits: [Option<CellHit>; LANES],
+    pub graded: u32,
+    pub grad: [crate::simd::F8; 3],
+}
+
+impl PacketHits {
+    /// Hits without gradients.
+    pub fn new(hits: [Option<CellHit>; LANES]) -> PacketHits {
+        PacketHits {
+            hits,
+            graded: 0,
+            grad: [crate::simd::splat(0.0); 3],
+        }
+    }
+}
+
 pub trait Traversal: Sync {
     /// The first hit on `[t0, t1]` of a ray clipped to the grid box.
     fn trace(
@@ -94,13 +114,13 @@ pub trait Traversal: Sync {
         p: &RayPacket,
         settings: &SampleSettings,
         scratch: &mut Scratch,
-    ) -> [Option<CellHit>; LANES] {
-        std::array::from_fn(|l| {
+    ) -> PacketHits {
+        PacketHits::new(std::array::from_fn(|l| {
             if p.valid & (1 << l) == 0 {
                 return None;
             }
             self.trace(iso, &p.rays[l], p.t0[l], p.t1[l], settings, scratch)
-        })
+        }))
     }
 }
 
