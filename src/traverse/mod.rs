@@ -2,9 +2,10 @@
 //! and the registry that the command line, the tests and the benchmarks all read.
 //!
 //! Every variant sees the same input: a grid-space ray already clipped to the grid box
-//! (`[t0, t1]`), and the same [`SampleSettings`]; it returns the first [`CellHit`]. Cell
-//! sampling is shared (`sample`), so variants differ only in which cells they visit in what
-//! order, and must agree hit for hit with the brute-force `linear` list.
+//! (`[t0, t1]`), and the same [`SampleSettings`]; it returns the first [`CellHit`] (for a
+//! packet, [`PacketHits`], which may carry the gradient at each hit as well). Cell sampling is
+//! shared (`sample`), so variants differ only in which cells they visit in what order, and
+//! must agree hit for hit with the brute-force `linear` list.
 //! Adding a variant is one file here and one line in [`VARIANTS`].
 
 mod kd;
