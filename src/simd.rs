@@ -186,18 +186,21 @@ mod tests {
         }
     }
 
+    /// Distinct lanes, signed zeros and an infinity among them, to follow lanes by their bits.
+    const MARKED: [f32; LANES] = [
+        1.5,
+        -0.0,
+        0.0,
+        f32::INFINITY,
+        -3.25,
+        7.0,
+        f32::MIN_POSITIVE,
+        -1e30,
+    ];
+
     #[test]
     fn broadcast_lane_is_the_lane_everywhere() {
-        let v = F8::from([
-            1.5,
-            -0.0,
-            0.0,
-            f32::INFINITY,
-            -3.25,
-            7.0,
-            f32::MIN_POSITIVE,
-            -1e30,
-        ]);
+        let v = F8::from(MARKED);
         for l in 0..LANES {
             let want = [arr(v)[l].to_bits(); LANES];
             assert_eq!(
@@ -210,16 +213,7 @@ mod tests {
 
     #[test]
     fn rotate_lanes_moves_each_lane_up_by_r() {
-        let x = [
-            1.5,
-            -0.0,
-            0.0,
-            f32::INFINITY,
-            -3.25,
-            7.0,
-            f32::MIN_POSITIVE,
-            -1e30,
-        ];
+        let x = MARKED;
         for r in 0..LANES {
             let want: [u32; LANES] = std::array::from_fn(|l| x[(l + LANES - r) % LANES].to_bits());
             assert_eq!(
