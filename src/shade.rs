@@ -420,6 +420,7 @@ const SRGB_BINS: usize = 4096;
 /// Per bin, the code at the bin's low end. Steps are at least 1 / (255 · 12.92) apart, more
 /// than a bin is wide, so at most one lies inside a bin: one comparison then finishes the
 /// code, with no search and no branch.
+///
 /// Three bytes of padding follow the last bin, so that a 4-byte read at any bin stays inside.
 fn srgb_bins() -> &'static [u8; SRGB_BINS + 4] {
     static BINS: std::sync::OnceLock<[u8; SRGB_BINS + 4]> = std::sync::OnceLock::new();
