@@ -433,14 +433,21 @@ fn srgb_bins() -> &'static [u8; SRGB_BINS + 4] {
     })
 }
 
+/// The code of `x` in [0, 1], which lies in bin `bin`: the bin's code, and one more if the
+/// one step the bin may hold is at most `x`.
+#[inline(always)]
+fn srgb_code(bins: &[u8; SRGB_BINS + 4], steps: &[f32; 256], bin: usize, x: f32) -> u8 {
+    let code = bins[bin] as usize;
+    (code + (steps[code] <= x) as usize) as u8
+}
+
 /// Linear to sRGB, 8 bits: the code nearest to the encoded value.
 pub fn to_srgb8(c: Vec3) -> [u8; 3] {
     let (steps, bins) = (srgb_steps(), srgb_bins());
     let enc = |x: f32| {
         let x = if x.is_nan() { 0.0 } else { x.clamp(0.0, 1.0) };
         // The bin count is a power of two, so the product is exact and the bin holds x.
-        let code = bins[(x * SRGB_BINS as f32) as usize] as usize;
-        (code + (steps[code] <= x) as usize) as u8
+        srgb_code(bins, steps, (x * SRGB_BINS as f32) as usize, x)
     };
     [enc(c.x), enc(c.y), enc(c.z)]
 }
@@ -480,10 +487,7 @@ pub fn to_srgb8_x8(c: &[F8; 3]) -> [[u8; 3]; LANES] {
         #[cfg(not(target_feature = "avx2"))]
         let code: [i32; LANES] = {
             let (x, bin): ([f32; LANES], [i32; LANES]) = (arr(x), bytemuck::cast(bin));
-            std::array::from_fn(|l| {
-                let code = bins[bin[l] as usize] as usize;
-                (code + (steps[code] <= x[l]) as usize) as i32
-            })
+            std::array::from_fn(|l| srgb_code(bins, steps, bin[l] as usize, x[l]) as i32)
         };
         for (o, &c) in out.iter_mut().zip(&code) {
             o[a] = c as u8;

@@ -338,18 +338,27 @@ impl<'a> Sampler8<'a> {
     /// the lanes of `care` are read by the caller; the others get some finite value.
     #[inline(always)]
     fn value<E: Eval>(&mut self, e: &E, t: F8, care: u32) -> F8 {
-        let (base, f) = locate8(self.rays, t, &self.lo, &self.ext, &self.last, self.side_f);
         if E::KEEP {
-            if bits(eq(base, self.cached)) & care != care {
-                self.load(base, care);
-            }
+            let f = self.kept_corners_at(t, care);
             let c = &self.corners;
             e.run(|s| interpolate8(&c[s], f))
         } else {
+            let (base, f) = locate8(self.rays, t, &self.lo, &self.ext, &self.last, self.side_f);
             let idx: [u32; LANES] = bytemuck::cast(base.fast_trunc_int());
             let (blocks, side) = (&self.blocks, self.side);
             e.run(|s| interpolate8(&gather_corners(blocks[s], &idx, side), f))
         }
+    }
+
+    /// Makes the kept corners those of each `care` lane's voxel at `t` (loading where they are
+    /// another's) and returns the lanes' fractions in their voxels.
+    #[inline(always)]
+    fn kept_corners_at(&mut self, t: F8, care: u32) -> [F8; 3] {
+        let (base, f) = locate8(self.rays, t, &self.lo, &self.ext, &self.last, self.side_f);
+        if bits(eq(base, self.cached)) & care != care {
+            self.load(base, care);
+        }
+        f
     }
 
     /// Loads the corners of the voxels at block indices `base` into `corners`, for the lanes
@@ -453,11 +462,7 @@ impl<'a> Sampler8<'a> {
     /// lane's hit voxel is not the one kept): the steps of `gradient_normals8`, so its bits.
     #[inline]
     fn gradient(&mut self, t: F8, lanes: u32) -> [F8; 3] {
-        let t = select(mask(lanes), t, splat(0.0));
-        let (base, f) = locate8(self.rays, t, &self.lo, &self.ext, &self.last, self.side_f);
-        if bits(eq(base, self.cached)) & lanes != lanes {
-            self.load(base, lanes);
-        }
+        let f = self.kept_corners_at(select(mask(lanes), t, splat(0.0)), lanes);
         slot_gradient8(self.prog, &self.corners[..self.nslots], f)
     }
 
