@@ -8,10 +8,12 @@ use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use glam::Vec3;
+use isocast::accel::DEFAULT_LEAF_CELLS;
+use isocast::accel::kd::KdTree;
 use isocast::cells::CellGrid;
 use isocast::csg::{Op, run_value};
-use isocast::kdtree::{DEFAULT_LEAF_CELLS, KdTree};
-use isocast::sample::packet::{Corners8, Rays8, first_hit_x8, interpolate8, run8};
+use isocast::ray::RayPacket;
+use isocast::sample::packet::{Corners8, first_hit_x8, interpolate8, run8};
 use isocast::sample::trilinear::interpolate;
 use isocast::sample::{CellSampler, SampleSettings};
 use isocast::scene::BUILTIN;
@@ -67,10 +69,10 @@ fn csg(c: &mut Criterion) {
 /// Eight rays through the default scene's busiest cell, default settings (10 samples, bisect).
 fn cell_sample(c: &mut Criterion) {
     let scene = support::scene("sphere-minus-cylinders");
-    let iso = support::isosurface(&scene);
+    let iso = support::isosurface(&scene, &isocast::accel::kd::INFO);
     let fx = support::busiest_cell_rays(&iso, 3);
     let settings = SampleSettings::default();
-    let rays8 = Rays8::new(&fx.rays);
+    let rays8 = RayPacket::new(&fx.rays);
     let (a, b) = (F8::from(fx.a), F8::from(fx.b));
     let mut group = c.benchmark_group("cell-sample");
     group.bench_function("scalar", |bench| {

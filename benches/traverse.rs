@@ -1,6 +1,6 @@
-//! Whole-frame primary tracing per traversal variant and built-in scene, one thread, no
-//! shading: every 4×2 packet of a 256×256 image through the variant's `trace_packet`, the call
-//! the renderer makes per block. Named `traverse/<variant>/<scene>/<size>`; throughput is
+//! Whole-frame primary tracing per structure, traversal mode and built-in scene, one thread, no
+//! shading: every 4×2 packet of a 256×256 image through the mode's `trace_packet`, the call
+//! the renderer makes per block. Named `traverse/<accel>-<mode>/<scene>/<size>`; throughput is
 //! in rays. `linear` tests every stored cell per ray, so it runs only at 64×64.
 
 mod support;
@@ -9,9 +9,10 @@ use std::hint::black_box;
 use std::time::Duration;
 
 use criterion::{Criterion, SamplingMode, Throughput, criterion_group, criterion_main};
+use isocast::accel::{ACCELS, Scratch};
 use isocast::sample::SampleSettings;
 use isocast::scene::BUILTIN;
-use isocast::traverse::{Scratch, VARIANTS};
+use isocast::traverse::TRAVERSALS;
 
 const SIZE: u32 = 256;
 const LINEAR_SIZE: u32 = 64;
@@ -29,9 +30,12 @@ fn traverse(c: &mut Criterion) {
         .measurement_time(Duration::from_secs(2));
     for b in BUILTIN {
         let scene = support::scene(b.name);
-        let iso = support::isosurface(&scene);
-        for v in VARIANTS {
-            let size = if v.name == "linear" {
+        for (a, v) in ACCELS
+            .iter()
+            .flat_map(|a| TRAVERSALS.iter().map(move |t| (a, t)))
+        {
+            let iso = support::isosurface(&scene, a);
+            let size = if a.name == "linear" {
                 LINEAR_SIZE
             } else {
                 SIZE
@@ -39,14 +43,15 @@ fn traverse(c: &mut Criterion) {
             let packets = support::primary_packets(&iso, &support::camera(&scene, size));
             group.throughput(Throughput::Elements((size * size) as u64));
             let mut scratch = Scratch::default();
-            group.bench_function(format!("{}/{}/{size}", v.name, b.name), |bench| {
+            let name = format!("{}-{}/{}/{size}", a.name, v.name, b.name);
+            group.bench_function(name, |bench| {
                 bench.iter(|| {
                     let mut hits = 0u32;
                     for p in &packets {
                         let h = v
                             .imp
                             .trace_packet(&iso, black_box(p), &settings, &mut scratch);
-                        hits += h.hits.iter().filter(|h| h.is_some()).count() as u32;
+                        hits += h.hit.count_ones();
                     }
                     hits
                 })

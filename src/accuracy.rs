@@ -10,15 +10,17 @@
 use glam::DVec3;
 use serde::Serialize;
 
+use crate::accel::{AccelInfo, AccelOptions};
 use crate::bench::{time_render, view};
 use crate::error::{Error, Result};
+use crate::field::Frame as GridFrame;
 use crate::ray::Camera;
 use crate::reference::{self, RefFrame};
 use crate::render::{Frame, RenderOptions, Renderer, ShadeMode};
 use crate::sample::{Refine, SampleSettings};
 use crate::scene::LoadLimits;
 use crate::shade::NormalMethod;
-use crate::traverse::Variant;
+use crate::traverse::TraversalInfo;
 
 /// How a frame differs from the reference.
 #[derive(Clone, Copy, Debug, Default, Serialize)]
@@ -57,7 +59,7 @@ pub fn quantile(v: &mut [f64], p: f64) -> f64 {
 }
 
 /// Compares a frame with the reference of the same camera.
-pub fn compare(frame: &Frame, reference: &RefFrame, camera: &Camera, spacing: DVec3) -> Errors {
+pub fn compare(frame: &Frame, reference: &RefFrame, camera: &Camera, grid: &GridFrame) -> Errors {
     let w = frame.width;
     let mut e = Errors::default();
     let mut depth = vec![];
@@ -72,7 +74,7 @@ pub fn compare(frame: &Frame, reference: &RefFrame, camera: &Camera, spacing: DV
         match (ours, theirs) {
             (true, true) => {
                 let ray = camera.ray(i as u32 % w, i as u32 / w);
-                depth.push((d as f64 - rd).abs() * (ray.dir / spacing).length());
+                depth.push((d as f64 - rd).abs() * grid.voxels(ray.dir));
                 let n = DVec3::from_array(frame.normals[i].map(f64::from));
                 let rn = reference.normals[i];
                 normal.push(n.dot(rn).clamp(-1.0, 1.0).acos().to_degrees());
@@ -99,7 +101,8 @@ pub struct Sweep {
     /// Sample counts for the fixed-step methods; `adaptive` and `exact` run once.
     pub samples: Vec<u32>,
     pub normals: Vec<NormalMethod>,
-    pub traversal: &'static Variant,
+    pub accel: &'static AccelInfo,
+    pub traversal: &'static TraversalInfo,
     pub threads: usize,
     pub width: u32,
     pub height: u32,
@@ -114,6 +117,7 @@ pub struct Row {
     /// Absent for the searches that do not take fixed samples.
     pub samples: Option<u32>,
     pub normals: String,
+    pub accel: String,
     pub traversal: String,
     pub threads: usize,
     pub width: u32,
@@ -174,7 +178,7 @@ impl Sweep {
         let mut rows = vec![];
         for name in &self.scenes {
             let (scene, camera, lights) = view(name, limits, self.width, self.height)?;
-            let (iso, _) = crate::build(&scene, crate::kdtree::DEFAULT_LEAF_CELLS)?;
+            let (iso, _) = crate::build(&scene, self.accel, &AccelOptions::default())?;
             let truth = reference::render(&scene, &camera);
             for (refine, samples) in self.methods() {
                 for &normals in &self.normals {
@@ -198,13 +202,14 @@ impl Sweep {
                     };
                     let r = Renderer::new(&iso, &camera, &lights, &scene.material, &opts);
                     let t = time_render(&r, self.repeat)?;
-                    let e = compare(&t.frame, &truth, &camera, scene.grid.spacing);
+                    let e = compare(&t.frame, &truth, &camera, &scene.grid.frame);
                     let rays = (self.width as u64 * self.height as u64) as f64;
                     rows.push(Row {
                         scene: scene.name.clone(),
                         refine: refine.name().to_string(),
                         samples,
                         normals: normals.name().to_string(),
+                        accel: self.accel.name.to_string(),
                         traversal: self.traversal.name.to_string(),
                         threads: self.threads,
                         width: self.width,

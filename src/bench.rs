@@ -1,5 +1,5 @@
-//! Throughput sweeps (`isocast bench`): every combination of scenes, traversal variants,
-//! thread counts, leaf sizes, sample counts and refine methods, each rendered once to warm up
+//! Throughput sweeps (`isocast bench`): every combination of scenes, structures and traversal
+//! modes, thread counts, leaf sizes, sample counts and refine methods, each rendered once to warm up
 //! and then `repeat` times, the combinations of a scene taking turns; the median time is
 //! reported. Rendering is the full frame with Phong shading, as users run it; loading and
 //! building are not timed.
@@ -11,18 +11,20 @@
 
 use serde::Serialize;
 
+use crate::accel::{AccelInfo, AccelOptions};
 use crate::error::{Error, Result};
 use crate::ray::Camera;
 use crate::render::{RenderOptions, Renderer, ShadeMode};
 use crate::sample::{Refine, SampleSettings};
 use crate::scene::{LoadLimits, Scene};
 use crate::shade::NormalMethod;
-use crate::traverse::Variant;
+use crate::traverse::TraversalInfo;
 
 /// What to sweep.
 pub struct Sweep {
     pub scenes: Vec<String>,
-    pub traversals: Vec<&'static Variant>,
+    /// Structure and traversal pairs, in the order their rows come.
+    pub methods: Vec<(&'static AccelInfo, &'static TraversalInfo)>,
     pub threads: Vec<usize>,
     pub leaf_cells: Vec<u32>,
     pub samples: Vec<u32>,
@@ -36,6 +38,7 @@ pub struct Sweep {
 #[derive(Clone, Debug, Serialize)]
 pub struct Row {
     pub scene: String,
+    pub accel: String,
     pub traversal: String,
     pub threads: usize,
     pub leaf_cells: u32,
@@ -45,7 +48,8 @@ pub struct Row {
     pub height: u32,
     pub repeat: usize,
     pub cells: usize,
-    pub tree_nodes: usize,
+    /// The structure's reachable nodes.
+    pub tree_nodes: u64,
     pub hits: u64,
     pub render_ms: f64,
     pub render_ms_min: f64,
@@ -59,9 +63,9 @@ pub struct Row {
     /// Percent of all cores' time stolen by the host while the timed frames ran (Linux guests;
     /// absent where `/proc/stat` is not there).
     pub steal_pct: Option<f64>,
-    /// Speed over the row of the sweep's first traversal with all else the same (its time over
-    /// this row's): the packet walk's gain over single rays, measured in one sweep. Absent
-    /// when the sweep has one traversal.
+    /// Speed over the row of the sweep's first structure and traversal with all else the same
+    /// (its time over this row's): e.g. the packet walk's gain over single rays, measured in one
+    /// sweep. Absent when the sweep has one pair.
     pub vs_first_traversal: Option<f64>,
     /// Speed over the row with the sweep's first thread count, all else the same: the thread
     /// scaling. Absent when the sweep has one thread count.
@@ -104,7 +108,7 @@ impl Machine {
 impl Sweep {
     pub fn combinations(&self) -> usize {
         self.scenes.len()
-            * self.traversals.len()
+            * self.methods.len()
             * self.threads.len()
             * self.leaf_cells.len()
             * self.samples.len()
@@ -129,37 +133,55 @@ impl Sweep {
         for name in &self.scenes {
             let (scene, camera, lights) = view(name, limits, self.width, self.height)?;
             for &leaf in &self.leaf_cells {
-                let (iso, _) = crate::build(&scene, leaf)?;
+                // Each structure once, then every pair's renderer over its own.
+                let opts = AccelOptions { leaf_cells: leaf };
+                let mut isos: Vec<(&str, crate::accel::Isosurface)> = vec![];
+                for &(accel, _) in &self.methods {
+                    if !isos.iter().any(|(n, _)| *n == accel.name) {
+                        isos.push((accel.name, crate::build(&scene, accel, &opts)?.0));
+                    }
+                }
+                let iso_of = |accel: &AccelInfo| {
+                    &isos
+                        .iter()
+                        .find(|(n, _)| *n == accel.name)
+                        .expect("built")
+                        .1
+                };
                 let mut combos = vec![];
-                for &traversal in &self.traversals {
+                for &(accel, traversal) in &self.methods {
                     for &threads in &self.threads {
                         for &samples in &self.samples {
                             for &refine in &self.refines {
-                                combos.push(RenderOptions {
-                                    width: self.width,
-                                    height: self.height,
-                                    traversal,
-                                    settings: SampleSettings { samples, refine },
-                                    normals: NormalMethod::Gradient,
-                                    threads,
-                                    shade: ShadeMode::Phong,
-                                    shadows: false,
-                                    background: glam::Vec3::ZERO,
-                                    // The image alone, as `render` makes it without map files.
-                                    keep_depth: false,
-                                    keep_normals: false,
-                                    keep_time: false,
-                                });
+                                combos.push((
+                                    accel,
+                                    RenderOptions {
+                                        width: self.width,
+                                        height: self.height,
+                                        traversal,
+                                        settings: SampleSettings { samples, refine },
+                                        normals: NormalMethod::Gradient,
+                                        threads,
+                                        shade: ShadeMode::Phong,
+                                        shadows: false,
+                                        background: glam::Vec3::ZERO,
+                                        // The image alone, as `render` makes it without map files.
+                                        keep_depth: false,
+                                        keep_normals: false,
+                                        keep_time: false,
+                                    },
+                                ));
                             }
                         }
                     }
                 }
                 let renderers: Vec<Renderer> = combos
                     .iter()
-                    .map(|o| Renderer::new(&iso, &camera, &lights, &scene.material, o))
+                    .map(|(a, o)| Renderer::new(iso_of(a), &camera, &lights, &scene.material, o))
                     .collect();
-                let label = |o: &RenderOptions| {
-                    format!("{} {} x{}", scene.name, o.traversal.name, o.threads)
+                let label = |r: &Renderer| {
+                    let (o, a) = (r.opts, r.iso.accel.info().name);
+                    format!("{} {a} {} x{}", scene.name, o.traversal.name, o.threads)
                 };
                 // Per combination: its times, and the hits and work counts of its last frame
                 // (the same every frame).
@@ -169,7 +191,7 @@ impl Sweep {
                 for r in &renderers {
                     let f = r.render()?; // warm-up
                     last.push((f.hits, f.counters));
-                    progress(&label(r.opts));
+                    progress(&label(r));
                 }
                 for _ in 0..self.repeat {
                     for (k, r) in renderers.iter().enumerate() {
@@ -183,10 +205,12 @@ impl Sweep {
                             });
                         times[k].push(f.render_ms);
                         last[k] = (f.hits, f.counters);
-                        progress(&label(r.opts));
+                        progress(&label(r));
                     }
                 }
-                for (((o, &(hits, c)), t), st) in combos.iter().zip(&last).zip(times).zip(steal) {
+                for ((((a, o), &(hits, c)), t), st) in
+                    combos.iter().zip(&last).zip(times).zip(steal)
+                {
                     let (median, min_ms, max_ms) = spread(t.clone());
                     let rays = (self.width as u64 * self.height as u64) as f64;
                     let per_ray = |x: u64| {
@@ -194,6 +218,7 @@ impl Sweep {
                     };
                     rows.push(Row {
                         scene: scene.name.clone(),
+                        accel: a.name.to_string(),
                         traversal: o.traversal.name.to_string(),
                         threads: o.threads,
                         leaf_cells: leaf,
@@ -202,8 +227,8 @@ impl Sweep {
                         width: self.width,
                         height: self.height,
                         repeat: self.repeat,
-                        cells: iso.cells.len(),
-                        tree_nodes: iso.tree.nodes.len(),
+                        cells: iso_of(a).cells.len(),
+                        tree_nodes: iso_of(a).accel.shape().nodes,
                         hits,
                         render_ms: median,
                         render_ms_min: min_ms,
@@ -222,14 +247,14 @@ impl Sweep {
                 }
             }
         }
-        add_ratios(&mut rows, self.traversals.len() > 1, self.threads.len() > 1);
+        add_ratios(&mut rows, self.methods.len() > 1, self.threads.len() > 1);
         Ok(rows)
     }
 }
 
 /// Fills in each row's speed over its reference rows: the same scene, leaf size, sample count
-/// and refine method with the sweep's first traversal (same thread count), and with its first
-/// thread count (same traversal). The first of each is the first row in sweep order.
+/// and refine method with the sweep's first structure and traversal (same thread count), and
+/// with its first thread count (same structure and traversal). The first of each is the first row in sweep order.
 fn add_ratios(rows: &mut [Row], traversals: bool, threads: bool) {
     let same = |a: &Row, b: &Row| {
         (a.scene.as_str(), a.leaf_cells, a.samples, a.refine.as_str())
@@ -245,7 +270,7 @@ fn add_ratios(rows: &mut [Row], traversals: bool, threads: bool) {
             };
             (
                 over(&|x| x.threads == r.threads).filter(|_| traversals),
-                over(&|x| x.traversal == r.traversal).filter(|_| threads),
+                over(&|x| (&x.accel, &x.traversal) == (&r.accel, &r.traversal)).filter(|_| threads),
             )
         })
         .collect();
@@ -342,7 +367,7 @@ fn spread(mut times: Vec<f64>) -> (f64, f64, f64) {
 /// The rows as a markdown table, with the machine on top.
 pub fn markdown(machine: &Machine, rows: &[Row]) -> String {
     let mut s = format!(
-        "machine: {}, {} cores, {}\n\n| scene | traversal | threads | leaf | samples | refine | size | render_ms | Mrays/s | steal % |",
+        "machine: {}, {} cores, {}\n\n| scene | accel | traversal | threads | leaf | samples | refine | size | render_ms | Mrays/s | steal % |",
         machine.cpu, machine.cores, machine.simd
     );
     // The ratio columns name their reference rows: the first traversal and thread count.
@@ -350,7 +375,7 @@ pub fn markdown(machine: &Machine, rows: &[Row]) -> String {
     let by_traversal = rows.iter().any(|r| r.vs_first_traversal.is_some());
     let by_threads = rows.iter().any(|r| r.vs_first_threads.is_some());
     if let (true, Some(f)) = (by_traversal, first) {
-        s += &format!(" × {} |", f.traversal);
+        s += &format!(" × {} {} |", f.accel, f.traversal);
     }
     if let (true, Some(f)) = (by_threads, first) {
         let n = f.threads;
@@ -360,13 +385,14 @@ pub fn markdown(machine: &Machine, rows: &[Row]) -> String {
     if stats {
         s += " nodes/ray | cells/ray | samples/ray | lanes/step |";
     }
-    s += "\n|---|---|---|---|---|---|---|---|---|---|";
+    s += "\n|---|---|---|---|---|---|---|---|---|---|---|";
     s += &"---|".repeat(by_traversal as usize + by_threads as usize + 4 * stats as usize);
     s += "\n";
     for r in rows {
         s += &format!(
-            "| {} | {} | {} | {} | {} | {} | {}x{} | {:.2} | {:.2} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {}x{} | {:.2} | {:.2} | {} |",
             r.scene,
+            r.accel,
             r.traversal,
             r.threads,
             r.leaf_cells,
@@ -429,6 +455,7 @@ mod tests {
     fn row(scene: &str, traversal: &str, threads: usize, render_ms: f64) -> Row {
         Row {
             scene: scene.into(),
+            accel: "kd".into(),
             traversal: traversal.into(),
             threads,
             leaf_cells: 4,
@@ -458,12 +485,12 @@ mod tests {
     #[test]
     fn ratios_are_over_the_first_traversal_and_thread_count_of_the_same_scene() {
         let mut rows = vec![
-            row("a", "kd", 1, 100.0),
-            row("a", "kd", 2, 50.0),
-            row("a", "kd-packet", 1, 25.0),
-            row("a", "kd-packet", 2, 20.0),
-            row("b", "kd", 1, 10.0),
-            row("b", "kd-packet", 1, 5.0),
+            row("a", "single", 1, 100.0),
+            row("a", "single", 2, 50.0),
+            row("a", "packet", 1, 25.0),
+            row("a", "packet", 2, 20.0),
+            row("b", "single", 1, 10.0),
+            row("b", "packet", 1, 5.0),
         ];
         add_ratios(&mut rows, true, true);
         let got: Vec<_> = rows
@@ -489,12 +516,12 @@ mod tests {
             },
             &rows,
         );
-        assert!(md.contains("| × kd | × 1 thread |"), "{md}");
+        assert!(md.contains("| × kd single | × 1 thread |"), "{md}");
         assert!(md.contains("| 2.50 | 1.25 |"), "{md}");
         // One traversal: no column for it, and none in the rows.
         add_ratios(&mut rows, false, true);
         assert!(rows.iter().all(|r| r.vs_first_traversal.is_none()));
-        assert!(!markdown(&Machine::here(), &rows).contains("× kd"));
+        assert!(!markdown(&Machine::here(), &rows).contains("× kd single"));
     }
 
     #[test]

@@ -68,8 +68,8 @@ pub fn render(scene: &Scene, camera: &Camera) -> RefFrame {
 /// The reference first hit of a world-space ray (unit direction) from `t = 0`.
 pub fn first_hit(scene: &Scene, ray: &Ray) -> Option<RefHit> {
     let g = &scene.grid;
-    let o = (ray.origin - g.origin) / g.spacing;
-    let d = ray.dir / g.spacing;
+    let o = g.frame.point_to_grid(ray.origin);
+    let d = g.frame.dir_to_grid(ray.dir);
     let max = g.grid_max();
     let (enter, exit, axis) = clip(o, d, max)?;
     let t0 = enter.max(0.0);
@@ -275,7 +275,7 @@ fn decider_normal(
     ray: &Ray,
 ) -> DVec3 {
     let (_, field, negated) = decide(&scene.csg, vals, prefer);
-    let g = gradient(&corners[field], local) / scene.grid.spacing;
+    let g = (scene.grid.frame).gradient_to_world_f64(gradient(&corners[field], local));
     let g = if negated { -g } else { g };
     let len = g.length();
     if len > 0.0 && len.is_finite() {

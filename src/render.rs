@@ -16,16 +16,17 @@ use std::time::Instant;
 use glam::{DVec3, Vec3};
 use rayon::prelude::*;
 
+use crate::accel::{Isosurface, Scratch};
 use crate::error::{Error, Result};
 use crate::ray::camera::PixelRect;
 use crate::ray::packet::{PrimaryRays, clip_box8, non_empty};
-use crate::ray::{Camera, Ray, clip_box, entry_face_normal};
-use crate::sample::{CellHit, GridRay, SampleSettings};
+use crate::ray::{Camera, GridRay, Hit, Ray, RayPacket, clip_box};
+use crate::sample::SampleSettings;
 use crate::scene::{Light, Material};
 use crate::shade::{NormalMethod, Phong, gradient_normals8, normal, to_srgb8, to_srgb8_x8};
-use crate::simd::{F8, LANES, arr, inverse, splat};
+use crate::simd::{F8, LANES, arr, splat};
 use crate::stats::Counters;
-use crate::traverse::{Isosurface, RayPacket, Scratch, Variant};
+use crate::traverse::TraversalInfo;
 
 /// Image rows per task: one row of packets. Short tasks let a thread that is done steal
 /// what is left when another core is slowed (on a shared host, for milliseconds at a time):
@@ -55,7 +56,8 @@ pub enum ShadeMode {
 pub struct RenderOptions {
     pub width: u32,
     pub height: u32,
-    pub traversal: &'static Variant,
+    /// How rays walk the structure (the structure is the isosurface's).
+    pub traversal: &'static TraversalInfo,
     pub settings: SampleSettings,
     pub normals: NormalMethod,
     pub threads: usize,
@@ -92,13 +94,6 @@ pub struct Frame {
     pub counters: Counters,
 }
 
-/// A surface point seen by a primary ray.
-#[derive(Clone, Copy, Debug)]
-pub struct PixelHit {
-    pub t: f32,
-    pub normal: Vec3,
-}
-
 pub struct Renderer<'a> {
     pub iso: &'a Isosurface,
     pub camera: &'a Camera,
@@ -121,13 +116,16 @@ impl<'a> Renderer<'a> {
     ) -> Self {
         let g = &iso.cells.grid;
         let centre = (g.world_min() + g.world_max()) * 0.5;
-        let eye = ((camera.eye - g.origin) / g.spacing).as_vec3();
+        let eye = g.frame.point_to_grid(camera.eye).as_vec3();
         let eye_in_interior = iso.cells.in_interior(eye);
         let seen = if eye_in_interior {
             PixelRect::whole(camera.width, camera.height)
         } else {
             // Every hit is in a stored cell, so inside the box of them all.
-            let [lo, hi] = iso.tree.bounds[0].map(|c| g.origin + c.as_dvec3() * g.spacing);
+            let [lo, hi] = iso
+                .accel
+                .bounds()
+                .map(|c| g.frame.point_to_world(c.as_dvec3()));
             camera.box_pixels(lo.min(hi), lo.max(hi))
         };
         Renderer {
@@ -142,25 +140,20 @@ impl<'a> Renderer<'a> {
 
     /// The first hit of a grid-space ray from `t = 0`, clipped to the grid box, with the box
     /// face it entered through.
-    pub fn first_hit(
-        &self,
-        ray: &GridRay,
-        scratch: &mut Scratch,
-    ) -> Option<(CellHit, Option<Vec3>)> {
+    pub fn first_hit(&self, ray: &GridRay, scratch: &mut Scratch) -> Option<(Hit, Option<Vec3>)> {
         let max = self.iso.cells.grid.grid_max().as_vec3();
         let (enter, exit, axis) = clip_box(ray.origin, ray.dir, Vec3::ZERO, max)?;
         let t0 = enter.max(0.0);
         if t0 > exit {
             return None;
         }
-        let hit =
-            self.opts
-                .traversal
-                .imp
-                .trace(self.iso, ray, t0, exit, &self.opts.settings, scratch)?;
+        let cells = &self.iso.cells;
+        let hit = (self.iso.accel).trace(cells, ray, t0, exit, &self.opts.settings, scratch)?;
         // The entry face counts only where the ray came in from outside the box.
         let face = match axis {
-            Some(a) if enter >= 0.0 && hit.t <= t0 => Some(entry_face_normal(ray.dir, a)),
+            Some(a) if enter >= 0.0 && hit.t <= t0 => {
+                Some(cells.grid.frame.entry_face_normal(ray.dir, a))
+            }
             _ => None,
         };
         Some((hit, face))
@@ -176,7 +169,7 @@ impl<'a> Renderer<'a> {
         scratch: &mut Scratch,
     ) -> BlockHits {
         let max = self.iso.cells.grid.grid_max().as_vec3();
-        let (world, soa) = primary.block(cols, rows);
+        let (world, origin, dir) = primary.block(cols, rows);
         let mut out = BlockHits {
             hit: 0,
             t: [0.0; LANES],
@@ -194,46 +187,39 @@ impl<'a> Renderer<'a> {
             out.normal = world.map(|d| arr(-d));
             return out;
         }
-        let inv = soa.dir.map(inverse);
-        let (enter, exit) = clip_box8(&soa, &inv, Vec3::ZERO, max);
+        let mut p = RayPacket::from_lanes(origin, dir, [0.0; LANES], [0.0; LANES], 0);
+        let (enter, exit) = clip_box8(&p, Vec3::ZERO, max);
         let t0 = enter.max(splat(0.0));
         let valid = non_empty(t0, exit) & in_image;
         if valid == 0 {
             return out;
         }
         // Lanes that miss the box of all stored cells meet no cell: the walk's first step,
-        // taken here before the packet is made.
-        let [lo, hi] = self.iso.tree.bounds[0];
-        let (ce, cx) = clip_box8(&soa, &inv, lo, hi);
+        // taken here before the packet is handed over.
+        let [lo, hi] = self.iso.accel.bounds();
+        let (ce, cx) = clip_box8(&p, lo, hi);
         if non_empty(t0.fast_max(ce), exit.fast_min(cx)) & valid == 0 {
             return out;
         }
-        let p = RayPacket {
-            rays: soa.lanes(),
-            soa,
-            inv,
-            t0: arr(t0),
-            t1: arr(exit),
-            valid,
-        };
+        (p.t0, p.t1, p.valid) = (arr(t0), arr(exit), valid);
         let found =
             self.opts
                 .traversal
                 .imp
                 .trace_packet(self.iso, &p, &self.opts.settings, scratch);
-        let hits = found.hits;
+        let frame = &self.iso.cells.grid.frame;
         // A hit at the box entry of a ray from outside the box is on a cut face.
         let mut faces = [None; LANES];
         let (mut t, mut cell, mut lanes) = ([0.0; LANES], [0; LANES], 0u32);
-        for (l, hit) in hits.iter().enumerate() {
-            let Some(hit) = hit else { continue };
-            let ray = &p.rays[l];
-            if hit.entered_inside
-                && hit.t <= p.t0[l]
-                && let Some((enter, _, Some(a))) = clip_box(ray.origin, ray.dir, Vec3::ZERO, max)
-                && enter >= 0.0
-            {
-                faces[l] = Some(entry_face_normal(ray.dir, a));
+        for l in 0..LANES {
+            let Some(hit) = found.lane(l) else { continue };
+            if hit.entered_inside && hit.t <= p.t0[l] {
+                let ray = p.lane(l);
+                if let Some((enter, _, Some(a))) = clip_box(ray.origin, ray.dir, Vec3::ZERO, max)
+                    && enter >= 0.0
+                {
+                    faces[l] = Some(frame.entry_face_normal(ray.dir, a));
+                }
             }
             if faces[l].is_none() {
                 (t[l], cell[l], lanes) = (hit.t, hit.cell, lanes | 1 << l);
@@ -243,7 +229,7 @@ impl<'a> Renderer<'a> {
         let (lane_normals, done) = if self.opts.normals == NormalMethod::Gradient {
             gradient_normals8(
                 &self.iso.cells,
-                &p.soa,
+                &p,
                 &t,
                 &cell,
                 lanes,
@@ -254,18 +240,13 @@ impl<'a> Renderer<'a> {
             ([splat(0.0); 3], 0)
         };
         out.normal = lane_normals.map(arr);
-        for (l, hit) in hits.iter().enumerate() {
-            let Some(hit) = hit else { continue };
+        for (l, &face) in faces.iter().enumerate() {
+            let Some(hit) = found.lane(l) else { continue };
             out.hit |= 1 << l;
             out.t[l] = hit.t;
             if done & (1 << l) == 0 {
-                let n = normal(
-                    &self.iso.cells,
-                    hit,
-                    &p.rays[l],
-                    faces[l],
-                    self.opts.normals,
-                );
+                let ray = p.lane(l);
+                let n = normal(&self.iso.cells, &hit, &ray, face, self.opts.normals);
                 for a in 0..3 {
                     out.normal[a][l] = n[a];
                 }
@@ -280,25 +261,24 @@ impl<'a> Renderer<'a> {
         }
         let g = &self.iso.cells.grid;
         // Leave the surface along the normal so the shadow ray does not find its own start.
-        let offset = 1e-2 * g.spacing.min_element();
+        let offset = 1e-2 * g.frame.min_voxel();
         let ray = Ray {
             origin: p + n.as_dvec3() * offset,
             dir: to_light,
         };
-        match self.first_hit(&ray.to_grid(g), scratch) {
+        match self.first_hit(&ray.to_grid(&g.frame), scratch) {
             Some((hit, _)) => hit.t as f64 >= dist,
             None => true,
         }
     }
 
-    fn shade_pixel(&self, ray: &Ray, hit: Option<PixelHit>, scratch: &mut Scratch) -> Vec3 {
-        let Some(h) = hit else {
-            return self.opts.background;
-        };
-        let p = ray.origin + ray.dir * h.t as f64;
+    /// The Phong colour of the point at `t` along a primary ray, with its unit `normal`, each
+    /// light tested by a shadow ray.
+    fn shade_pixel(&self, ray: &Ray, t: f32, normal: Vec3, scratch: &mut Scratch) -> Vec3 {
+        let p = ray.origin + ray.dir * t as f64;
         let view = ray.dir.as_vec3();
-        self.phong.shade(p, h.normal, view, |_, to_light, dist| {
-            self.lit(p, h.normal, to_light, dist, scratch)
+        self.phong.shade(p, normal, view, |_, to_light, dist| {
+            self.lit(p, normal, to_light, dist, scratch)
         })
     }
 
@@ -311,7 +291,7 @@ impl<'a> Renderer<'a> {
         }
         let pool = thread_pool(self.opts.threads)?;
         let start = Instant::now();
-        let primary = PrimaryRays::new(self.camera, &self.iso.cells.grid);
+        let primary = PrimaryRays::new(self.camera, &self.iso.cells.grid.frame);
         let n = (w * h) as usize;
         let bg = to_srgb8(self.opts.background);
         let mut frame = Frame {
@@ -452,12 +432,9 @@ impl<'a> Renderer<'a> {
                                 origin: self.camera.eye,
                                 dir: dir.as_dvec3(),
                             };
-                            let hit = PixelHit {
-                                t: b.t[l],
-                                normal: Vec3::from_array(b.normal.map(|n| n[l])),
-                            };
-                            out.rgb[index(l)] =
-                                to_srgb8(self.shade_pixel(&ray, Some(hit), scratch));
+                            let n = Vec3::from_array(b.normal.map(|n| n[l]));
+                            let c = self.shade_pixel(&ray, b.t[l], n, scratch);
+                            out.rgb[index(l)] = to_srgb8(c);
                         }
                     } else {
                         // Without shadows, the block's hits are shaded together on lanes.

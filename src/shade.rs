@@ -12,8 +12,9 @@ use glam::{DVec3, Vec3};
 
 use crate::cells::CellGrid;
 use crate::csg::Op;
-use crate::sample::packet::{CACHED, Corners8, Rays8, load_voxels, locate8, slot_gradient8};
-use crate::sample::{CellHit, GridRay, trilinear};
+use crate::ray::{GridRay, Hit, RayPacket};
+use crate::sample::packet::{CACHED, Corners8, load_voxels, locate8, slot_gradient8};
+use crate::sample::trilinear;
 use crate::scene::{Light, Material};
 use crate::simd::{F8, LANES, arr, bits, eq, finite, le, lt, mask, select, splat};
 use wide::f64x4;
@@ -70,7 +71,7 @@ const CENTRAL_STEP: f32 = 0.5;
 /// box face the ray entered through, when the hit is that entry point.
 pub fn normal(
     cells: &CellGrid,
-    hit: &CellHit,
+    hit: &Hit,
     ray: &GridRay,
     box_face: Option<Vec3>,
     method: NormalMethod,
@@ -86,14 +87,14 @@ pub fn normal(
             central(cells, hit.cell, p, |cells, home, p| cells.eval(home, p).0)
         }
     };
-    // d/dx_world = d/dx_grid / spacing.
-    let g = grad_grid / cells.grid.spacing.as_vec3();
+    let frame = &cells.grid.frame;
+    let g = frame.gradient_to_world(grad_grid);
     let len = g.length();
     if len > 0.0 && len.is_finite() {
         g / len
     } else {
         // No gradient (a solid cell, a flat spot): face the viewer.
-        -(ray.dir * cells.grid.spacing.as_vec3()).normalize()
+        -frame.dir_to_world(ray.dir).normalize()
     }
 }
 
@@ -138,7 +139,7 @@ fn gradient(cells: &CellGrid, cell: u32, p: Vec3) -> Vec3 {
 /// [`normal`].
 pub fn gradient_normals8(
     cells: &CellGrid,
-    rays: &Rays8,
+    rays: &RayPacket,
     t: &[f32; LANES],
     cell: &[u32; LANES],
     lanes: u32,
@@ -178,9 +179,8 @@ pub fn gradient_normals8(
         }
         done |= here;
     }
-    // d/dx_world = d/dx_grid / spacing, then unit length where there is a gradient.
-    let spacing = cells.grid.spacing.as_vec3();
-    let g = [0, 1, 2].map(|a| g[a] / splat(spacing[a]));
+    // In world units, then unit length where there is a gradient.
+    let g = cells.grid.frame.gradient_to_world8(g);
     let len = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
     let ok = bits(lt(splat(0.0), len) & finite(len)) & done;
     (g.map(|x| x / len), ok)

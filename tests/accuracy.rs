@@ -20,7 +20,7 @@ fn errors(scene: &Scene, camera: &Camera, refine: Refine, samples: u32, traversa
     opts.settings = SampleSettings { samples, refine };
     let frame = render(&iso, scene, camera, &opts);
     let truth = reference::render(scene, camera);
-    compare(&frame, &truth, camera, scene.grid.spacing)
+    compare(&frame, &truth, camera, &scene.grid.frame)
 }
 
 fn assert_exact(label: &str, e: &Errors) {
@@ -169,7 +169,7 @@ plate = { box = { min = [17.9, 6, 6], max = [18.1, 26, 26] } }
 fn exact_misses_nothing_on_the_failure_cases() {
     for (name, scene, spec) in failure_cases() {
         let cam = camera_for(&scene, Some(&spec), 48, 36);
-        for v in ["kd", "kd-packet"] {
+        for v in ["single", "packet"] {
             assert_exact(
                 &format!("{name} ({v})"),
                 &errors(&scene, &cam, Refine::Exact, 10, v),
@@ -184,15 +184,12 @@ fn exact_misses_nothing_on_builtin_and_random_scenes() {
     for b in isocast::scene::BUILTIN {
         let scene = builtin(b.name);
         let cam = camera_for(&scene, None, 48, 36);
-        assert_exact(
-            b.name,
-            &errors(&scene, &cam, Refine::Exact, 10, "kd-packet"),
-        );
+        assert_exact(b.name, &errors(&scene, &cam, Refine::Exact, 10, "packet"));
         let spec = random_camera(&mut rng, &scene);
         let cam = camera_for(&scene, Some(&spec), 40, 30);
         assert_exact(
             &format!("{} from a random camera", b.name),
-            &errors(&scene, &cam, Refine::Exact, 10, "kd"),
+            &errors(&scene, &cam, Refine::Exact, 10, "single"),
         );
     }
     for k in 0..10 {
@@ -202,7 +199,7 @@ fn exact_misses_nothing_on_builtin_and_random_scenes() {
         let cam = camera_for(&scene, Some(&spec), 40, 30);
         assert_exact(
             &format!("random scene {k}:\n{text}"),
-            &errors(&scene, &cam, Refine::Exact, 10, "kd-packet"),
+            &errors(&scene, &cam, Refine::Exact, 10, "packet"),
         );
     }
 }
@@ -213,7 +210,7 @@ fn every_method_is_right_where_the_field_is_easy() {
     let scene = builtin("sphere");
     let cam = camera_for(&scene, None, 48, 36);
     for r in isocast::sample::REFINE {
-        let e = errors(&scene, &cam, r.refine, 10, "kd-packet");
+        let e = errors(&scene, &cam, r.refine, 10, "packet");
         eprintln!("{}: {e:?}", r.name);
         assert!(e.missed + e.false_hits <= 4, "{}: {e:?}", r.name);
         // `none` is off by up to a step (4 voxels over 9 samples, along the ray).
@@ -242,7 +239,7 @@ fn fixed_steps_miss_what_exact_and_adaptive_find() {
             Refine::Secant,
             Refine::Neubauer,
         ] {
-            let e = errors(scene, &cam, r, 10, "kd-packet");
+            let e = errors(scene, &cam, r, 10, "packet");
             eprintln!("{name} {}: {e:?}", r.name());
             assert!(
                 e.reference_hits > 100,
@@ -257,7 +254,7 @@ fn fixed_steps_miss_what_exact_and_adaptive_find() {
         }
         // The adaptive search can still step over the plate's rim, where the inside is
         // thinner than its smallest step: pinned at a few pixels there.
-        let e = errors(scene, &cam, Refine::Adaptive, 10, "kd-packet");
+        let e = errors(scene, &cam, Refine::Adaptive, 10, "packet");
         eprintln!("{name} adaptive: {e:?}");
         assert_eq!(e.false_hits, 0, "{name} adaptive: {e:?}");
         assert!(
@@ -309,7 +306,7 @@ s = { file = "saddle.raw", dims = [2, 2, 2], type = "f32" }
     };
     let cam = Camera::new(&cam_spec, 1, 1);
     for (refine, hits) in [(Refine::Exact, true), (Refine::Secant, false)] {
-        let mut opts = options(1, 1, "kd");
+        let mut opts = options(1, 1, "single");
         opts.settings.refine = refine;
         let f = render(&iso, &scene, &cam, &opts);
         assert_eq!(f.depth[0].is_finite(), hits, "{}", refine.name());

@@ -151,7 +151,7 @@ fn trees_validate_at_every_leaf_size() {
     for scene in scenes() {
         let cells = CellGrid::build(&scene);
         for leaf in [1, 2, 3, 4, 8, 64, 1 << 20] {
-            let tree = isocast::kdtree::KdTree::build(&cells, leaf).unwrap();
+            let tree = isocast::accel::kd::KdTree::build(&cells, leaf).unwrap();
             tree.validate(&cells)
                 .unwrap_or_else(|e| panic!("{} leaf {leaf}: {e}", scene.name));
             let in_leaves: usize = tree
@@ -167,7 +167,7 @@ fn trees_validate_at_every_leaf_size() {
 
 #[test]
 fn validate_catches_broken_trees() {
-    use isocast::kdtree::{KdNode, KdTree};
+    use isocast::accel::kd::{KdNode, KdTree};
     let scene = builtin("sphere");
     let cells = CellGrid::build(&scene);
     let fresh = || KdTree::build(&cells, 4).unwrap();

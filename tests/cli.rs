@@ -63,6 +63,9 @@ fn render_writes_the_three_files_and_stats() {
         "hits",
         "fields",
         "cells",
+        "accel",
+        "cell_bytes",
+        "accel_bytes",
         "memory_bytes",
         "tree_nodes",
         "tree_depth",
@@ -82,6 +85,18 @@ fn render_writes_the_three_files_and_stats() {
     assert_eq!(v["rays"], 48 * 32);
     assert_eq!(v["fields"], 2);
     assert_eq!(v["threads"], 1);
+    // The defaults: the kd-tree walked by packets.
+    assert_eq!(
+        (&v["accel"], &v["traversal"]),
+        (&"kd".into(), &"packet".into())
+    );
+    let bytes = |k: &str| v[k].as_u64().unwrap();
+    assert_eq!(
+        bytes("memory_bytes"),
+        bytes("cell_bytes") + bytes("accel_bytes")
+    );
+    assert!(bytes("cell_bytes") > 0 && bytes("accel_bytes") > 0);
+    assert!(v["tree_nodes"].as_u64().unwrap() > 1 && v["leaf_cells"] == 4);
     let hits = v["hits"].as_u64().unwrap();
     assert!(hits > 0 && hits < 48 * 32);
     let png = std::fs::read(d.join("a.png")).unwrap();
@@ -217,11 +232,15 @@ fn every_render_option_is_accepted() {
     assert!(o.status.success(), "{}", stderr(&o));
     let v: serde_json::Value =
         serde_json::from_str(String::from_utf8(o.stdout).unwrap().trim()).unwrap();
-    assert_eq!(v["traversal"], "linear");
+    // The old name `linear` is the structure `linear` walked one ray at a time; leaves mean
+    // nothing to it.
+    assert_eq!(v["traversal"], "single");
+    assert_eq!(v["accel"], "linear");
     assert_eq!(v["refine"], "bisect");
     assert_eq!(v["normals"], "central");
     assert_eq!(v["samples"], 6);
-    assert_eq!(v["leaf_cells"], 2);
+    assert_eq!(v["leaf_cells"], 0);
+    assert_eq!(v["tree_nodes"], 0);
     for r in ["none", "secant"] {
         let o = isocast(
             &[
@@ -255,10 +274,34 @@ fn listing_commands_work() {
     let o = isocast(&["variants"], &d);
     assert!(o.status.success());
     let s = String::from_utf8(o.stdout).unwrap();
+    // One line per choice: KIND NAME DESCRIPTION.
+    let pairs: Vec<(&str, &str)> = s
+        .lines()
+        .map(|l| {
+            let mut w = l.split_whitespace();
+            let (kind, name) = (w.next().unwrap(), w.next().unwrap());
+            assert!(w.next().is_some(), "a description on {l}");
+            (kind, name)
+        })
+        .collect();
+    for p in &pairs {
+        assert!(
+            ["accel", "traversal", "refine", "normal-method"].contains(&p.0),
+            "{p:?}"
+        );
+    }
     for want in [
-        "traversal",
-        "linear",
-        "kd",
+        ("accel", "kd"),
+        ("accel", "linear"),
+        ("traversal", "single"),
+        ("traversal", "packet"),
+        ("traversal", "hybrid"),
+        ("refine", "exact"),
+        ("normal-method", "gradient"),
+    ] {
+        assert!(pairs.contains(&want), "variants lists {want:?}: {s}");
+    }
+    for want in [
         "refine",
         "bisect",
         "secant",
@@ -277,9 +320,63 @@ fn listing_commands_work() {
     assert!(o.status.success());
     let s = String::from_utf8(o.stdout).unwrap();
     assert!(
-        s.contains("cells") && s.contains("tree") && s.contains("memory"),
+        s.contains("cells") && s.contains("accel        kd:") && s.contains("memory"),
         "{s}"
     );
+    let o = isocast(&["info", "drilled-blocks", "--accel", "linear"], &d);
+    assert!(o.status.success());
+    let s = String::from_utf8(o.stdout).unwrap();
+    assert!(s.contains("--leaf-cells means nothing"), "{s}");
+}
+
+/// The names of the first version are the pairs they name, image for image; every structure
+/// runs with `single` and `packet`; a pair an old name rules out is refused.
+#[test]
+fn accel_and_traversal_names() {
+    let d = tmp("accel");
+    let png = |args: &[&str], out: &str| {
+        let mut all = vec![
+            "render",
+            "box-minus-sphere",
+            "--width",
+            "40",
+            "--height",
+            "24",
+        ];
+        all.extend_from_slice(args);
+        all.extend_from_slice(&["--out", out]);
+        let o = isocast(&all, &d);
+        assert!(o.status.success(), "{args:?}: {}", stderr(&o));
+        std::fs::read(d.join(out)).unwrap()
+    };
+    for (old, accel, mode) in [
+        ("kd", "kd", "single"),
+        ("kd-packet", "kd", "packet"),
+        ("kd-hybrid", "kd", "hybrid"),
+        ("linear", "linear", "single"),
+    ] {
+        let a = png(&["--traversal", old], "old.png");
+        let b = png(&["--accel", accel, "--traversal", mode], "new.png");
+        assert_eq!(a, b, "{old} is --accel {accel} --traversal {mode}");
+        // Naming the structure the old name gives is allowed too.
+        png(&["--accel", accel, "--traversal", old], "same.png");
+    }
+    png(&["--accel", "linear", "--traversal", "packet"], "lp.png");
+    png(&["--accel", "linear", "--traversal", "hybrid"], "lh.png");
+    for (args, want) in [
+        (
+            &["--accel", "linear", "--traversal", "kd-packet"][..],
+            "kd-packet",
+        ),
+        (&["--accel", "octree"][..], "octree"),
+    ] {
+        let mut all = vec!["render", "sphere", "--width", "8", "--height", "8"];
+        all.extend_from_slice(args);
+        let o = isocast(&all, &d);
+        assert_eq!(o.status.code(), Some(2), "{args:?}");
+        let e = stderr(&o);
+        assert!(e.contains(want) && e.lines().count() == 1, "{e}");
+    }
 }
 
 #[test]
@@ -465,7 +562,7 @@ fn bench_sweeps_every_combination_and_writes_the_rows() {
             "sphere",
             "box-minus-sphere",
             "--traversal",
-            "kd,kd-packet",
+            "kd,packet",
             "--threads",
             "1,2",
             "--width",
@@ -518,7 +615,9 @@ fn bench_sweeps_every_combination_and_writes_the_rows() {
         // Every variant and thread count sees the same surface.
         let same_scene = records.iter().filter(|o| o[scene] == r[scene]);
         assert!(same_scene.clone().all(|o| o[hits] == r[hits]), "{r:?}");
-        assert!(["kd", "kd-packet"].contains(&&r[traversal]) && ["1", "2"].contains(&&r[threads]));
+        // The old name `kd` is the kd-tree walked one ray at a time.
+        assert_eq!(&r[col("accel")], "kd");
+        assert!(["single", "packet"].contains(&&r[traversal]) && ["1", "2"].contains(&&r[threads]));
     }
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(d.join("rows.json")).unwrap()).unwrap();

@@ -40,7 +40,7 @@ fn every_data_scene_renders_a_plausible_picture() {
         let iso = build(&scene);
         let (w, h) = (96, 96);
         let camera = camera_for(&scene, None, w, h);
-        let frame = render(&iso, &scene, &camera, &options(w, h, "kd-packet"));
+        let frame = render(&iso, &scene, &camera, &options(w, h, "packet"));
         let n = (w * h) as usize;
         let covered = frame.hits as f64 / n as f64;
         assert!(

@@ -336,16 +336,16 @@ fn an_icosphere_in_every_format_is_the_sphere_distance() {
         let g = &scene.grid;
         assert_eq!(g.dims, UVec3::splat(48), "{file}: a cube around a sphere");
         // The margin: band 3 + 2 voxels on every side.
-        let h = g.spacing.x;
+        let h = g.frame.spacing.x;
         assert!(
-            ((CENTRE.x - RADIUS) - g.origin.x - 5.0 * h).abs() < 1e-3 * h,
+            ((CENTRE.x - RADIUS) - g.frame.origin.x - 5.0 * h).abs() < 1e-3 * h,
             "{file}"
         );
         check_against(&scene, sphere, tol, file);
         grids.push(g.clone());
     }
     for g in &grids[1..] {
-        assert!((g.origin - grids[0].origin).abs().max_element() < 1e-5);
+        assert!((g.frame.origin - grids[0].frame.origin).abs().max_element() < 1e-5);
     }
 }
 
@@ -386,7 +386,7 @@ fn a_cube_mesh_is_the_box_distance_and_a_small_hole_keeps_its_inside() {
                 let p = g.node_world(i, j, k);
                 let e = exact(p);
                 let v = field.node_value(g, i, j, k);
-                if e.abs() > g.spacing.x && (v < 0.0) != (e < 0.0) {
+                if e.abs() > g.frame.spacing.x && (v < 0.0) != (e < 0.0) {
                     wrong += 1;
                 }
             }
@@ -514,11 +514,11 @@ fn voxelize_writes_the_field_as_nrrd() {
         assert!(header.starts_with("NRRD0004\n"));
         assert!(header.contains(&format!("sizes: {} {} {}\n", g.dims.x, g.dims.y, g.dims.z)));
         assert!(header.contains(&format!("encoding: {encoding}\n")));
-        let h = g.spacing.x;
+        let h = g.frame.spacing.x;
         assert!(header.contains(&format!(
             "space directions: ({h},0,0) (0,{h},0) (0,0,{h})\n"
         )));
-        let o = g.origin;
+        let o = g.frame.origin;
         assert!(header.contains(&format!("space origin: ({},{},{})\n", o.x, o.y, o.z)));
         let body = if encoding == "gzip" {
             let mut out = vec![];

@@ -49,7 +49,7 @@ fn builtin_scenes_match_exact_intersections() {
     ] {
         let scene = builtin(name);
         let iso = build(&scene);
-        let opts = options(40, 30, "kd");
+        let opts = options(40, 30, "single");
         let default = camera_for(&scene, None, 40, 30);
         let c = compare(&scene, &default, &render(&iso, &scene, &default, &opts));
         assert!(
@@ -81,7 +81,7 @@ fn random_csg_scenes_match_exact_intersections() {
         let c = compare(
             &scene,
             &cam,
-            &render(&iso, &scene, &cam, &options(40, 30, "kd")),
+            &render(&iso, &scene, &cam, &options(40, 30, "single")),
         );
         if c.reference_hits < 30 {
             continue;
@@ -105,7 +105,7 @@ fn thin_sheet_is_partly_missed_by_fixed_sampling() {
     let c = compare(
         &scene,
         &cam,
-        &render(&iso, &scene, &cam, &options(40, 30, "kd")),
+        &render(&iso, &scene, &cam, &options(40, 30, "single")),
     );
     eprintln!("thin-sheet: {c:?}");
     assert!(c.reference_hits > 200);
@@ -144,7 +144,7 @@ fn axis_aligned_views_match_exact_intersections() {
                 fov_y: 40.0,
             };
             let cam = camera_for(&scene, Some(&spec), 33, 33);
-            for v in ["kd", "kd-packet", "kd-hybrid"] {
+            for v in ["single", "packet", "hybrid"] {
                 let c = compare(
                     &scene,
                     &cam,

@@ -16,18 +16,18 @@
 mod support;
 
 use glam::{DVec3, Vec3};
+use isocast::accel::linear::Linear;
+use isocast::accel::{Accel, Isosurface, Scratch};
 use isocast::csg::{Expr, Op, run, run_value};
 use isocast::ray::packet::{clip_box8, non_empty};
-use isocast::ray::{Ray, clip_box};
-use isocast::sample::packet::{
-    Corners8, Rays8, decider8, first_hit_x8, gradient8, interpolate8, run8,
-};
+use isocast::ray::{GridRay, Hit, PacketHits, Ray, RayPacket, clip_box};
+use isocast::sample::packet::{Corners8, decider8, first_hit_x8, gradient8, interpolate8, run8};
 use isocast::sample::trilinear::{corners, gradient, interpolate};
-use isocast::sample::{CellHit, CellSampler, GridRay, Refine, SampleSettings};
+use isocast::sample::{CellSampler, Refine, SampleSettings};
 use isocast::scene::{BUILTIN, CameraSpec, Scene};
 use isocast::shade::gradient_normals8;
 use isocast::simd::{F8, LANES, arr, gather_corners, inverse};
-use isocast::traverse::{self, Isosurface, PacketHits, RayPacket, Scratch};
+use isocast::traverse;
 use support::*;
 
 /// Equal bits, or both NaN: which NaN payload an operation returns is not part of any
@@ -513,9 +513,8 @@ fn gather_corners_matches_scalar_corners() {
 
 /// Compares `clip_box8` with `clip_box` lane by lane for eight rays and one box.
 fn check_clip(label: &str, rays: &[GridRay; LANES], lo: Vec3, hi: Vec3) {
-    let r8 = Rays8::new(rays);
-    let inv = r8.dir.map(inverse);
-    let (enter, exit) = clip_box8(&r8, &inv, lo, hi);
+    let r8 = RayPacket::new(rays);
+    let (enter, exit) = clip_box8(&r8, lo, hi);
     let hit = non_empty(enter, exit);
     let (enter, exit) = (arr(enter), arr(exit));
     for (l, r) in rays.iter().enumerate() {
@@ -626,7 +625,7 @@ fn check_cell(
     let want = (0..LANES).fold(0u32, |m, l| m | ((segs[l].is_some() as u32) << l));
     let a = lanes(|l| segs[l].map_or(0.0, |s| s.0));
     let b = lanes(|l| segs[l].map_or(0.0, |s| s.1));
-    let r8 = Rays8::new(rays);
+    let r8 = RayPacket::new(rays);
     let scalar = CellSampler::new(&iso.cells, cell);
     let mut room = Corners8::default();
     for s in all_settings() {
@@ -647,7 +646,7 @@ fn check_cell(
         for l in 0..LANES {
             let Some((t0, t1)) = segs[l] else { continue };
             let w = scalar.first_hit(&rays[l], t0, t1, &s);
-            let got = (h.hit & (1 << l) != 0).then(|| CellHit {
+            let got = (h.hit & (1 << l) != 0).then(|| Hit {
                 t: h.t[l],
                 cell,
                 entered_inside: h.entered & (1 << l) != 0,
@@ -900,10 +899,10 @@ fn packet(iso: &Isosurface, rays: &[Option<GridRay>; LANES]) -> RayPacket {
             }
         }
     }
-    RayPacket::new(lanes, t0s, t1s, valid)
+    RayPacket::with_ranges(&lanes, t0s, t1s, valid)
 }
 
-fn same_hit(a: &Option<CellHit>, b: &Option<CellHit>) -> bool {
+fn same_hit(a: &Option<Hit>, b: &Option<Hit>) -> bool {
     match (a, b) {
         (None, None) => true,
         (Some(a), Some(b)) => {
@@ -922,8 +921,8 @@ fn same_hit(a: &Option<CellHit>, b: &Option<CellHit>) -> bool {
 fn cell_dependent_tie(
     iso: &Isosurface,
     ray: &GridRay,
-    a: &Option<CellHit>,
-    b: &Option<CellHit>,
+    a: &Option<Hit>,
+    b: &Option<Hit>,
     settings: &SampleSettings,
 ) -> bool {
     let (Some(a), Some(b)) = (a, b) else {
@@ -951,27 +950,27 @@ fn check_packet(
     settings: &SampleSettings,
     scratch: &mut Scratch,
 ) -> usize {
-    let kd = traverse::find("kd").expect("kd is registered").imp;
-    let want: [Option<CellHit>; LANES] = std::array::from_fn(|l| {
+    let linear = Linear::new(&iso.cells);
+    let want: [Option<Hit>; LANES] = std::array::from_fn(|l| {
         if p.valid & (1 << l) == 0 {
             return None;
         }
-        kd.trace(iso, &p.rays[l], p.t0[l], p.t1[l], settings, scratch)
+        (iso.accel).trace(&iso.cells, &p.lane(l), p.t0[l], p.t1[l], settings, scratch)
     });
-    for name in ["kd-packet", "kd-hybrid"] {
-        let v = traverse::find(name).expect("packet variants are registered");
+    for name in ["packet", "hybrid"] {
+        let v = traverse::find(name).expect("packet modes are registered");
         let found = v.imp.trace_packet(iso, p, settings, scratch);
         check_gradients(&format!("{label}: {name}"), iso, p, &found);
-        let got = found.hits;
+        let got = found.hits();
         for l in 0..LANES {
             if same_hit(&got[l], &want[l])
-                || cell_dependent_tie(iso, &p.rays[l], &got[l], &want[l], settings)
+                || cell_dependent_tie(iso, &p.lane(l), &got[l], &want[l], settings)
             {
                 continue;
             }
             // The brute-force list as a third opinion, for the report.
-            let linear = traverse::find("linear").expect("linear is registered").imp;
-            let reference = linear.trace(iso, &p.rays[l], p.t0[l], p.t1[l], settings, scratch);
+            let (ray, cells) = (p.lane(l), &iso.cells);
+            let reference = linear.trace(cells, &ray, p.t0[l], p.t1[l], settings, scratch);
             panic!(
                 "{label}: {name} lane {l} (valid {:#04x}, samples {} refine {:?}): \
                  ray origin {:?} dir {:?}, t [{:?}, {:?}]: packet {:?} vs kd {:?} \
@@ -979,8 +978,8 @@ fn check_packet(
                 p.valid,
                 settings.samples,
                 settings.refine,
-                p.rays[l].origin,
-                p.rays[l].dir,
+                p.lane(l).origin,
+                p.lane(l).dir,
                 p.t0[l],
                 p.t1[l],
                 got[l],
@@ -995,7 +994,7 @@ fn check_packet(
 /// `gradient_normals8` finds from scratch, bit for bit; returns the number of graded lanes.
 fn check_gradients(label: &str, iso: &Isosurface, p: &RayPacket, found: &PacketHits) -> usize {
     let (mut t, mut cell, mut hit) = ([0.0; LANES], [0; LANES], 0u32);
-    for (l, h) in found.hits.iter().enumerate() {
+    for (l, h) in found.hits().iter().enumerate() {
         if let Some(h) = h {
             (t[l], cell[l], hit) = (h.t, h.cell, hit | 1 << l);
         }
@@ -1007,11 +1006,9 @@ fn check_gradients(label: &str, iso: &Isosurface, p: &RayPacket, found: &PacketH
     );
     let mut room = Corners8::default();
     let known = (found.grad, found.graded);
-    let (given, given_done) =
-        gradient_normals8(&iso.cells, &p.soa, &t, &cell, hit, &mut room, known);
+    let (given, given_done) = gradient_normals8(&iso.cells, p, &t, &cell, hit, &mut room, known);
     let none = ([F8::splat(0.0); 3], 0);
-    let (fresh, fresh_done) =
-        gradient_normals8(&iso.cells, &p.soa, &t, &cell, hit, &mut room, none);
+    let (fresh, fresh_done) = gradient_normals8(&iso.cells, p, &t, &cell, hit, &mut room, none);
     assert_eq!(given_done, fresh_done, "{label}: lanes with a normal");
     let (given, fresh) = (given.map(arr), fresh.map(arr));
     for l in 0..LANES {
@@ -1039,7 +1036,7 @@ fn check_frame(
         for bx in (0..w).step_by(4) {
             let rays: [Option<GridRay>; LANES] = std::array::from_fn(|l| {
                 let (x, y) = (bx + l as u32 % 4, by + l as u32 / 4);
-                (x < w && y < h).then(|| cam.ray(x, y).to_grid(&scene.grid))
+                (x < w && y < h).then(|| cam.ray(x, y).to_grid(&scene.grid.frame))
             });
             let p = packet(iso, &rays);
             hits += check_packet(
@@ -1084,19 +1081,17 @@ fn packet_samplers_hand_over_the_renderers_gradients() {
         let cam = camera_for(&scene, None, w, h);
         let mut scratch = Scratch::default();
         let (mut hits, mut graded) = (0, 0);
-        for v in ["kd-packet", "kd-hybrid"] {
-            let imp = traverse::find(v)
-                .expect("packet variants are registered")
-                .imp;
+        for v in ["packet", "hybrid"] {
+            let imp = traverse::find(v).expect("packet modes are registered").imp;
             for by in (0..h).step_by(2) {
                 for bx in (0..w).step_by(4) {
                     let rays: [Option<GridRay>; LANES] = std::array::from_fn(|l| {
                         let (x, y) = (bx + l as u32 % 4, by + l as u32 / 4);
-                        Some(cam.ray(x, y).to_grid(&scene.grid))
+                        Some(cam.ray(x, y).to_grid(&scene.grid.frame))
                     });
                     let p = packet(&iso, &rays);
                     let found = imp.trace_packet(&iso, &p, &settings, &mut scratch);
-                    hits += found.hits.iter().filter(|h| h.is_some()).count();
+                    hits += found.hits().iter().filter(|h| h.is_some()).count();
                     let label = format!("{} {v} block ({bx}, {by})", b.name);
                     graded += check_gradients(&label, &iso, &p, &found);
                 }
@@ -1184,7 +1179,7 @@ fn packet_scenes(rng: &mut Rng) -> Vec<(String, Scene)> {
 
 /// A grid-space ray from world `origin` towards world `target`.
 fn grid_ray(scene: &Scene, origin: DVec3, dir: DVec3) -> GridRay {
-    Ray { origin, dir }.to_grid(&scene.grid)
+    Ray { origin, dir }.to_grid(&scene.grid.frame)
 }
 
 #[test]
@@ -1475,7 +1470,7 @@ fn check_normals(label: &str, iso: &Isosurface, rng: &mut Rng, cells: &[u32]) ->
         let lanes_wanted = (rng.below(255) + 1) as u32;
         let (normals, done) = gradient_normals8(
             &iso.cells,
-            &Rays8::new(&rays),
+            &RayPacket::new(&rays),
             &t,
             &cell,
             lanes_wanted,
@@ -1492,7 +1487,7 @@ fn check_normals(label: &str, iso: &Isosurface, rng: &mut Rng, cells: &[u32]) ->
             if lanes_wanted & (1 << l) == 0 {
                 continue;
             }
-            let hit = CellHit {
+            let hit = Hit {
                 t: t[l],
                 cell: cell[l],
                 entered_inside: false,
@@ -1508,7 +1503,7 @@ fn check_normals(label: &str, iso: &Isosurface, rng: &mut Rng, cells: &[u32]) ->
                 // Left to the scalar normal: a cell of many fields, a solid cell, or no
                 // gradient there (the normal then faces the viewer).
                 let slots = iso.cells.cell_slots(cell[l]).len();
-                let spacing = iso.cells.grid.spacing.as_vec3();
+                let spacing = iso.cells.grid.frame.spacing.as_vec3();
                 let facing = -(rays[l].dir * spacing).normalize();
                 assert!(
                     slots > 4

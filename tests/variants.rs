@@ -1,10 +1,41 @@
-//! Every traversal variant agrees with the brute-force `linear` list, hit for hit, on the
-//! built-in scenes and on seeded random scenes and cameras, at several leaf sizes.
+//! Every structure with every traversal mode agrees with the brute-force `linear` list traced
+//! one ray at a time, hit for hit, on the built-in scenes and on seeded random scenes and
+//! cameras, at several leaf sizes.
 
 mod support;
 
-use isocast::traverse::VARIANTS;
+use isocast::accel::{ACCELS, Isosurface};
+use isocast::ray::Camera;
+use isocast::render::Frame;
+use isocast::scene::Scene;
+use isocast::traverse::TRAVERSALS;
 use support::*;
+
+/// Every structure built over `scene` with `leaf` cells per leaf, each checked valid.
+fn every_accel(scene: &Scene, leaf: u32) -> Vec<(&'static str, Isosurface)> {
+    ACCELS
+        .iter()
+        .map(|a| {
+            let iso = build_accel(scene, a, leaf);
+            iso.accel.validate(&iso.cells).expect("valid structure");
+            (a.name, iso)
+        })
+        .collect()
+}
+
+/// Renders with every structure and mode and checks each against `linear` with `single`.
+fn agree_all(label: &str, scene: &Scene, isos: &[(&str, Isosurface)], cam: &Camera) -> Frame {
+    let (w, h) = (cam.width, cam.height);
+    let linear = &isos.iter().find(|(n, _)| *n == "linear").expect("linear").1;
+    let want = render(linear, scene, cam, &options(w, h, "single"));
+    for (name, iso) in isos {
+        for t in TRAVERSALS {
+            let got = render(iso, scene, cam, &options(w, h, t.name));
+            agree(&format!("{label} {name} {}", t.name), &want, &got);
+        }
+    }
+    want
+}
 
 fn agree(label: &str, a: &isocast::render::Frame, b: &isocast::render::Frame) {
     for (i, (da, db)) in a.depth.iter().zip(&b.depth).enumerate() {
@@ -31,17 +62,12 @@ fn variants_agree_with_linear_on_builtin_scenes() {
         let scene = builtin(b.name);
         let spec = random_camera(&mut rng, &scene);
         for leaf in [1, 2, 4, 16, 100_000] {
-            let iso = build_with(&scene, leaf);
-            iso.tree.validate(&iso.cells).expect("valid tree");
+            let isos = every_accel(&scene, leaf);
             for cam in [
                 camera_for(&scene, None, 32, 24),
                 camera_for(&scene, Some(&spec), 32, 24),
             ] {
-                let want = render(&iso, &scene, &cam, &options(32, 24, "linear"));
-                for v in VARIANTS {
-                    let got = render(&iso, &scene, &cam, &options(32, 24, v.name));
-                    agree(&format!("{} leaf {leaf} {}", b.name, v.name), &want, &got);
-                }
+                agree_all(&format!("{} leaf {leaf}", b.name), &scene, &isos, &cam);
             }
         }
     }
@@ -54,17 +80,9 @@ fn variants_agree_with_linear_on_random_scenes() {
         let scene = parse(&random_scene_toml(&mut rng));
         let spec = random_camera(&mut rng, &scene);
         let leaf = [1, 3, 8][k % 3];
-        let iso = build_with(&scene, leaf);
-        iso.tree.validate(&iso.cells).expect("valid tree");
+        let isos = every_accel(&scene, leaf);
         let cam = camera_for(&scene, Some(&spec), 32, 24);
-        let want = render(&iso, &scene, &cam, &options(32, 24, "linear"));
-        for v in VARIANTS {
-            agree(
-                &format!("random {k} {}", v.name),
-                &want,
-                &render(&iso, &scene, &cam, &options(32, 24, v.name)),
-            );
-        }
+        agree_all(&format!("random {k}"), &scene, &isos, &cam);
     }
 }
 
@@ -80,7 +98,7 @@ fn axis_aligned_views_agree() {
         "box-minus-sphere",
     ] {
         let scene = builtin(name);
-        let iso = build_with(&scene, 2);
+        let isos = every_accel(&scene, 2);
         for (dir, up) in [
             (DVec3::X, DVec3::Y),
             (DVec3::NEG_Y, DVec3::Z),
@@ -101,15 +119,8 @@ fn axis_aligned_views_agree() {
                 0.0,
                 "the middle ray runs along the axis"
             );
-            let want = render(&iso, &scene, &cam, &options(33, 33, "linear"));
+            let want = agree_all(&format!("{name} along {dir}"), &scene, &isos, &cam);
             assert!(want.hits > 0);
-            for v in VARIANTS {
-                agree(
-                    &format!("{name} along {dir} {}", v.name),
-                    &want,
-                    &render(&iso, &scene, &cam, &options(33, 33, v.name)),
-                );
-            }
         }
     }
 }
@@ -121,7 +132,7 @@ fn thread_count_does_not_change_the_image() {
     let scene = builtin("sphere-minus-cylinders");
     let iso = build(&scene);
     let cam = camera_for(&scene, None, 70, 45);
-    for v in VARIANTS {
+    for v in TRAVERSALS {
         let mut o = options(70, 45, v.name);
         o.shadows = true;
         o.threads = 1;
@@ -148,7 +159,7 @@ fn maps_not_kept_change_nothing_but_the_maps() {
     let iso = build(&scene);
     let cam = camera_for(&scene, None, 61, 37);
     for shade in [ShadeMode::Phong, ShadeMode::Depth] {
-        let mut o = options(61, 37, "kd-packet");
+        let mut o = options(61, 37, "packet");
         o.shade = shade;
         let all = render(&iso, &scene, &cam, &o);
         assert_eq!(all.depth.len(), 61 * 37);

@@ -192,8 +192,8 @@ fn the_tree_keeps_its_geometry_signs_and_sparse_bounds() {
     let g = &scene.grid;
     // Active voxels span index 6..=26; two voxels of margin each side.
     assert_eq!(g.dims.to_array(), [25, 25, 25]);
-    assert_eq!(g.spacing, DVec3::splat(VOXEL));
-    assert_eq!(g.origin, DVec3::new(-6.0, 3.0, 2.5));
+    assert_eq!(g.frame.spacing, DVec3::splat(VOXEL));
+    assert_eq!(g.frame.origin, DVec3::new(-6.0, 3.0, 2.5));
     let f = &scene.fields[0];
     let Source::Vdb(v) = &f.source else {
         panic!("a .vdb file is a vdb source")
@@ -201,7 +201,7 @@ fn the_tree_keeps_its_geometry_signs_and_sparse_bounds() {
     assert_eq!(v.tree.background, 0.75);
     assert_eq!(v.tree.active_voxels, 4982);
     // Deep inside, the inactive values are the negated background; outside, the background.
-    let centre = ((CENTRE - g.origin) / g.spacing).round().as_uvec3();
+    let centre = g.frame.point_to_grid(CENTRE).round().as_uvec3();
     assert_eq!(f.node_value(g, centre.x, centre.y, centre.z), -0.75);
     assert_eq!(f.node_value(g, 0, 0, 0), 0.75);
     // Every node value is the distance to the sphere within the band, and clamped outside it.

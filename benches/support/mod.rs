@@ -8,13 +8,11 @@
 #![allow(dead_code)]
 
 use glam::{DVec3, Vec3};
-use isocast::kdtree::DEFAULT_LEAF_CELLS;
-use isocast::ray::{Camera, clip_box};
+use isocast::accel::{AccelInfo, AccelOptions, Isosurface};
+use isocast::ray::{Camera, GridRay, RayPacket, clip_box};
 use isocast::render::{BLOCK_H, BLOCK_W};
-use isocast::sample::GridRay;
 use isocast::scene::{LoadLimits, Scene};
 use isocast::simd::LANES;
-use isocast::traverse::{Isosurface, RayPacket};
 
 #[path = "../../tests/support/rng.rs"]
 mod rng;
@@ -24,8 +22,8 @@ pub fn scene(name: &str) -> Scene {
     Scene::load(name, &LoadLimits::default()).expect("built-in scenes load")
 }
 
-pub fn isosurface(scene: &Scene) -> Isosurface {
-    isocast::build(scene, DEFAULT_LEAF_CELLS)
+pub fn isosurface(scene: &Scene, accel: &AccelInfo) -> Isosurface {
+    isocast::build(scene, accel, &AccelOptions::default())
         .expect("built-in scenes build")
         .0
 }
@@ -57,7 +55,7 @@ pub fn primary_packets(iso: &Isosurface, camera: &Camera) -> Vec<RayPacket> {
                 if x >= w || y >= h {
                     continue;
                 }
-                let g = camera.ray(x, y).to_grid(grid);
+                let g = camera.ray(x, y).to_grid(&grid.frame);
                 rays[l] = g;
                 if let Some((enter, exit, _)) = clip_box(g.origin, g.dir, Vec3::ZERO, max) {
                     let start = enter.max(0.0);
@@ -68,7 +66,7 @@ pub fn primary_packets(iso: &Isosurface, camera: &Camera) -> Vec<RayPacket> {
                     }
                 }
             }
-            let p = RayPacket::new(rays, t0, t1, valid);
+            let p = RayPacket::with_ranges(&rays, t0, t1, valid);
             out.push(p);
         }
     }

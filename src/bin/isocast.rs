@@ -8,14 +8,14 @@ use std::time::Instant;
 use clap::{Args, Parser, Subcommand};
 use glam::DVec3;
 
+use isocast::accel::{ACCELS, AccelInfo, AccelOptions, DEFAULT_ACCEL, DEFAULT_LEAF_CELLS};
 use isocast::error::{Error, Result};
-use isocast::kdtree::DEFAULT_LEAF_CELLS;
 use isocast::ray::Camera;
 use isocast::render::{RenderOptions, Renderer, ShadeMode};
 use isocast::sample::{REFINE, Refine, SampleSettings};
 use isocast::scene::{BUILTIN, DATA_SCENES, DEFAULT_SCENE, LoadLimits, Scene, data};
 use isocast::shade::{NORMALS, NormalMethod};
-use isocast::traverse::{self, DEFAULT_TRAVERSAL, VARIANTS};
+use isocast::traverse::{self, DEFAULT_TRAVERSAL, TRAVERSALS, TraversalInfo};
 
 #[derive(Parser)]
 #[command(
@@ -34,9 +34,9 @@ enum Command {
     Render(Box<RenderArgs>),
     /// List the built-in scenes and the data scenes (with whether their data was found).
     Scenes,
-    /// List the traversal, refine and normal methods.
+    /// List the structures, traversal modes, refine and normal methods.
     Variants,
-    /// Build a scene and describe its fields, cells, memory and tree, without rendering.
+    /// Build a scene and describe its fields, cells, memory and structure, without rendering.
     Info(SceneArgs),
     /// Throughput sweeps: every combination, median render time and Mrays/s.
     Bench(BenchArgs),
@@ -61,6 +61,9 @@ struct AccuracyArgs {
     /// Normal methods, comma separated.
     #[arg(long, value_delimiter = ',', default_value = "gradient")]
     normal_method: Vec<String>,
+    /// Acceleration structure (see `isocast variants`); default kd.
+    #[arg(long)]
+    accel: Option<String>,
     #[arg(long, default_value = DEFAULT_TRAVERSAL)]
     traversal: String,
     /// Threads for the timed renders; default: all cores.
@@ -106,7 +109,10 @@ struct VoxelizeArgs {
 struct BenchArgs {
     /// Scenes (.toml files or built-in names); default: every built-in scene.
     scenes: Vec<String>,
-    /// Traversal variants, comma separated; default: every variant but `linear`.
+    /// Acceleration structures, comma separated; default: kd (or what the traversal names).
+    #[arg(long, value_delimiter = ',')]
+    accel: Vec<String>,
+    /// Traversal modes (or the older combined names), comma separated; default: every mode.
     #[arg(long, value_delimiter = ',')]
     traversal: Vec<String>,
     /// Thread counts, comma separated; default: 1 and all cores.
@@ -143,7 +149,10 @@ struct SceneArgs {
     /// Voxels per cell edge (overrides the scene's grid.cell).
     #[arg(long)]
     cell: Option<u32>,
-    /// Maximum cells per kd-tree leaf.
+    /// Acceleration structure (see `isocast variants`); default kd.
+    #[arg(long)]
+    accel: Option<String>,
+    /// Maximum cells per leaf, for structures with leaves.
     #[arg(long, default_value_t = DEFAULT_LEAF_CELLS)]
     leaf_cells: u32,
     /// Memory budget for loaded fields, in MiB.
@@ -185,7 +194,8 @@ struct RenderArgs {
     /// Vertical field of view in degrees.
     #[arg(long, allow_hyphen_values = true)]
     fov: Option<f64>,
-    /// Traversal variant (see `isocast variants`).
+    /// Traversal mode (see `isocast variants`), or one of the older names that give a
+    /// structure and a mode at once: kd, kd-packet, kd-hybrid, linear.
     #[arg(long, default_value = DEFAULT_TRAVERSAL)]
     traversal: String,
     /// Samples per cell segment.
@@ -273,26 +283,23 @@ fn scenes() {
 }
 
 fn variants() {
-    for v in VARIANTS {
-        let default = if v.name == DEFAULT_TRAVERSAL {
-            " (default)"
-        } else {
-            ""
-        };
-        println!("traversal      {:<10} {}{default}", v.name, v.about);
+    let mark = |default: bool| if default { " (default)" } else { "" };
+    for v in ACCELS {
+        let d = mark(v.name == DEFAULT_ACCEL);
+        println!("accel          {:<10} {}{d}", v.name, v.about);
+    }
+    for v in TRAVERSALS {
+        let d = mark(v.name == DEFAULT_TRAVERSAL);
+        println!("traversal      {:<10} {}{d}", v.name, v.about);
     }
     let def = SampleSettings::default().refine;
     for r in REFINE {
-        let default = if r.refine == def { " (default)" } else { "" };
-        println!("refine         {:<10} {}{default}", r.name, r.about);
+        let d = mark(r.refine == def);
+        println!("refine         {:<10} {}{d}", r.name, r.about);
     }
     for n in NORMALS {
-        let default = if n.method == NormalMethod::Gradient {
-            " (default)"
-        } else {
-            ""
-        };
-        println!("normal-method  {:<10} {}{default}", n.name, n.about);
+        let d = mark(n.method == NormalMethod::Gradient);
+        println!("normal-method  {:<10} {}{d}", n.name, n.about);
     }
 }
 
@@ -323,14 +330,12 @@ fn load(a: &SceneArgs) -> Result<(Scene, f64)> {
     Ok((scene, start.elapsed().as_secs_f64() * 1e3))
 }
 
-fn variant(name: &str) -> Result<&'static traverse::Variant> {
-    traverse::find(name).ok_or_else(|| {
-        let names: Vec<_> = VARIANTS.iter().map(|v| v.name).collect();
-        Error::Usage(format!(
-            "--traversal: unknown '{name}' (known: {})",
-            names.join(", ")
-        ))
-    })
+/// The structure and traversal mode that `--accel` and `--traversal` name.
+fn method(
+    accel: Option<&str>,
+    traversal: &str,
+) -> Result<(&'static AccelInfo, &'static TraversalInfo)> {
+    traverse::resolve(accel, traversal)
 }
 
 fn refine_method(name: &str) -> Result<Refine> {
@@ -353,13 +358,32 @@ fn bench(a: BenchArgs) -> Result<()> {
         } else {
             a.scenes.clone()
         },
-        traversals: if a.traversal.is_empty() {
-            VARIANTS.iter().filter(|v| v.name != "linear").collect()
-        } else {
-            a.traversal
-                .iter()
-                .map(|n| variant(n))
-                .collect::<Result<_>>()?
+        methods: {
+            let traversals: Vec<&str> = if a.traversal.is_empty() {
+                TRAVERSALS.iter().map(|t| t.name).collect()
+            } else {
+                a.traversal.iter().map(String::as_str).collect()
+            };
+            let accels: Vec<Option<&str>> = if a.accel.is_empty() {
+                vec![None]
+            } else {
+                a.accel.iter().map(|n| Some(n.as_str())).collect()
+            };
+            let mut methods = vec![];
+            for &accel in &accels {
+                for t in &traversals {
+                    let m = method(accel, t)?;
+                    if !methods
+                        .iter()
+                        .any(|&(x, y): &(&AccelInfo, &TraversalInfo)| {
+                            (x.name, y.name) == (m.0.name, m.1.name)
+                        })
+                    {
+                        methods.push(m);
+                    }
+                }
+            }
+            methods
         },
         threads: if a.threads.is_empty() {
             let mut t = vec![1, cores];
@@ -452,7 +476,8 @@ fn accuracy(a: AccuracyArgs) -> Result<()> {
             .iter()
             .map(|n| normal_method(n))
             .collect::<Result<_>>()?,
-        traversal: variant(&a.traversal)?,
+        accel: method(a.accel.as_deref(), &a.traversal)?.0,
+        traversal: method(a.accel.as_deref(), &a.traversal)?.1,
         threads: a.threads.unwrap_or_else(|| {
             std::thread::available_parallelism()
                 .map(|n| n.get())
@@ -547,8 +572,8 @@ fn voxelize(a: VoxelizeArgs) -> Result<()> {
         g.dims.x,
         g.dims.y,
         g.dims.z,
-        g.origin.to_array(),
-        g.spacing.x,
+        g.frame.origin.to_array(),
+        g.frame.spacing.x,
         v.triangles,
         v.band_bricks,
         v.sdf_ms,
@@ -559,7 +584,11 @@ fn voxelize(a: VoxelizeArgs) -> Result<()> {
 
 fn info(a: SceneArgs) -> Result<()> {
     let (scene, load_ms) = load(&a)?;
-    let (iso, build_ms) = isocast::build(&scene, a.leaf_cells)?;
+    let (accel, _) = method(a.accel.as_deref(), DEFAULT_TRAVERSAL)?;
+    let opts = AccelOptions {
+        leaf_cells: a.leaf_cells,
+    };
+    let (iso, build_ms) = isocast::build(&scene, accel, &opts)?;
     let g = &scene.grid;
     let names = scene.field_names();
     println!("scene        {}", scene.name);
@@ -568,8 +597,8 @@ fn info(a: SceneArgs) -> Result<()> {
         g.dims.x,
         g.dims.y,
         g.dims.z,
-        g.origin.to_array(),
-        g.spacing.to_array(),
+        g.frame.origin.to_array(),
+        g.frame.spacing.to_array(),
         g.cell
     );
     for f in &scene.fields {
@@ -618,18 +647,12 @@ fn info(a: SceneArgs) -> Result<()> {
         cells.ops.len(),
         cells.ops.len() as f64 / cells.len().max(1) as f64
     );
+    println!("accel        {}: {}", accel.name, iso.accel.describe());
     println!(
-        "tree         {} nodes in the array, {} reachable, depth {}, at most {} cells per leaf",
-        iso.tree.nodes.len(),
-        iso.tree.reachable,
-        iso.tree.depth,
-        iso.tree.leaf_cells
-    );
-    println!(
-        "memory       {} bytes (cells {}, tree {})",
-        cells.memory_bytes() + iso.tree.memory_bytes(),
+        "memory       {} bytes (cells {}, accel {})",
+        cells.memory_bytes() + iso.accel.memory_bytes(),
         cells.memory_bytes(),
-        iso.tree.memory_bytes()
+        iso.accel.memory_bytes()
     );
     println!("time         load {load_ms:.1} ms, build {build_ms:.1} ms");
     Ok(())
@@ -637,7 +660,7 @@ fn info(a: SceneArgs) -> Result<()> {
 
 fn render(a: RenderArgs) -> Result<()> {
     let (scene, load_ms) = load(&a.scene)?;
-    let traversal = variant(&a.traversal)?;
+    let (accel, traversal) = method(a.scene.accel.as_deref(), &a.traversal)?;
     let refine = refine_method(&a.refine)?;
     let normals = normal_method(&a.normal_method)?;
     let shade = match a.shade.as_str() {
@@ -700,7 +723,10 @@ fn render(a: RenderArgs) -> Result<()> {
     cam.check()
         .map_err(|m| Error::Usage(format!("camera: {m}")))?;
 
-    let (iso, build_ms) = isocast::build(&scene, a.scene.leaf_cells)?;
+    let accel_opts = AccelOptions {
+        leaf_cells: a.scene.leaf_cells,
+    };
+    let (iso, build_ms) = isocast::build(&scene, accel, &accel_opts)?;
     let camera = Camera::new(&cam, a.width, a.height);
     let lights = if scene.lights.is_empty() {
         vec![camera.default_light(cam.target)]
@@ -739,6 +765,7 @@ fn render(a: RenderArgs) -> Result<()> {
     }
     if a.stats {
         let rays = a.width as u64 * a.height as u64;
+        let shape = iso.accel.shape();
         let stats = serde_json::json!({
             "scene": scene.name,
             "width": a.width,
@@ -747,10 +774,13 @@ fn render(a: RenderArgs) -> Result<()> {
             "hits": frame.hits,
             "fields": scene.fields.len(),
             "cells": iso.cells.len(),
-            "memory_bytes": iso.cells.memory_bytes() + iso.tree.memory_bytes(),
-            "tree_nodes": iso.tree.nodes.len(),
-            "tree_depth": iso.tree.depth,
-            "leaf_cells": iso.tree.leaf_cells,
+            "accel": accel.name,
+            "cell_bytes": iso.cells.memory_bytes(),
+            "accel_bytes": iso.accel.memory_bytes(),
+            "memory_bytes": iso.cells.memory_bytes() + iso.accel.memory_bytes(),
+            "tree_nodes": shape.nodes,
+            "tree_depth": shape.depth,
+            "leaf_cells": shape.leaf_cells,
             "load_ms": load_ms,
             "build_ms": build_ms,
             "render_ms": frame.render_ms,

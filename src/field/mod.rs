@@ -9,6 +9,7 @@
 //! OpenVDB trees stay sparse, a mesh keeps only the bricks near its surface, and only the cells
 //! that the surface passes keep their samples (see `cells`).
 
+pub mod frame;
 pub mod mesh;
 pub mod nrrd;
 pub mod primitive;
@@ -17,6 +18,7 @@ pub mod volume;
 
 use glam::{DVec3, UVec3};
 
+pub use frame::Frame;
 pub use mesh::MeshField;
 pub use primitive::Primitive;
 pub use vdb::Vdb;
@@ -26,20 +28,20 @@ pub use volume::Volume;
 /// far inside their bit fields.
 pub const MAX_DIM: u32 = 1 << 16;
 
-/// The scene grid: `dims` nodes along each axis, node (i, j, k) at `origin + (i, j, k) * spacing`.
-/// Grid space is the node index space: node (i, j, k) sits at grid point (i, j, k).
+/// The scene grid: `dims` nodes along each axis, placed in the world by `frame`. Grid space is
+/// the node index space: node (i, j, k) sits at grid point (i, j, k).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Grid {
     pub dims: UVec3,
-    pub origin: DVec3,
-    pub spacing: DVec3,
+    pub frame: Frame,
     /// Voxels per cell edge.
     pub cell: u32,
 }
 
 impl Grid {
     pub fn node_world(&self, i: u32, j: u32, k: u32) -> DVec3 {
-        self.origin + DVec3::new(i as f64, j as f64, k as f64) * self.spacing
+        self.frame
+            .point_to_world(DVec3::new(i as f64, j as f64, k as f64))
     }
 
     /// Grid-space extent of the box: from 0 to `dims - 1` on each axis.
@@ -47,12 +49,13 @@ impl Grid {
         (self.dims - UVec3::ONE).as_dvec3()
     }
 
+    /// The world box of the grid: the smallest and largest corner.
     pub fn world_min(&self) -> DVec3 {
-        self.origin
+        self.frame.point_to_world(DVec3::ZERO)
     }
 
     pub fn world_max(&self) -> DVec3 {
-        self.origin + self.grid_max() * self.spacing
+        self.frame.point_to_world(self.grid_max())
     }
 
     /// Cells per axis: the last cell along an axis may be thinner than `cell` voxels.
@@ -107,8 +110,8 @@ impl Field {
     pub fn bound(&self, grid: &Grid, lo: UVec3, hi: UVec3) -> Option<(f32, f32)> {
         match &self.source {
             Source::Primitive(p) => {
-                let wlo = grid.origin + lo.as_dvec3() * grid.spacing;
-                let whi = grid.origin + hi.as_dvec3() * grid.spacing;
+                let wlo = grid.frame.point_to_world(lo.as_dvec3());
+                let whi = grid.frame.point_to_world(hi.as_dvec3());
                 let centre = (wlo + whi) * 0.5;
                 let radius = (whi - wlo).length() * 0.5;
                 let d = p.distance(centre) - self.iso;

@@ -226,8 +226,10 @@ impl Vdb {
     pub fn grid(&self) -> Grid {
         Grid {
             dims: self.dims,
-            origin: self.tree.translation + self.offset.as_dvec3() * self.tree.voxel,
-            spacing: self.tree.voxel,
+            frame: super::Frame::new(
+                self.tree.translation + self.offset.as_dvec3() * self.tree.voxel,
+                self.tree.voxel,
+            ),
             cell: 4,
         }
     }

@@ -1,18 +1,22 @@
-//! Rays and the camera that makes them (SPEC 3).
+//! Rays, the camera that makes them (SPEC 3), and what rays find.
 //!
 //! Rays are made in world space in f64 and carried into grid space (node index space) for
-//! traversal: `origin_grid = (eye - grid.origin) / spacing`, `dir_grid = dir / spacing`. The ray
-//! parameter `t` is unchanged by that map, so it stays the world distance from the eye.
+//! traversal by the grid's [`Frame`](crate::field::Frame), once per ray: a [`GridRay`] one at a
+//! time, a [`RayPacket`] eight at a time on lanes. The ray parameter `t` is unchanged by that
+//! map, so it stays the world distance from the eye. What a ray finds is a [`Hit`]; what a
+//! packet finds, lane by lane, is [`PacketHits`].
 
 pub mod camera;
+pub mod hit;
 pub mod packet;
 
 use glam::{DVec3, Vec3};
 
 pub use camera::Camera;
+pub use hit::{Hit, PacketHits};
+pub use packet::RayPacket;
 
-use crate::field::Grid;
-use crate::sample::GridRay;
+use crate::field::Frame;
 
 /// A world-space ray with a unit direction.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -22,12 +26,19 @@ pub struct Ray {
 }
 
 impl Ray {
-    pub fn to_grid(&self, grid: &Grid) -> GridRay {
+    pub fn to_grid(&self, frame: &Frame) -> GridRay {
         GridRay {
-            origin: ((self.origin - grid.origin) / grid.spacing).as_vec3(),
-            dir: (self.dir / grid.spacing).as_vec3(),
+            origin: frame.point_to_grid(self.origin).as_vec3(),
+            dir: frame.dir_to_grid(self.dir).as_vec3(),
         }
     }
+}
+
+/// A ray in grid space: `origin + t * dir`, with `t` in world units.
+#[derive(Clone, Copy, Debug)]
+pub struct GridRay {
+    pub origin: Vec3,
+    pub dir: Vec3,
 }
 
 /// Where a ray meets an axis-aligned box, without dividing by zero direction components.
@@ -60,11 +71,4 @@ pub fn clip_box(origin: Vec3, dir: Vec3, lo: Vec3, hi: Vec3) -> Option<(f32, f32
         t1 = t1.min(far);
     }
     (t0 <= t1).then_some((t0, t1, axis))
-}
-
-/// The outward normal of the box face a ray enters through along `axis`.
-pub fn entry_face_normal(dir: Vec3, axis: usize) -> Vec3 {
-    let mut n = Vec3::ZERO;
-    n[axis] = if dir[axis] > 0.0 { -1.0 } else { 1.0 };
-    n
 }

@@ -1,73 +1,118 @@
-//! Rays in packets of eight, structure of arrays: the primary rays of a 4×2 pixel block made
-//! on lanes, and the 8-lane box clip. Directions are made in f32 on lanes from per-column and
-//! per-row camera terms computed once a frame in f64; they agree with [`super::Camera::ray`]
-//! to f32 rounding.
+//! Rays in packets of eight, structure of arrays: [`RayPacket`] with its lanes' ranges and
+//! mask, the primary rays of a 4×2 pixel block made on lanes, and the 8-lane box clip.
+//! Directions are made in f32 on lanes from per-column and per-row camera terms computed once
+//! a frame in f64; they agree with [`super::Camera::ray`] to f32 rounding.
 
 use glam::Vec3;
 
-use super::Camera;
-use crate::field::Grid;
-use crate::sample::GridRay;
-use crate::simd::{F8, LANES, arr, bits, eq, finite, ge, le, select, splat};
+use super::{Camera, GridRay};
+use crate::field::Frame;
+use crate::simd::{F8, LANES, bits, eq, finite, ge, inverse, le, select, splat};
 
-/// Eight grid-space rays in structure-of-arrays form.
+/// Eight grid-space rays on lanes, with their inverse directions, the `t` range of each that
+/// is to be searched (clipped to the grid box), and which lanes hold a ray at all (`valid`).
 #[derive(Clone, Copy, Debug)]
-pub struct Rays8 {
+pub struct RayPacket {
     pub origin: [F8; 3],
     pub dir: [F8; 3],
+    /// `simd::inverse` of `dir`: zero components give a signed infinity.
+    pub inv: [F8; 3],
+    pub t0: [f32; LANES],
+    pub t1: [f32; LANES],
+    pub valid: u32,
 }
 
-impl Rays8 {
-    pub fn new(rays: &[GridRay; LANES]) -> Rays8 {
+impl RayPacket {
+    /// The rays as lanes, every lane valid over the whole line (for kernels that take their
+    /// segments apart).
+    pub fn new(rays: &[GridRay; LANES]) -> RayPacket {
         let get = |f: &dyn Fn(&GridRay) -> f32| {
             F8::from(std::array::from_fn::<f32, LANES, _>(|i| f(&rays[i])))
         };
-        Rays8 {
-            origin: [
+        RayPacket::from_lanes(
+            [
                 get(&|r| r.origin.x),
                 get(&|r| r.origin.y),
                 get(&|r| r.origin.z),
             ],
-            dir: [get(&|r| r.dir.x), get(&|r| r.dir.y), get(&|r| r.dir.z)],
+            [get(&|r| r.dir.x), get(&|r| r.dir.y), get(&|r| r.dir.z)],
+            [f32::NEG_INFINITY; LANES],
+            [f32::INFINITY; LANES],
+            (1 << LANES) - 1,
+        )
+    }
+
+    /// The rays with their ranges and mask.
+    pub fn with_ranges(
+        rays: &[GridRay; LANES],
+        t0: [f32; LANES],
+        t1: [f32; LANES],
+        valid: u32,
+    ) -> RayPacket {
+        RayPacket {
+            t0,
+            t1,
+            valid,
+            ..RayPacket::new(rays)
         }
     }
 
-    /// The lanes as single rays.
+    /// A packet from lanes.
+    #[inline]
+    pub fn from_lanes(
+        origin: [F8; 3],
+        dir: [F8; 3],
+        t0: [f32; LANES],
+        t1: [f32; LANES],
+        valid: u32,
+    ) -> RayPacket {
+        RayPacket {
+            origin,
+            dir,
+            inv: dir.map(inverse),
+            t0,
+            t1,
+            valid,
+        }
+    }
+
+    /// Lane `l` as a single ray.
+    #[inline]
+    pub fn lane(&self, l: usize) -> GridRay {
+        let o = self.origin.map(|x| x.as_array()[l]);
+        let d = self.dir.map(|x| x.as_array()[l]);
+        GridRay {
+            origin: Vec3::from_array(o),
+            dir: Vec3::from_array(d),
+        }
+    }
+
+    /// Every lane as a single ray.
     pub fn lanes(&self) -> [GridRay; LANES] {
-        let o = self.origin.map(arr);
-        let d = self.dir.map(arr);
-        std::array::from_fn(|l| GridRay {
-            origin: Vec3::new(o[0][l], o[1][l], o[2][l]),
-            dir: Vec3::new(d[0][l], d[1][l], d[2][l]),
-        })
+        std::array::from_fn(|l| self.lane(l))
     }
 }
 
-/// Per-lane entry and exit of the box `[lo, hi]` for rays with inverse directions `inv`, the
+/// Per-lane entry and exit of the box `[lo, hi]` for the packet's rays (all lanes), the
 /// lane twin of [`super::clip_box`]: a zero direction component keeps the whole line where the
 /// origin is inside that slab, else nothing. Empty where `enter > exit`.
 #[inline]
-pub fn clip_box8(rays: &Rays8, inv: &[F8; 3], lo: Vec3, hi: Vec3) -> (F8, F8) {
-    clip_box8_with(rays, inv, [false; 3], lo, hi)
+pub fn clip_box8(rays: &RayPacket, lo: Vec3, hi: Vec3) -> (F8, F8) {
+    clip_box8_with(rays, [false; 3], lo, hi)
 }
 
 /// The axes on which every lane's inverse direction is finite (and so nonzero): there a slab
 /// clip cannot meet a NaN or a zero direction, and `clip_box8_with` takes the short way.
 #[inline]
-pub fn finite_axes(inv: &[F8; 3]) -> [bool; 3] {
-    inv.map(|i| bits(finite(i)) == (1 << LANES) - 1)
+pub fn finite_axes(rays: &RayPacket) -> [bool; 3] {
+    rays.inv.map(|i| bits(finite(i)) == (1 << LANES) - 1)
 }
 
 /// [`clip_box8`] with the axes of `finite` (see [`finite_axes`]) clipped without the zero and
 /// NaN cases, which cannot arise there: the same result, bit for bit, in fewer steps.
 #[inline]
-pub fn clip_box8_with(
-    rays: &Rays8,
-    inv: &[F8; 3],
-    finite: [bool; 3],
-    lo: Vec3,
-    hi: Vec3,
-) -> (F8, F8) {
+pub fn clip_box8_with(rays: &RayPacket, finite: [bool; 3], lo: Vec3, hi: Vec3) -> (F8, F8) {
+    let inv = &rays.inv;
     let inf = splat(f32::INFINITY);
     let mut enter = -inf;
     let mut exit = inf;
@@ -98,22 +143,23 @@ pub struct PrimaryRays {
     forward: Vec3,
     right: Vec3,
     up: Vec3,
-    inv_spacing: Vec3,
+    /// Unit world directions times these are grid directions.
+    to_grid: Vec3,
     /// Per column: the image-plane x of SPEC 3; per row: y.
     xs: Vec<f32>,
     ys: Vec<f32>,
 }
 
 impl PrimaryRays {
-    pub fn new(camera: &Camera, grid: &Grid) -> PrimaryRays {
+    pub fn new(camera: &Camera, frame: &Frame) -> PrimaryRays {
         let (w, h) = (camera.width as f64, camera.height as f64);
         let aspect = w / h;
         PrimaryRays {
-            eye_grid: ((camera.eye - grid.origin) / grid.spacing).as_vec3(),
+            eye_grid: frame.point_to_grid(camera.eye).as_vec3(),
             forward: camera.forward.as_vec3(),
             right: camera.right.as_vec3(),
             up: camera.up.as_vec3(),
-            inv_spacing: grid.spacing.recip().as_vec3(),
+            to_grid: frame.dir_to_grid_factors(),
             xs: (0..camera.width)
                 .map(|c| ((2.0 * (c as f64 + 0.5) / w - 1.0) * camera.tan_half * aspect) as f32)
                 .collect(),
@@ -124,8 +170,9 @@ impl PrimaryRays {
     }
 
     /// The rays of pixels `cols[l]`, `rows[l]` (lanes with `cols[l] == u32::MAX` are unused and
-    /// get the forward ray): unit world directions, and grid-space rays.
-    pub fn block(&self, cols: &[u32; LANES], rows: &[u32; LANES]) -> ([F8; 3], Rays8) {
+    /// get the forward ray): unit world directions, and the grid-space rays' origins and
+    /// directions.
+    pub fn block(&self, cols: &[u32; LANES], rows: &[u32; LANES]) -> ([F8; 3], [F8; 3], [F8; 3]) {
         let x = F8::from(std::array::from_fn::<f32, LANES, _>(|l| {
             self.xs.get(cols[l] as usize).copied().unwrap_or(0.0)
         }));
@@ -138,11 +185,9 @@ impl PrimaryRays {
         }
         let len = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
         let world = d.map(|c| c / len);
-        let rays = Rays8 {
-            origin: self.eye_grid.to_array().map(splat),
-            dir: [0, 1, 2].map(|a| world[a] * splat(self.inv_spacing[a])),
-        };
-        (world, rays)
+        let origin = self.eye_grid.to_array().map(splat);
+        let dir = [0, 1, 2].map(|a| world[a] * splat(self.to_grid[a]));
+        (world, origin, dir)
     }
 }
 

@@ -19,7 +19,8 @@ use glam::Vec3;
 
 use crate::csg;
 
-use super::{CellHit, CellSampler, GridRay, trilinear};
+use super::{CellSampler, trilinear};
+use crate::ray::{GridRay, Hit};
 
 /// Cells with more fields than this are solved with a heap-allocated scratch.
 const INLINE_SLOTS: usize = 8;
@@ -141,9 +142,9 @@ impl Cubic {
 
 impl CellSampler<'_> {
     /// The exact first hit on `[t0, t1]`.
-    pub(super) fn exact_hit(&self, ray: &GridRay, t0: f32, t1: f32) -> Option<CellHit> {
+    pub(super) fn exact_hit(&self, ray: &GridRay, t0: f32, t1: f32) -> Option<Hit> {
         let hit = |t, entered_inside| {
-            Some(CellHit {
+            Some(Hit {
                 t,
                 cell: self.cell,
                 entered_inside,
@@ -174,7 +175,7 @@ impl CellSampler<'_> {
         t0: f32,
         t1: f32,
         (cubics, roots, vals): (&mut [Cubic], &mut [(f32, usize)], &mut [f32]),
-    ) -> Option<CellHit> {
+    ) -> Option<Hit> {
         // The DDA in cell-local voxel coordinates.
         let o = ray.origin - self.lo;
         let d = ray.dir;
@@ -210,7 +211,7 @@ impl CellSampler<'_> {
                 *cubic = Cubic::along(&c, p, d);
             }
             if let Some(s) = self.first_root_inside(cubics, roots, vals, tb - ta) {
-                return Some(CellHit {
+                return Some(Hit {
                     t: (ta + s).clamp(t0, t1),
                     cell: self.cell,
                     entered_inside: false,

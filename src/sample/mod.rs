@@ -17,6 +17,7 @@ use glam::Vec3;
 
 use crate::cells::CellGrid;
 use crate::csg::{self, Op};
+use crate::ray::{GridRay, Hit};
 
 /// How the bracket around the first sign change is narrowed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -121,22 +122,6 @@ impl Default for SampleSettings {
     }
 }
 
-/// A surface point found in a cell.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct CellHit {
-    pub t: f32,
-    pub cell: u32,
-    /// The segment's first sample was already inside.
-    pub entered_inside: bool,
-}
-
-/// A ray in grid space: `origin + t * dir`, with `t` in world units.
-#[derive(Clone, Copy, Debug)]
-pub struct GridRay {
-    pub origin: Vec3,
-    pub dir: Vec3,
-}
-
 /// Evaluates one cell's CSG program along a ray.
 pub struct CellSampler<'a> {
     cells: &'a CellGrid,
@@ -201,13 +186,7 @@ impl<'a> CellSampler<'a> {
     }
 
     /// The first surface point on `[t0, t1]`, or `None`.
-    pub fn first_hit(
-        &self,
-        ray: &GridRay,
-        t0: f32,
-        t1: f32,
-        s: &SampleSettings,
-    ) -> Option<CellHit> {
+    pub fn first_hit(&self, ray: &GridRay, t0: f32, t1: f32, s: &SampleSettings) -> Option<Hit> {
         match s.refine {
             Refine::Exact => return self.exact_hit(ray, t0, t1),
             Refine::Adaptive => return self.adaptive_hit(ray, t0, t1),
@@ -219,7 +198,7 @@ impl<'a> CellSampler<'a> {
         let sample_t = |i: u32| if i == n - 1 { t1 } else { t0 + step * i as f32 };
         let v0 = at(t0);
         if v0 <= 0.0 {
-            return Some(CellHit {
+            return Some(Hit {
                 t: t0,
                 cell: self.cell,
                 entered_inside: true,
@@ -255,7 +234,7 @@ impl<'a> CellSampler<'a> {
                     Refine::Bisect => self.bisect(ray, prev_t, prev_v, t, vn),
                     how => refine(&at, prev_t, prev_v, t, vn, how),
                 };
-                return Some(CellHit {
+                return Some(Hit {
                     t,
                     cell: self.cell,
                     entered_inside: false,
@@ -358,10 +337,10 @@ impl CellSampler<'_> {
     /// Sphere tracing on the cell's trilinear CSG field: from a point outside at value `v`,
     /// no surface is nearer than `v / rate`, where `rate` bounds `|dv/dt|` from the cell's
     /// per-axis gradient bound (min, max and negation keep the largest operand bound).
-    fn adaptive_hit(&self, ray: &GridRay, t0: f32, t1: f32) -> Option<CellHit> {
+    fn adaptive_hit(&self, ray: &GridRay, t0: f32, t1: f32) -> Option<Hit> {
         let at = |t: f32| self.value(ray.origin + ray.dir * t);
         let hit = |t, entered_inside| {
-            Some(CellHit {
+            Some(Hit {
                 t,
                 cell: self.cell,
                 entered_inside,

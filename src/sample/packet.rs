@@ -16,26 +16,9 @@ use crate::simd::{
 };
 
 use super::{
-    BISECT_STEPS, CellSampler, GridRay, NEUBAUER_STEPS, Refine, SECANT_STEPS, SKIP_SLACK,
-    SampleSettings,
+    BISECT_STEPS, CellSampler, NEUBAUER_STEPS, Refine, SECANT_STEPS, SKIP_SLACK, SampleSettings,
 };
-
-pub use crate::ray::packet::Rays8;
-
-/// What the lanes found in one cell.
-#[derive(Clone, Copy, Debug)]
-pub struct Hits8 {
-    pub t: [f32; LANES],
-    /// Lanes that hit.
-    pub hit: u32,
-    /// Lanes whose first sample was already inside.
-    pub entered: u32,
-    /// Lanes of `hit` whose `grad` is set: the field's gradient at the hit in grid units, as
-    /// [`shade::gradient_normals8`](crate::shade::gradient_normals8) finds it, taken while the
-    /// hit voxel's corners are at hand (cells whose corners are kept).
-    pub graded: u32,
-    pub grad: [F8; 3],
-}
+use crate::ray::{GridRay, PacketHits, RayPacket};
 
 /// Room for the corner values a cell's lanes keep while they stay in their voxels; reused
 /// from cell to cell (a caller keeps one per thread), so that no cell pays for clearing it.
@@ -174,18 +157,19 @@ macro_rules! with_form {
 pub fn first_hit_x8(
     cells: &CellGrid,
     cell: u32,
-    rays: &Rays8,
+    rays: &RayPacket,
     a: F8,
     b: F8,
     want: u32,
     s: &SampleSettings,
     room: &mut Corners8,
-) -> Hits8 {
+) -> PacketHits {
     let prog = cells.program(cell);
     if prog.is_empty() {
-        return Hits8 {
+        return PacketHits {
             t: arr(a),
             hit: want,
+            cell: [cell; LANES],
             entered: want,
             graded: 0,
             grad: [splat(0.0); 3],
@@ -198,7 +182,9 @@ pub fn first_hit_x8(
         return scalar_lanes(cells, cell, rays, a, b, want, s);
     }
     let mut smp = Sampler8::new(cells, cell, rays, &mut room.corners);
-    with_form!(prog, slots.len(), |e| smp.first_hit(e, a, b, want, s))
+    let mut h = with_form!(prog, slots.len(), |e| smp.first_hit(e, a, b, want, s));
+    h.cell = [cell; LANES];
+    h
 }
 
 /// The lanes of `want` one by one with the scalar sampler: the fallback for cells with many
@@ -206,22 +192,16 @@ pub fn first_hit_x8(
 pub fn scalar_lanes(
     cells: &CellGrid,
     cell: u32,
-    rays: &Rays8,
+    rays: &RayPacket,
     a: F8,
     b: F8,
     want: u32,
     s: &SampleSettings,
-) -> Hits8 {
+) -> PacketHits {
     let smp = CellSampler::new(cells, cell);
     let (a, b) = (arr(a), arr(b));
     let (o, d) = (rays.origin.map(arr), rays.dir.map(arr));
-    let mut out = Hits8 {
-        t: [f32::INFINITY; LANES],
-        hit: 0,
-        entered: 0,
-        graded: 0,
-        grad: [splat(0.0); 3],
-    };
+    let mut out = PacketHits::none();
     for l in 0..LANES {
         if want & (1 << l) == 0 {
             continue;
@@ -230,13 +210,7 @@ pub fn scalar_lanes(
             origin: glam::Vec3::new(o[0][l], o[1][l], o[2][l]),
             dir: glam::Vec3::new(d[0][l], d[1][l], d[2][l]),
         };
-        if let Some(h) = smp.first_hit(&ray, a[l], b[l], s) {
-            out.t[l] = h.t;
-            out.hit |= 1 << l;
-            if h.entered_inside {
-                out.entered |= 1 << l;
-            }
-        }
+        out.set(l, smp.first_hit(&ray, a[l], b[l], s));
     }
     out
 }
@@ -251,7 +225,7 @@ struct Sampler8<'a> {
     ext: [F8; 3],
     /// The last voxel index along each axis (`ext - 1`).
     last: [F8; 3],
-    rays: &'a Rays8,
+    rays: &'a RayPacket,
     /// The cell's gradient bound and largest grid coordinate, for `Skip8`.
     bound: glam::Vec3,
     hi: f32,
@@ -278,7 +252,7 @@ struct Skip8 {
 
 impl Skip8 {
     #[inline]
-    fn new(bound: glam::Vec3, rays: &Rays8, a: F8, b: F8, step: F8, hi: f32) -> Skip8 {
+    fn new(bound: glam::Vec3, rays: &RayPacket, a: F8, b: F8, step: F8, hi: f32) -> Skip8 {
         let (o, d) = (rays.origin.map(|x| x.abs()), rays.dir.map(|x| x.abs()));
         let rate = splat(bound.x) * d[0] + splat(bound.y) * d[1] + splat(bound.z) * d[2];
         let reach = splat(1.0)
@@ -306,7 +280,7 @@ impl<'a> Sampler8<'a> {
     fn new(
         cells: &'a CellGrid,
         cell: u32,
-        rays: &'a Rays8,
+        rays: &'a RayPacket,
         corners: &'a mut [[F8; 8]; CACHED],
     ) -> Self {
         let c = cell as usize;
@@ -375,7 +349,14 @@ impl<'a> Sampler8<'a> {
     /// The lane twin of `CellSampler::first_hit`: each lane steps through its own fixed
     /// samples, skipping those its `Skip` bound proves outside, so lanes may be at different
     /// sample indices; every step samples all lanes still searching at once.
-    fn first_hit<E: Eval>(&mut self, e: E, a: F8, b: F8, want: u32, s: &SampleSettings) -> Hits8 {
+    fn first_hit<E: Eval>(
+        &mut self,
+        e: E,
+        a: F8,
+        b: F8,
+        want: u32,
+        s: &SampleSettings,
+    ) -> PacketHits {
         // Lanes not wanted may have no segment here (infinite ends); they get `[0, 0]`, so
         // that every lane's sample points are finite.
         let wm = mask(want);
@@ -449,9 +430,10 @@ impl<'a> Sampler8<'a> {
         } else {
             (0, [splat(0.0); 3])
         };
-        Hits8 {
+        PacketHits {
             t: arr(t_hit),
             hit: found,
+            cell: [0; LANES],
             entered,
             graded,
             grad,
@@ -561,7 +543,7 @@ pub fn interpolate8(c: &[F8; 8], f: [F8; 3]) -> F8 {
 /// plain truncation, `fast_trunc_int`.)
 #[inline(always)]
 pub fn locate8(
-    rays: &Rays8,
+    rays: &RayPacket,
     t: F8,
     lo: &[F8; 3],
     ext: &[F8; 3],

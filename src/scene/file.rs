@@ -13,6 +13,7 @@ use toml::Spanned;
 use super::{CameraSpec, Light, LoadLimits, Material, Scene};
 use crate::csg::{Expr, MAX_STACK, Op};
 use crate::error::{Error, Result};
+use crate::field::Frame;
 use crate::field::mesh::{self, MeshField, MeshSdf, TriMesh};
 use crate::field::volume::{RawLayout, SampleType};
 use crate::field::{Field, Grid, MAX_DIM, Primitive, Source, Vdb, Volume, nrrd};
@@ -280,7 +281,7 @@ pub fn parse(text: &str, file: &str, dir: &Path, limits: &LoadLimits) -> Result<
                         ),
                     ));
                 }
-                Some(g) if g.origin != vgrid.origin || g.spacing != vgrid.spacing => {
+                Some(g) if g.frame != vgrid.frame => {
                     // A file keeps its own geometry (SPEC 2); [grid] may restate it, or leave
                     // origin and spacing out, but not contradict it.
                     let stated = doc.grid.as_ref().map(|d| {
@@ -301,10 +302,10 @@ pub fn parse(text: &str, file: &str, dir: &Path, limits: &LoadLimits) -> Result<
                             span,
                             format!(
                                 "fields.{name}: the file's origin {:?} and spacing {:?} differ from the scene grid's {:?} and {:?}",
-                                vgrid.origin.to_array(),
-                                vgrid.spacing.to_array(),
-                                g.origin.to_array(),
-                                g.spacing.to_array()
+                                vgrid.frame.origin.to_array(),
+                                vgrid.frame.spacing.to_array(),
+                                g.frame.origin.to_array(),
+                                g.frame.spacing.to_array()
                             ),
                         ));
                     }
@@ -518,8 +519,7 @@ fn grid_from_doc(cx: &Ctx, g: &Spanned<GridDoc>) -> Result<Grid> {
     }
     Ok(Grid {
         dims,
-        origin: DVec3::from_array(origin),
-        spacing,
+        frame: Frame::new(DVec3::from_array(origin), spacing),
         cell: cell as u32,
     })
 }
@@ -738,8 +738,7 @@ fn read_file_field(
         let vol = read(path, limits.max_memory).map_err(wrap)?;
         let grid = Grid {
             dims: vol.dims,
-            origin: vol.origin,
-            spacing: vol.spacing,
+            frame: Frame::new(vol.origin, vol.spacing),
             cell: 4,
         };
         return Ok((Source::Volume(vol), grid));
@@ -793,8 +792,7 @@ fn read_file_field(
     let vol = Volume::read_raw(path, &layout, limits.max_memory).map_err(wrap)?;
     let grid = Grid {
         dims,
-        origin: vol.origin,
-        spacing: vol.spacing,
+        frame: Frame::new(vol.origin, vol.spacing),
         cell: 4,
     };
     Ok((Source::Volume(vol), grid))

@@ -10,15 +10,15 @@ pub use rng::Rng;
 use std::path::{Path, PathBuf};
 
 use glam::DVec3;
+use isocast::accel::{AccelInfo, AccelOptions, DEFAULT_LEAF_CELLS, Isosurface};
 use isocast::csg::Expr;
 use isocast::field::{Primitive, Source};
-use isocast::kdtree::DEFAULT_LEAF_CELLS;
 use isocast::ray::Camera;
 use isocast::render::{Frame, RenderOptions, Renderer, ShadeMode};
 use isocast::sample::SampleSettings;
 use isocast::scene::{CameraSpec, LoadLimits, Scene};
 use isocast::shade::NormalMethod;
-use isocast::traverse::{self, Isosurface};
+use isocast::traverse;
 
 fn v3(v: DVec3) -> String {
     format!("[{}, {}, {}]", v.x, v.y, v.z)
@@ -175,7 +175,7 @@ pub fn options(width: u32, height: u32, traversal: &str) -> RenderOptions {
     RenderOptions {
         width,
         height,
-        traversal: traverse::find(traversal).expect("known variant"),
+        traversal: traverse::find(traversal).expect("known traversal mode"),
         settings: SampleSettings::default(),
         normals: NormalMethod::Gradient,
         threads: 2,
@@ -192,8 +192,14 @@ pub fn build(scene: &Scene) -> Isosurface {
     build_with(scene, DEFAULT_LEAF_CELLS)
 }
 
+/// The default structure with at most `leaf_cells` cells per leaf.
 pub fn build_with(scene: &Scene, leaf_cells: u32) -> Isosurface {
-    isocast::build(scene, leaf_cells)
+    let kd = isocast::accel::find(isocast::accel::DEFAULT_ACCEL).expect("registered");
+    build_accel(scene, kd, leaf_cells)
+}
+
+pub fn build_accel(scene: &Scene, accel: &AccelInfo, leaf_cells: u32) -> Isosurface {
+    isocast::build(scene, accel, &AccelOptions { leaf_cells })
         .expect("test scenes build")
         .0
 }
@@ -258,7 +264,7 @@ pub fn compare(scene: &Scene, camera: &Camera, frame: &Frame) -> Comparison {
             );
         }
     }
-    let voxel = g.spacing.min_element();
+    let voxel = g.frame.min_voxel();
     let (mut mismatched, mut off_sil) = (0, 0);
     let mut depth_err = vec![];
     let mut normal_err = vec![];

@@ -74,8 +74,7 @@ pub fn fit_grid(
     }
     Ok(Grid {
         dims,
-        origin,
-        spacing: DVec3::splat(h),
+        frame: super::Frame::new(origin, DVec3::splat(h)),
         cell: 4,
     })
 }

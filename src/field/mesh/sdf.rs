@@ -85,7 +85,7 @@ impl MeshSdf {
         max_bytes: u64,
     ) -> std::result::Result<MeshSdf, String> {
         debug_assert!(band_voxels >= MIN_BAND);
-        let band = band_voxels * grid.spacing.max_element();
+        let band = band_voxels * grid.frame.spacing.max_element();
         let dims = grid.dims;
         let bricks = (dims + UVec3::splat(BRICK - 1)) / BRICK;
         let brick_count = bricks.x as u64 * bricks.y as u64 * bricks.z as u64;
@@ -118,8 +118,8 @@ impl MeshSdf {
             let lo = t[0].min(t[1]).min(t[2]) - DVec3::splat(band);
             let hi = t[0].max(t[1]).max(t[2]) + DVec3::splat(band);
             let max = (dims - UVec3::ONE).as_dvec3();
-            let glo = ((lo - grid.origin) / grid.spacing).ceil().max(DVec3::ZERO);
-            let ghi = ((hi - grid.origin) / grid.spacing).floor().min(max);
+            let glo = grid.frame.point_to_grid(lo).ceil().max(DVec3::ZERO);
+            let ghi = grid.frame.point_to_grid(hi).floor().min(max);
             if glo.cmpgt(ghi).any() {
                 return None;
             }
@@ -328,11 +328,15 @@ impl BrickCtx<'_> {
             let tri = &self.tris[t as usize];
             let lo = tri[0].min(tri[1]).min(tri[2]);
             let hi = tri[0].max(tri[1]).max(tri[2]);
-            let glo = ((lo - DVec3::splat(self.band) - g.origin) / g.spacing)
+            let glo = g
+                .frame
+                .point_to_grid(lo - DVec3::splat(self.band))
                 .ceil()
                 .max(n0.as_dvec3())
                 .as_uvec3();
-            let ghi = ((hi + DVec3::splat(self.band) - g.origin) / g.spacing)
+            let ghi = g
+                .frame
+                .point_to_grid(hi + DVec3::splat(self.band))
                 .floor()
                 .min(n1.as_dvec3());
             if ghi.cmplt(glo.as_dvec3()).any() {
@@ -454,11 +458,11 @@ impl BrickCtx<'_> {
             let mut n = 0;
             for axis in 0..3 {
                 if p[axis] > n0[axis] {
-                    out[n] = (at(p) - stride[axis], g.spacing[axis]);
+                    out[n] = (at(p) - stride[axis], g.frame.spacing[axis]);
                     n += 1;
                 }
                 if p[axis] < n1[axis] {
-                    out[n] = (at(p) + stride[axis], g.spacing[axis]);
+                    out[n] = (at(p) + stride[axis], g.frame.spacing[axis]);
                     n += 1;
                 }
             }

@@ -65,7 +65,7 @@ pub fn voxelize(
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_default()
     );
-    let geometry = (grid.dims, grid.spacing, grid.origin);
+    let geometry = (grid.dims, grid.frame.spacing, grid.frame.origin);
     write_samples_with(out, geometry, encoding, &comment, &mut |w| {
         write_slices(w, &grid, &sdf)
     })?;

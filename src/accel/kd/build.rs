@@ -3,16 +3,13 @@
 use glam::{UVec3, Vec3};
 
 use super::{KdNode, KdTree};
+use crate::accel::{EMPTY_BOX, cells_box};
 use crate::cells::CellGrid;
 use crate::error::{Error, Result};
 
 /// Deepest node the builder makes. The implicit layout needs `2^(depth+1)` slots, so this caps
 /// the array at 32 Mi nodes (128 MiB); a leaf at this depth may hold more than `leaf_cells`.
 pub const MAX_DEPTH: u32 = 24;
-
-/// The box of no cells, a point at infinity: clipping any ray to it leaves nothing (both slab
-/// distances are the same infinity, and a zero direction component is outside the slab).
-pub const EMPTY_BOX: [Vec3; 2] = [Vec3::INFINITY, Vec3::INFINITY];
 
 impl KdTree {
     pub fn build(cells: &CellGrid, leaf_cells: u32) -> Result<KdTree> {
@@ -64,18 +61,7 @@ impl Builder<'_> {
             self.nodes.resize(index + 1, KdNode::EMPTY);
             self.bounds.resize(index + 1, EMPTY_BOX);
         }
-        self.bounds[index] = if items.is_empty() {
-            EMPTY_BOX
-        } else {
-            let mut b = [Vec3::INFINITY, Vec3::NEG_INFINITY];
-            for &c in items.iter() {
-                b = [
-                    b[0].min(self.cells.lo[c as usize]),
-                    b[1].max(self.cells.hi[c as usize]),
-                ];
-            }
-            b
-        };
+        self.bounds[index] = cells_box(self.cells, items.iter().copied());
         self.depth = self.depth.max(depth);
         self.reachable += 1;
         if items.len() <= self.leaf_cells as usize || depth == MAX_DEPTH {

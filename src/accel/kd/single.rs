@@ -1,4 +1,4 @@
-//! `kd`: one ray through the kd-tree, front to back with an explicit stack of far children
+//! The kd-tree's single-ray walk: one ray through the kd-tree, front to back with an explicit stack of far children
 //! (thesis 3.1.4; Havran's classification of the nine entry/exit cases reduces to three
 //! outcomes: near side only, far side only, or near then far).
 //!
@@ -8,38 +8,25 @@
 //! origin's side (below when it lies in the plane) and nothing is divided by it. At every
 //! node the range is first clipped to the box of the node's cells (`KdTree::bounds`).
 
-use super::{Isosurface, Scratch, Traversal, consider, first_hit_in};
 use glam::Vec3;
 
-use crate::kdtree::KdNode;
-use crate::sample::{CellHit, GridRay, SampleSettings};
-
-pub struct Kd;
+use super::{KdNode, KdTree};
+use crate::accel::Scratch;
+use crate::accel::leaf::{consider, first_hit_in};
+use crate::cells::CellGrid;
+use crate::ray::{GridRay, Hit};
+use crate::sample::SampleSettings;
 
 /// Stack depth: more than the deepest tree the builder makes.
 const STACK: usize = 64;
-
-impl Traversal for Kd {
-    fn trace(
-        &self,
-        iso: &Isosurface,
-        ray: &GridRay,
-        t0: f32,
-        t1: f32,
-        settings: &SampleSettings,
-        scratch: &mut Scratch,
-    ) -> Option<CellHit> {
-        crate::count!(scratch.counters.rays += 1);
-        trace_range(iso, ray, t0, t1, t0, t1, settings, scratch)
-    }
-}
 
 /// Walks the leaves the ray meets on `[from, to]` of its clipped range `[t0, t1]`; cells are
 /// sampled over their whole segment within `[t0, t1]`, so a walk resumed part way (the hybrid
 /// variant) samples exactly what a full walk would.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn trace_range(
-    iso: &Isosurface,
+    tree: &KdTree,
+    cells: &CellGrid,
     ray: &GridRay,
     from: f32,
     to: f32,
@@ -47,8 +34,7 @@ pub(super) fn trace_range(
     t1: f32,
     settings: &SampleSettings,
     scratch: &mut Scratch,
-) -> Option<CellHit> {
-    let tree = &iso.tree;
+) -> Option<Hit> {
     // Zero components are never divided by; their planes are handled apart.
     let inv = Vec3::select(ray.dir.cmpeq(Vec3::ZERO), Vec3::ZERO, ray.dir.recip());
     let mut stack = [(0u32, 0f32, 0f32); STACK];
@@ -117,10 +103,10 @@ pub(super) fn trace_range(
                 let cand = &mut scratch.candidates;
                 cand.clear();
                 for &cell in run {
-                    consider(&iso.cells, ray, cell, t0, t1, cand);
+                    consider(cells, ray, cell, t0, t1, cand);
                 }
                 let counters = &mut scratch.counters;
-                if let Some(hit) = first_hit_in(&iso.cells, ray, cand, settings, counters) {
+                if let Some(hit) = first_hit_in(cells, ray, cand, settings, counters) {
                     return Some(hit);
                 }
             }

@@ -2,8 +2,9 @@
 
 use glam::Vec3;
 
-use super::build::{EMPTY_BOX, MAX_DEPTH};
+use super::build::MAX_DEPTH;
 use super::{KdNode, KdTree};
+use crate::accel::EMPTY_BOX;
 use crate::cells::CellGrid;
 
 impl KdTree {

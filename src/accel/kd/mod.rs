@@ -1,0 +1,121 @@
+//! The kd-tree over stored cells (thesis 2.2): split planes on cell boundaries, axes x, y, z
+//! in turn, median splits, at most `leaf_cells` cells per leaf; nodes are single `u32`s in
+//! one flat array (see [`node`] for the bit table and the implicit child layout).
+//!
+//! Invariants (checked by [`KdTree::validate`]): every reachable inner node's plane lies in
+//! its region and on a cell boundary; every stored cell is in exactly one leaf, inside that
+//! leaf's region; no leaf holds more than `leaf_cells` cells; every node's box (`bounds`) is
+//! exactly the box of the cells below it.
+
+//!
+//! Walks: [`single`] for one ray, [`packet`] for eight with one shared stack.
+
+pub mod build;
+pub mod node;
+mod packet;
+mod single;
+mod validate;
+
+pub use node::KdNode;
+
+use super::{Accel, AccelInfo, Scratch, Shape};
+use crate::cells::CellGrid;
+use crate::ray::{GridRay, Hit, PacketHits, RayPacket};
+use crate::sample::SampleSettings;
+
+pub const INFO: AccelInfo = AccelInfo {
+    name: "kd",
+    about: "the thesis's kd-tree: median splits on cell boundaries, axes in turn, one-u32 nodes, implicit layout",
+    leaves: true,
+    build: |cells, opts| Ok(Box::new(KdTree::build(cells, opts.leaf_cells)?)),
+};
+
+#[derive(Debug)]
+pub struct KdTree {
+    pub nodes: Vec<KdNode>,
+    /// Leaf runs: a count, then that many cell indices.
+    pub leaves: Vec<u32>,
+    pub leaf_cells: u32,
+    /// Per node, the box of the cells below it in grid coordinates (`lo`, `hi`; a node without
+    /// cells has [`EMPTY_BOX`](crate::accel::EMPTY_BOX)). A ray's range in a node is clipped to it, so a walk
+    /// skips the empty space a node's region holds around its cells.
+    pub bounds: Vec<[glam::Vec3; 2]>,
+    /// Deepest reachable node (the root is depth 0).
+    pub depth: u32,
+    /// Reachable nodes (inner and leaves).
+    pub reachable: u32,
+}
+
+impl KdTree {
+    /// The cell indices of a leaf.
+    #[inline]
+    pub fn leaf_run(&self, node: KdNode) -> &[u32] {
+        let o = node.leaf_offset() as usize;
+        let n = self.leaves[o] as usize;
+        &self.leaves[o + 1..o + 1 + n]
+    }
+
+    pub fn memory_bytes(&self) -> usize {
+        (self.nodes.len() + self.leaves.len()) * 4 + self.bounds.len() * 24
+    }
+}
+
+impl Accel for KdTree {
+    fn info(&self) -> &'static AccelInfo {
+        &INFO
+    }
+
+    fn bounds(&self) -> [glam::Vec3; 2] {
+        self.bounds[0]
+    }
+
+    fn memory_bytes(&self) -> usize {
+        KdTree::memory_bytes(self)
+    }
+
+    fn shape(&self) -> Shape {
+        Shape {
+            nodes: self.reachable as u64,
+            depth: self.depth,
+            leaf_cells: self.leaf_cells,
+        }
+    }
+
+    fn describe(&self) -> String {
+        format!(
+            "{} nodes in the array, {} reachable, depth {}, at most {} cells per leaf",
+            self.nodes.len(),
+            self.reachable,
+            self.depth,
+            self.leaf_cells
+        )
+    }
+
+    fn validate(&self, cells: &CellGrid) -> std::result::Result<(), String> {
+        KdTree::validate(self, cells)
+    }
+
+    fn trace(
+        &self,
+        cells: &CellGrid,
+        ray: &GridRay,
+        t0: f32,
+        t1: f32,
+        settings: &SampleSettings,
+        scratch: &mut Scratch,
+    ) -> Option<Hit> {
+        crate::count!(scratch.counters.rays += 1);
+        single::trace_range(self, cells, ray, t0, t1, t0, t1, settings, scratch)
+    }
+
+    fn trace_packet(
+        &self,
+        cells: &CellGrid,
+        p: &RayPacket,
+        settings: &SampleSettings,
+        scratch: &mut Scratch,
+        single_at: u32,
+    ) -> PacketHits {
+        packet::trace_packet(self, cells, p, settings, scratch, single_at)
+    }
+}

@@ -1,0 +1,210 @@
+//! Sampling a run of cells, for a single ray or for a packet's lanes: the part of every walk
+//! that does not depend on the structure. A structure hands over the cells of a leaf (or all
+//! of them), and these functions clip the ray to each cell, sample the cells in order of entry
+//! and keep the nearest hit.
+//!
+//! The tie rule, the same for every structure: the nearest hit wins; where two cells report
+//! the same `t` (a hit on a face they share), the cell the ray entered first, then the lower
+//! cell index. Cells are disjoint boxes, so a ray's segments in them are ordered as their
+//! entries, and the first cell in that order with a hit holds the nearest one.
+
+use super::Scratch;
+use crate::cells::CellGrid;
+use crate::ray::{GridRay, Hit, PacketHits, RayPacket, clip_box};
+use crate::sample::packet::{first_hit_x8, scalar_lanes};
+use crate::sample::{CellSampler, SampleSettings};
+use crate::simd::{F8, arr, bits, eq, le, lt, mask, min_lane, select, splat};
+use crate::stats::Counters;
+
+/// Samples the candidate cells in `candidates` in order of entry distance (then index) and
+/// returns the first hit.
+pub fn first_hit_in(
+    cells: &CellGrid,
+    ray: &GridRay,
+    candidates: &mut [(f32, f32, u32)],
+    settings: &SampleSettings,
+    counters: &mut Counters,
+) -> Option<Hit> {
+    candidates.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.2.cmp(&b.2)));
+    let _ = &counters;
+    for &(enter, exit, cell) in candidates.iter() {
+        crate::count!(counters.cells += 1);
+        if let Some(hit) = CellSampler::new(cells, cell).first_hit(ray, enter, exit, settings) {
+            crate::count!(counters.samples += sample_count(hit.t, enter, exit, settings));
+            return Some(hit);
+        }
+        crate::count!(counters.samples += settings.samples);
+    }
+    None
+}
+
+/// Samples the search took in a cell when it stopped at `t` (refinement not counted).
+#[cfg(feature = "stats")]
+fn sample_count(t: f32, enter: f32, exit: f32, s: &SampleSettings) -> u32 {
+    let n = s.samples.max(2);
+    if exit <= enter {
+        return 1;
+    }
+    (((t - enter) / (exit - enter) * (n - 1) as f32).ceil() as u32 + 1).min(n)
+}
+
+/// Pushes `cell` onto the candidates if the ray's segment `[t0, t1]` passes through it.
+#[inline]
+pub fn consider(
+    cells: &CellGrid,
+    ray: &GridRay,
+    cell: u32,
+    t0: f32,
+    t1: f32,
+    out: &mut Vec<(f32, f32, u32)>,
+) {
+    let c = cell as usize;
+    if let Some((enter, exit, _)) = clip_box(ray.origin, ray.dir, cells.lo[c], cells.hi[c]) {
+        // `+ 0.0` makes a −0 entry +0, so that every structure reports the same bits.
+        let (enter, exit) = (enter.max(t0) + 0.0, exit.min(t1));
+        if enter <= exit {
+            out.push((enter, exit, cell));
+        }
+    }
+}
+
+/// The nearest hit of each lane of a packet so far, as a walk collects it over leaves.
+pub struct Nearest8 {
+    pub t: F8,
+    /// The entry of the segment the hit is in.
+    pub enter: F8,
+    /// Cell indices, as float bits (a blend, not a branch a lane).
+    pub cell: F8,
+    pub grad: [F8; 3],
+    pub graded: u32,
+    pub entered: u32,
+}
+
+impl Nearest8 {
+    pub fn new() -> Nearest8 {
+        let inf = splat(f32::INFINITY);
+        Nearest8 {
+            t: inf,
+            enter: inf,
+            cell: splat(0.0),
+            grad: [splat(0.0); 3],
+            graded: 0,
+            entered: 0,
+        }
+    }
+
+    /// Lanes that have a hit.
+    #[inline]
+    pub fn found(&self) -> u32 {
+        bits(lt(self.t, splat(f32::INFINITY)))
+    }
+
+    /// The hits of the lanes in `lanes` (those of them that have one).
+    pub fn hits(&self, lanes: u32) -> PacketHits {
+        let hit = self.found() & lanes;
+        PacketHits {
+            hit,
+            t: arr(self.t),
+            cell: arr(self.cell).map(f32::to_bits),
+            entered: self.entered & hit,
+            graded: self.graded & hit,
+            grad: self.grad,
+        }
+    }
+
+    /// Samples the cells of `run` for the lanes of `live` (each over its clipped range
+    /// `[p.t0, p.t1]`), keeping each lane's nearest hit. Cells go in order of their nearest
+    /// lane entry, so that a lane that hits early skips the cells behind its hit; a cell that
+    /// no more than `single_at` lanes pass is sampled lane by lane.
+    #[inline]
+    #[allow(clippy::too_many_arguments)]
+    pub fn sample_run(
+        &mut self,
+        cells: &CellGrid,
+        run: &[u32],
+        p: &RayPacket,
+        finite: [bool; 3],
+        live: u32,
+        settings: &SampleSettings,
+        scratch: &mut Scratch,
+        single_at: u32,
+    ) {
+        let (order, segs) = (&mut scratch.packet_cells, &mut scratch.packet_segs);
+        order.clear();
+        segs.clear();
+        let (t0, t1) = (F8::from(p.t0), F8::from(p.t1));
+        let inf = splat(f32::INFINITY);
+        let lm = mask(live);
+        for &cell in run {
+            let c = cell as usize;
+            let (enter, exit) =
+                crate::ray::packet::clip_box8_with(p, finite, cells.lo[c], cells.hi[c]);
+            let a = enter.max(t0) + splat(0.0);
+            let b = exit.min(t1);
+            let key = min_lane(select(lm & le(a, b), a, inf));
+            if key < f32::INFINITY {
+                order.push((key, cell, segs.len() as u32));
+                segs.push((a, b));
+            }
+        }
+        sort_cells(order);
+        for i in 0..scratch.packet_cells.len() {
+            let (_, cell, k) = scratch.packet_cells[i];
+            let (a, b) = scratch.packet_segs[k as usize];
+            let want = live & bits(le(a, b)) & bits(le(a, self.enter));
+            if want == 0 {
+                continue;
+            }
+            crate::count!(scratch.counters.cells += want.count_ones());
+            crate::count!(scratch.counters.samples += want.count_ones() * settings.samples);
+            let h = if want.count_ones() <= single_at {
+                scalar_lanes(cells, cell, p, a, b, want, settings)
+            } else {
+                first_hit_x8(cells, cell, p, a, b, want, settings, &mut scratch.corners)
+            };
+            if h.hit == 0 {
+                continue;
+            }
+            let ta = F8::from(h.t);
+            // Nearest hit; a tie goes to the cell entered first, then the lower index, as the
+            // single-ray path orders them.
+            let better = lt(ta, self.t) | (eq(ta, self.t) & lt(a, self.enter));
+            let take = bits(better) & h.hit;
+            if take == 0 {
+                continue;
+            }
+            let m = mask(take);
+            self.t = select(m, ta, self.t);
+            self.enter = select(m, a, self.enter);
+            self.cell = select(m, F8::from(f32::from_bits(cell)), self.cell);
+            self.entered = (self.entered & !take) | (h.entered & take);
+            self.graded = (self.graded & !take) | (h.graded & take);
+            for (g, &hg) in self.grad.iter_mut().zip(&h.grad) {
+                *g = select(m, hg, *g);
+            }
+        }
+    }
+}
+
+impl Default for Nearest8 {
+    fn default() -> Self {
+        Nearest8::new()
+    }
+}
+
+/// Orders a leaf's cells by their key, then index. Leaves hold a few cells, for which an
+/// insertion sort is cheaper than the general sort's set-up.
+fn sort_cells(order: &mut [(f32, u32, u32)]) {
+    let before = |x: &(f32, u32, u32), y: &(f32, u32, u32)| (x.0, x.1) < (y.0, y.1);
+    if order.len() > 8 {
+        order.sort_unstable_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+        return;
+    }
+    for i in 1..order.len() {
+        let mut j = i;
+        while j > 0 && before(&order[j], &order[j - 1]) {
+            order.swap(j, j - 1);
+            j -= 1;
+        }
+    }
+}

@@ -1,0 +1,183 @@
+//! Acceleration structures: what is built over the stored cells so that a ray, or a packet of
+//! eight, finds the cells it meets in order, and the registry of them that the command line,
+//! the tests and the benchmarks all read.
+//!
+//! A structure is built from the [`CellGrid`] and [`AccelOptions`] and answers, through
+//! [`Accel`], everything the rest of the renderer asks of it: the first hit of a single ray or
+//! of a packet's lanes (cells are sampled by the shared code of [`leaf`], so structures differ
+//! only in which cells they hand it in what order), the box of all cells for culling, its
+//! memory and shape for `info` and `--stats`, and a check of its invariants for the tests. Each
+//! structure may keep per-thread memory in the shared [`Scratch`]. Every structure agrees hit
+//! for hit with [`linear`], the brute-force list, by the tie rule of [`leaf`].
+//!
+//! Adding a structure is a folder (or file) here and one line in [`ACCELS`]; the traversal
+//! modes (`traverse`) then run over it. Calls go through `dyn Accel` once per ray or packet,
+//! never in a structure's inner loops.
+
+pub mod kd;
+pub mod leaf;
+pub mod linear;
+
+use glam::Vec3;
+
+use crate::cells::CellGrid;
+use crate::error::Result;
+use crate::ray::{GridRay, Hit, PacketHits, RayPacket};
+use crate::sample::SampleSettings;
+use crate::sample::packet::Corners8;
+use crate::simd::{F8, LANES};
+use crate::stats::Counters;
+
+/// What rays are cast against: the stored cells and the structure over them.
+pub struct Isosurface {
+    pub cells: CellGrid,
+    pub accel: Box<dyn Accel>,
+}
+
+/// Options a structure is built with.
+#[derive(Clone, Copy, Debug)]
+pub struct AccelOptions {
+    /// The most cells per leaf, for structures with leaves.
+    pub leaf_cells: u32,
+}
+
+/// Default maximum cells per leaf.
+pub const DEFAULT_LEAF_CELLS: u32 = 4;
+
+impl Default for AccelOptions {
+    fn default() -> Self {
+        AccelOptions {
+            leaf_cells: DEFAULT_LEAF_CELLS,
+        }
+    }
+}
+
+/// The box of no cells, a point at infinity: clipping any ray to it leaves nothing (both slab
+/// distances are the same infinity, and a zero direction component is outside the slab).
+pub const EMPTY_BOX: [Vec3; 2] = [Vec3::INFINITY, Vec3::INFINITY];
+
+/// A structure's size, for `info`, `--stats` and the benchmarks.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Shape {
+    /// Nodes a walk can reach (inner nodes and leaves); 0 for no structure.
+    pub nodes: u64,
+    /// The deepest of them (the root is depth 0).
+    pub depth: u32,
+    /// The most cells per leaf; 0 where the structure has no leaves.
+    pub leaf_cells: u32,
+}
+
+/// An acceleration structure over the stored cells. Rays come in grid space, clipped to the
+/// grid box (`[t0, t1]` per ray or lane); the answer is the nearest hit by the tie rule of
+/// [`leaf`].
+pub trait Accel: Send + Sync {
+    /// Its registry entry.
+    fn info(&self) -> &'static AccelInfo;
+
+    /// The box of all stored cells in grid coordinates ([`EMPTY_BOX`] without cells): every
+    /// hit lies in it, so rays that miss it need no walk.
+    fn bounds(&self) -> [Vec3; 2];
+
+    /// Bytes the structure holds (the cells not counted).
+    fn memory_bytes(&self) -> usize;
+
+    fn shape(&self) -> Shape;
+
+    /// One line for `info`.
+    fn describe(&self) -> String;
+
+    /// Checks the structure's invariants against `cells`; says which one fails.
+    fn validate(&self, cells: &CellGrid) -> std::result::Result<(), String>;
+
+    /// The first hit on `[t0, t1]` of a single ray.
+    fn trace(
+        &self,
+        cells: &CellGrid,
+        ray: &GridRay,
+        t0: f32,
+        t1: f32,
+        settings: &SampleSettings,
+        scratch: &mut Scratch,
+    ) -> Option<Hit>;
+
+    /// The first hits of a packet's valid lanes, walked together. Lanes still looking once no
+    /// more than `single_at` remain may be finished as single rays, and a cell that no more
+    /// than `single_at` lanes pass sampled lane by lane (0: never). The default traces the
+    /// lanes one by one, for a structure without a packet walk.
+    fn trace_packet(
+        &self,
+        cells: &CellGrid,
+        p: &RayPacket,
+        settings: &SampleSettings,
+        scratch: &mut Scratch,
+        single_at: u32,
+    ) -> PacketHits {
+        let _ = single_at;
+        trace_lanes(self, cells, p, settings, scratch)
+    }
+}
+
+/// The packet's valid lanes one by one through `accel`'s single-ray walk.
+pub fn trace_lanes<A: Accel + ?Sized>(
+    accel: &A,
+    cells: &CellGrid,
+    p: &RayPacket,
+    settings: &SampleSettings,
+    scratch: &mut Scratch,
+) -> PacketHits {
+    let mut out = PacketHits::none();
+    for l in 0..LANES {
+        if p.valid & (1 << l) != 0 {
+            let hit = accel.trace(cells, &p.lane(l), p.t0[l], p.t1[l], settings, scratch);
+            out.set(l, hit);
+        }
+    }
+    out
+}
+
+/// Reusable per-thread memory, so that no walk allocates per ray.
+#[derive(Default)]
+pub struct Scratch {
+    /// Cells a single ray passes in a leaf: entry, exit, cell.
+    pub candidates: Vec<(f32, f32, u32)>,
+    /// Cells of a leaf for a packet: nearest lane entry, cell, and where in `packet_segs`
+    /// its per-lane segment is (sorting moves only the small entries).
+    pub packet_cells: Vec<(f32, u32, u32)>,
+    pub packet_segs: Vec<(F8, F8)>,
+    /// A hierarchy's packet walk: its stack of far children, node and per-lane `t` range (kept
+    /// here so that no packet pays for setting up a stack of its own).
+    pub packet_stack: Vec<(u32, F8, F8)>,
+    /// The packet sampler's corner values.
+    pub corners: Corners8,
+    pub counters: Counters,
+}
+
+/// A structure in the registry.
+pub struct AccelInfo {
+    pub name: &'static str,
+    pub about: &'static str,
+    /// Whether `--leaf-cells` means anything to it.
+    pub leaves: bool,
+    pub build: fn(&CellGrid, &AccelOptions) -> Result<Box<dyn Accel>>,
+}
+
+pub static ACCELS: &[AccelInfo] = &[kd::INFO, linear::INFO];
+
+/// The structure used when none is named: the thesis's kd-tree.
+pub const DEFAULT_ACCEL: &str = "kd";
+
+pub fn find(name: &str) -> Option<&'static AccelInfo> {
+    ACCELS.iter().find(|a| a.name == name)
+}
+
+/// The box of `cells`' boxes ([`EMPTY_BOX`] for none).
+pub fn cells_box(cells: &CellGrid, of: impl IntoIterator<Item = u32>) -> [Vec3; 2] {
+    let mut b = [Vec3::INFINITY, Vec3::NEG_INFINITY];
+    for c in of {
+        b = [
+            b[0].min(cells.lo[c as usize]),
+            b[1].max(cells.hi[c as usize]),
+        ];
+    }
+    if b[0].x > b[1].x { EMPTY_BOX } else { b }
+}

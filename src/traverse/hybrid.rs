@@ -1,0 +1,34 @@
+//! `hybrid`: the `packet` walk until no more than [`SINGLE_AT`] lanes are still looking for a
+//! hit, then those lanes go on as single rays from where each got to (Embree's hybrid
+//! traversal). Packets pay off while lanes are coherent; a nearly empty packet pays SIMD work
+//! for one or two rays, which single rays do not.
+
+use super::{Traversal, TraversalInfo};
+use crate::accel::{Isosurface, Scratch};
+use crate::ray::{PacketHits, RayPacket};
+use crate::sample::SampleSettings;
+
+/// Lanes at or below which the packet splits into single rays (chosen by measurement; see
+/// docs/PERFORMANCE.md).
+pub const SINGLE_AT: u32 = 1;
+
+pub const INFO: TraversalInfo = TraversalInfo {
+    name: "hybrid",
+    about: "8-ray packets that finish as single rays once few lanes remain active",
+    imp: &Hybrid,
+};
+
+pub struct Hybrid;
+
+impl Traversal for Hybrid {
+    fn trace_packet(
+        &self,
+        iso: &Isosurface,
+        p: &RayPacket,
+        settings: &SampleSettings,
+        scratch: &mut Scratch,
+    ) -> PacketHits {
+        iso.accel
+            .trace_packet(&iso.cells, p, settings, scratch, SINGLE_AT)
+    }
+}
