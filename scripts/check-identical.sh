@@ -19,7 +19,7 @@ old=$1 new=$2
 out=${3:-$(mktemp -d)}
 mkdir -p "$out/old" "$out/new"
 
-builtin=$("$old" scenes | awk '!/\[data:/ {print $1}')
+builtin=$("$old" scenes | awk '!/\[data:/ {print $1}' | tr '\n' ' ')
 data=$("$old" scenes | awk '/\[data:/ && /found in/ {print $1}')
 vdb=${ISOCAST_DATA:-data}/dragon512.vdb
 if [ -f "$vdb" ]; then
