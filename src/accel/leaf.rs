@@ -116,7 +116,8 @@ impl Nearest8 {
     /// `[p.t0, p.t1]`), keeping each lane's nearest hit. Cells go in order of their nearest
     /// lane entry, so that a lane that hits early skips the cells behind its hit; a cell that
     /// no more than `single_at` lanes pass is sampled lane by lane.
-    #[inline]
+    // Inlined into each walk, so that the nearest hits stay in registers over a leaf's cells.
+    #[inline(always)]
     #[allow(clippy::too_many_arguments)]
     pub fn sample_run(
         &mut self,
