@@ -61,6 +61,14 @@ pub fn mask(bits: u32) -> F8 {
     bytemuck::cast(m)
 }
 
+/// True in the lanes whose bits, read as an integer below 2^31 (a cell index carried in a float
+/// lane), are greater than `x`.
+#[inline(always)]
+pub fn bits_above(v: F8, x: u32) -> F8 {
+    let v: wide::i32x8 = bytemuck::cast(v);
+    bytemuck::cast(v.simd_gt(wide::i32x8::splat(x as i32)))
+}
+
 #[inline(always)]
 pub fn arr(v: F8) -> [f32; LANES] {
     v.to_array()

@@ -914,34 +914,7 @@ fn same_hit(a: &Option<Hit>, b: &Option<Hit>) -> bool {
     }
 }
 
-/// The one allowed difference: a ray lying in a face shared by two cells belongs to both, and
-/// the packet walk may test the other one first. Fixed steps give the same bits in either
-/// cell, but the adaptive and exact searches step by each cell's own data (its gradient
-/// bound, its voxel walk), so the two cells can place the same hit a few ulps apart.
-fn cell_dependent_tie(
-    iso: &Isosurface,
-    ray: &GridRay,
-    a: &Option<Hit>,
-    b: &Option<Hit>,
-    settings: &SampleSettings,
-) -> bool {
-    let (Some(a), Some(b)) = (a, b) else {
-        return false;
-    };
-    if !matches!(settings.refine, Refine::Adaptive | Refine::Exact) || a.cell == b.cell {
-        return false;
-    }
-    let on_both = |t: f32| {
-        let p = ray.origin + ray.dir * t;
-        [a.cell, b.cell].iter().all(|&c| {
-            let (lo, hi) = (iso.cells.lo[c as usize], iso.cells.hi[c as usize]);
-            p.cmpge(lo - 1e-4).all() && p.cmple(hi + 1e-4).all()
-        })
-    };
-    on_both(a.t) && on_both(b.t) && (a.t - b.t).abs() <= 1e-4 * a.t.abs().max(1.0)
-}
-
-/// Traces the packet with `kd-packet` and `kd-hybrid` and every lane with the single-ray `kd`;
+/// Traces the packet with the `packet` and `hybrid` modes and every lane with the single-ray walk;
 /// returns the number of lanes that hit.
 fn check_packet(
     label: &str,
@@ -963,9 +936,8 @@ fn check_packet(
         check_gradients(&format!("{label}: {name}"), iso, p, &found);
         let got = found.hits();
         for l in 0..LANES {
-            if same_hit(&got[l], &want[l])
-                || cell_dependent_tie(iso, &p.lane(l), &got[l], &want[l], settings)
-            {
+            // By the tie rule the packet picks the cell the single ray picks, to the bit.
+            if same_hit(&got[l], &want[l]) {
                 continue;
             }
             // The brute-force list as a third opinion, for the report.

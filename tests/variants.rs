@@ -37,21 +37,24 @@ fn agree_all(label: &str, scene: &Scene, isos: &[(&str, Isosurface)], cam: &Came
     want
 }
 
-fn agree(label: &str, a: &isocast::render::Frame, b: &isocast::render::Frame) {
+/// The same hits: by the tie rule every structure and mode picks the same cell, and the samplers
+/// agree bit for bit, so depth and normal are the same to the bit.
+fn agree(label: &str, a: &Frame, b: &Frame) {
     for (i, (da, db)) in a.depth.iter().zip(&b.depth).enumerate() {
         assert_eq!(
-            da.is_finite(),
-            db.is_finite(),
-            "{label}: pixel {i} hits in one and not the other"
+            da.to_bits(),
+            db.to_bits(),
+            "{label}: pixel {i} (x {}, y {}) depth {da} vs {db}",
+            i as u32 % a.width,
+            i as u32 / a.width
         );
-        if da.is_finite() {
-            // Both sample the same cells over the same segments; only the order in which a tie
-            // at a shared cell face is met could differ, and that leaves the depth alone.
-            assert!(
-                (da - db).abs() <= 1e-4 * da.abs().max(1.0),
-                "{label}: pixel {i} depth {da} vs {db}"
-            );
-        }
+        assert_eq!(
+            a.normals[i],
+            b.normals[i],
+            "{label}: pixel {i} (x {}, y {}) normal",
+            i as u32 % a.width,
+            i as u32 / a.width
+        );
     }
 }
 
@@ -186,4 +189,93 @@ fn maps_not_kept_change_nothing_but_the_maps() {
             }
         }
     }
+}
+
+/// Rays aimed exactly at cell corners and edge midpoints (where up to eight cells meet and a
+/// ray enters several at one `t`), and rays lying in cell faces: every structure and mode picks
+/// the cell the rule picks, so `t`, cell and entry flag equal `linear`'s, traced one at a time,
+/// to the bit.
+#[test]
+fn ties_at_cell_corners_and_faces_go_by_the_rule() {
+    use glam::Vec3;
+    use isocast::accel::Scratch;
+    use isocast::ray::{GridRay, RayPacket, clip_box};
+    use isocast::sample::{Refine, SampleSettings};
+    use isocast::simd::LANES;
+    let mut rng = Rng::new(5);
+    let mut ties = 0;
+    for name in [
+        "box-minus-sphere",
+        "drilled-blocks",
+        "sphere-minus-cylinders",
+    ] {
+        let scene = builtin(name);
+        for leaf in [1, 4] {
+            let isos = every_accel(&scene, leaf);
+            let cells = &isos[0].1.cells;
+            let max = cells.grid.grid_max().as_vec3();
+            let cell = cells.grid.cell as f32;
+            for k in 0..300 {
+                // A point on the cell lattice near the surface: a stored cell's corner, or the
+                // middle of one of its edges, or of one of its faces.
+                let c = rng.below(cells.len());
+                let mut at = cells.lo[c];
+                for a in 0..(k % 3) {
+                    at[a] += cell * 0.5;
+                }
+                let rays: [GridRay; LANES] = std::array::from_fn(|_| {
+                    let dir = rng.unit().as_vec3();
+                    // Some rays run along a lattice plane: one component exactly zero.
+                    let dir = if rng.below(4) == 0 {
+                        let mut d = dir;
+                        d[rng.below(3)] = 0.0;
+                        d.normalize()
+                    } else {
+                        dir
+                    };
+                    GridRay {
+                        origin: at - dir * rng.range(20.0, 90.0) as f32,
+                        dir,
+                    }
+                });
+                let (mut t0, mut t1, mut valid) = ([0.0; LANES], [0.0; LANES], 0);
+                for (l, r) in rays.iter().enumerate() {
+                    if let Some((enter, exit, _)) = clip_box(r.origin, r.dir, Vec3::ZERO, max) {
+                        (t0[l], t1[l]) = (enter.max(0.0), exit);
+                        valid |= ((t0[l] <= exit) as u32) << l;
+                    }
+                }
+                let p = RayPacket::with_ranges(&rays, t0, t1, valid);
+                let settings = SampleSettings {
+                    samples: [4, 10][k % 2],
+                    refine: [Refine::Bisect, Refine::Exact, Refine::None][k % 3],
+                };
+                let mut scratch = Scratch::default();
+                let linear = &isos.iter().find(|(n, _)| *n == "linear").unwrap().1;
+                let single = isocast::traverse::find("single").unwrap().imp;
+                let want = single
+                    .trace_packet(linear, &p, &settings, &mut scratch)
+                    .hits();
+                for (accel, iso) in &isos {
+                    for t in TRAVERSALS {
+                        let got = t.imp.trace_packet(iso, &p, &settings, &mut scratch).hits();
+                        for l in 0..LANES {
+                            let bits = |h: Option<isocast::ray::Hit>| {
+                                h.map(|h| (h.t.to_bits(), h.cell, h.entered_inside))
+                            };
+                            assert_eq!(
+                                bits(got[l]),
+                                bits(want[l]),
+                                "{name} leaf {leaf} ray {k} lane {l} {accel} {}: {:?}",
+                                t.name,
+                                rays[l]
+                            );
+                        }
+                    }
+                }
+                ties += want.iter().flatten().count();
+            }
+        }
+    }
+    assert!(ties > 1000, "the rays hit: {ties}");
 }

@@ -3,18 +3,40 @@
 //! of them), and these functions clip the ray to each cell, sample the cells in order of entry
 //! and keep the nearest hit.
 //!
-//! The tie rule, the same for every structure: the nearest hit wins; where two cells report
-//! the same `t` (a hit on a face they share), the cell the ray entered first, then the lower
-//! cell index. Cells are disjoint boxes, so a ray's segments in them are ordered as their
-//! entries, and the first cell in that order with a hit holds the nearest one.
+//! The rule, the same for every structure: of the cells whose box the ray's clipped range
+//! meets, taken in order of the entry `t` of the ray's segment in them and then of cell index,
+//! the first whose sampling finds a hit gives the answer. It is `linear`'s order, and it settles
+//! ties between cells (a hit on a face two cells share) without regard to any structure. Cells
+//! are disjoint boxes, so a ray's segments in them are ordered as their entries and that first
+//! hit is also the nearest; the order differs from the nearest-`t` one only where a segment is
+//! a single point on another cell's face.
+//!
+//! A walk may hand over a cell entered before the best one so far after that best one was
+//! found (a hierarchy's far child that starts where the best cell is entered): each walk keeps
+//! the best (entry, index) so far and goes on while a node could hold a cell before it.
 
 use super::Scratch;
 use crate::cells::CellGrid;
 use crate::ray::{GridRay, Hit, PacketHits, RayPacket, clip_box};
 use crate::sample::packet::{first_hit_x8, scalar_lanes};
 use crate::sample::{CellSampler, SampleSettings};
-use crate::simd::{F8, arr, bits, eq, le, lt, mask, min_lane, select, splat};
+use crate::simd::{F8, arr, bits, bits_above, eq, le, lt, mask, min_lane, select, splat};
 use crate::stats::Counters;
+
+/// A hit with the entry `t` of the ray's segment in the hit cell, which orders it by the rule.
+#[derive(Clone, Copy, Debug)]
+pub struct Ranked {
+    pub hit: Hit,
+    pub enter: f32,
+}
+
+impl Ranked {
+    /// Whether a cell entered at `enter` comes before this hit's cell by the rule.
+    #[inline]
+    pub fn ranks_before(&self, enter: f32, cell: u32) -> bool {
+        (enter, cell) < (self.enter, self.hit.cell)
+    }
+}
 
 /// Samples the candidate cells in `candidates` in order of entry distance (then index) and
 /// returns the first hit.
@@ -24,14 +46,14 @@ pub fn first_hit_in(
     candidates: &mut [(f32, f32, u32)],
     settings: &SampleSettings,
     counters: &mut Counters,
-) -> Option<Hit> {
+) -> Option<Ranked> {
     candidates.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.2.cmp(&b.2)));
     let _ = &counters;
     for &(enter, exit, cell) in candidates.iter() {
         crate::count!(counters.cells += 1);
         if let Some(hit) = CellSampler::new(cells, cell).first_hit(ray, enter, exit, settings) {
             crate::count!(counters.samples += sample_count(hit.t, enter, exit, settings));
-            return Some(hit);
+            return Some(Ranked { hit, enter });
         }
         crate::count!(counters.samples += settings.samples);
     }
@@ -113,7 +135,7 @@ impl Nearest8 {
     }
 
     /// Samples the cells of `run` for the lanes of `live` (each over its clipped range
-    /// `[p.t0, p.t1]`), keeping each lane's nearest hit. Cells go in order of their nearest
+    /// `[p.t0, p.t1]`), keeping each lane's first hit by the rule. Cells go in order of their nearest
     /// lane entry, so that a lane that hits early skips the cells behind its hit; a cell that
     /// no more than `single_at` lanes pass is sampled lane by lane.
     // Inlined into each walk, so that the nearest hits stay in registers over a leaf's cells.
@@ -167,9 +189,8 @@ impl Nearest8 {
                 continue;
             }
             let ta = F8::from(h.t);
-            // Nearest hit; a tie goes to the cell entered first, then the lower index, as the
-            // single-ray path orders them.
-            let better = lt(ta, self.t) | (eq(ta, self.t) & lt(a, self.enter));
+            // The rule: the cell entered first, then the lower index.
+            let better = lt(a, self.enter) | (eq(a, self.enter) & bits_above(self.cell, cell));
             let take = bits(better) & h.hit;
             if take == 0 {
                 continue;

@@ -89,7 +89,7 @@ impl Accel for Linear {
         for &cell in &self.all {
             consider(cells, ray, cell, t0, t1, cand);
         }
-        first_hit_in(cells, ray, cand, settings, &mut scratch.counters)
+        first_hit_in(cells, ray, cand, settings, &mut scratch.counters).map(|r| r.hit)
     }
 
     fn trace_packet(

@@ -105,7 +105,8 @@ impl Accel for KdTree {
         scratch: &mut Scratch,
     ) -> Option<Hit> {
         crate::count!(scratch.counters.rays += 1);
-        single::trace_range(self, cells, ray, t0, t1, t0, t1, settings, scratch)
+        single::trace_range(self, cells, ray, t0, t1, t0, t1, settings, scratch, None)
+            .map(|r| r.hit)
     }
 
     fn trace_packet(

@@ -12,18 +12,20 @@
 //! shared walk simple and exactly front to back for every lane.
 //!
 //! Zero direction components get an infinite inverse of their sign (`simd::inverse`), and a
-//! split `t` that comes out NaN (a ray lying in the plane) keeps the lane below the plane, as
+//! split `t` that comes out NaN (a ray lying in the plane) sends the lane to both sides, as
 //! the single-ray walk does; each lane visits exactly the nodes the single-ray walk visits.
+//! A lane with a hit stays in the walk only for stacked far children that start no later than
+//! its hit cell's entry (the rule of `accel::leaf`).
 
 use super::single::trace_range;
 use super::{KdNode, KdTree};
 use crate::accel::Scratch;
-use crate::accel::leaf::Nearest8;
+use crate::accel::leaf::{Nearest8, Ranked};
 use crate::cells::CellGrid;
 use crate::ray::packet::{clip_box8_with, finite_axes};
 use crate::ray::{PacketHits, RayPacket};
 use crate::sample::SampleSettings;
-use crate::simd::{F8, LANES, arr, bits, le, mask, select, splat};
+use crate::simd::{F8, LANES, arr, bits, le, lt, mask, select, splat};
 
 /// The packet walk; lanes still alive are finished as single rays once no more than
 /// `single_at` remain, and a cell that no more than `single_at` lanes pass is sampled lane by
@@ -45,16 +47,9 @@ pub(super) fn trace_packet(
     for (a, n) in neg.iter_mut().enumerate() {
         let s = bits(rays.dir[a].is_sign_negative()) & p.valid;
         if s != 0 && s != p.valid {
-            return single_rays(
-                tree,
-                cells,
-                p,
-                p.valid,
-                &[f32::NEG_INFINITY; LANES],
-                settings,
-                scratch,
-                PacketHits::none(),
-            );
+            let none = (PacketHits::none(), [f32::INFINITY; LANES]);
+            let from = [f32::NEG_INFINITY; LANES];
+            return single_rays(tree, cells, p, p.valid, &from, settings, scratch, none);
         }
         *n = s != 0;
     }
@@ -73,12 +68,15 @@ pub(super) fn trace_packet(
     let mut tmin = select(valid, t0, inf);
     let mut tmax = select(valid, t1, -inf);
     loop {
-        let live = bits(le(tmin, tmax)) & p.valid & !done;
+        let live = bits(le(tmin, tmax)) & p.valid;
         if live == 0 {
-            // Nothing left here: the next stack entry with a live lane.
+            // Nothing left here: the next stack entry with a live lane, a lane being live there
+            // while it has no hit, or where the entry starts no later than its hit cell's entry
+            // (a cell there could come first by the rule).
             let mut resumed = false;
             while let Some((i, a, b)) = scratch.packet_stack.pop() {
-                if bits(le(a, b)) & !done != 0 {
+                let b = b.fast_min(best.enter);
+                if bits(le(a, b)) & p.valid != 0 {
                     (index, tmin, tmax) = (i as usize, a, b);
                     resumed = true;
                     break;
@@ -94,12 +92,13 @@ pub(super) fn trace_packet(
             // Few lanes left: finish each from where it got to, as a single ray.
             let mut from = select(mask(live), tmin, inf);
             for &(_, a, b) in scratch.packet_stack.iter() {
-                from = from.min(select(le(a, b), a, inf));
+                from = from.min(select(le(a, b.fast_min(best.enter)), a, inf));
             }
-            let from = arr(from);
-            // Lanes with a hit are done, so every graded lane keeps its hit.
-            let found = best.hits(done);
-            return single_rays(tree, cells, p, alive, &from, settings, scratch, found);
+            // The lanes still looking, and those with a hit that a stacked cell could still
+            // come before (almost never).
+            let rest = alive | (done & bits(lt(from, inf)));
+            let found = (best.hits(done), arr(best.enter));
+            return single_rays(tree, cells, p, rest, &arr(from), settings, scratch, found);
         }
         crate::count!(scratch.counters.packet_steps += 1);
         crate::count!(scratch.counters.active_lanes += live.count_ones());
@@ -118,10 +117,13 @@ pub(super) fn trace_packet(
         if !node.is_leaf() {
             let axis = node.axis();
             let plane = splat(node.split() as f32);
-            // Per lane the single-ray walk's choices: a lane lying in the plane (0 · ∞ = NaN)
-            // stays below it. After that no operand is NaN, so the plain min and max serve.
+            // Per lane the single-ray walk's choices. A lane lying in the plane (0 · ∞ = NaN)
+            // goes to both sides over its whole range; its `ts` is made infinite so that no
+            // operand below is NaN and the plain min and max serve.
             let ts = (plane - rays.origin[axis]) * inv[axis];
-            let ts = select(ts.is_nan(), if neg[axis] { -inf } else { inf }, ts);
+            let in_plane = ts.is_nan();
+            let flat = bits(in_plane) & live;
+            let ts = select(in_plane, if neg[axis] { -inf } else { inf }, ts);
             let below = KdNode::below(index);
             let (near, far) = if neg[axis] {
                 (below + 1, below)
@@ -129,11 +131,16 @@ pub(super) fn trace_packet(
                 (below, below + 1)
             };
             let lm = mask(live);
-            let go_near = lm & le(tmin, ts);
-            let go_far = lm & le(ts, tmax);
+            let (mut go_near, mut go_far) = (lm & le(tmin, ts), lm & le(ts, tmax));
+            let (mut far_lo, mut near_hi) = (tmin.fast_max(ts), tmax.fast_min(ts));
+            if flat != 0 {
+                let f = mask(flat);
+                (go_near, go_far) = (go_near | f, go_far | f);
+                (far_lo, near_hi) = (select(f, tmin, far_lo), select(f, tmax, near_hi));
+            }
             let (any_near, any_far) = (bits(go_near) != 0, bits(go_far) != 0);
             if any_far {
-                let far_min = select(go_far, tmin.fast_max(ts), inf);
+                let far_min = select(go_far, far_lo, inf);
                 let far_max = select(go_far, tmax, -inf);
                 if any_near {
                     scratch.packet_stack.push((far as u32, far_min, far_max));
@@ -144,7 +151,7 @@ pub(super) fn trace_packet(
             }
             if any_near {
                 index = near;
-                tmax = select(go_near, tmax.fast_min(ts), -inf);
+                tmax = select(go_near, near_hi, -inf);
                 tmin = select(go_near, tmin, inf);
             } else {
                 tmax = -inf;
@@ -160,7 +167,8 @@ pub(super) fn trace_packet(
     best.hits(done)
 }
 
-/// Traces lanes `lanes` one by one from `from` (or their start), keeping hits already in `out`.
+/// Traces lanes `lanes` one by one from `from` (or their start), keeping the hits already in
+/// `found.0` (with their cells' entries, `found.1`) unless a cell comes before them by the rule.
 #[allow(clippy::too_many_arguments)]
 fn single_rays(
     tree: &KdTree,
@@ -170,8 +178,9 @@ fn single_rays(
     from: &[f32; LANES],
     settings: &SampleSettings,
     scratch: &mut Scratch,
-    mut out: PacketHits,
+    found: (PacketHits, [f32; LANES]),
 ) -> PacketHits {
+    let (mut out, enter) = found;
     for (l, &from) in from.iter().enumerate() {
         if lanes & (1 << l) == 0 || from == f32::INFINITY {
             continue;
@@ -179,10 +188,18 @@ fn single_rays(
         crate::count!(scratch.counters.rays += 1);
         let start = from.max(p.t0[l]);
         let ray = p.lane(l);
-        let hit = trace_range(
-            tree, cells, &ray, start, p.t1[l], p.t0[l], p.t1[l], settings, scratch,
+        let before = out.lane(l).map(|hit| Ranked {
+            hit,
+            enter: enter[l],
+        });
+        let (t0, t1) = (p.t0[l], p.t1[l]);
+        let best = trace_range(
+            tree, cells, &ray, start, t1, t0, t1, settings, scratch, before,
         );
-        out.set(l, hit);
+        // A hit kept keeps its gradient.
+        if best.map(|b| (b.hit, b.enter)) != before.map(|b| (b.hit, b.enter)) {
+            out.set(l, best.map(|b| b.hit));
+        }
     }
     out
 }

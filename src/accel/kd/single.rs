@@ -5,16 +5,23 @@
 //! The near child of a split is the one the direction's sign points away from (below for a
 //! positive component), which handles planes behind the origin and an origin on the plane
 //! alike. A direction component of exactly zero never crosses its planes: the ray stays on its
-//! origin's side (below when it lies in the plane) and nothing is divided by it. At every
+//! origin's side, or walks both sides where it lies in the plane, and nothing is divided by it.
+//! At every
 //! node the range is first clipped to the box of the node's cells (`KdTree::bounds`).
+//!
+//! The answer follows the rule of `accel::leaf`. A far child's cells are entered no earlier
+//! than where the ray crosses its plane, so once a leaf has a hit the walk only goes on to the
+//! stacked far children that start no later than the hit cell's entry (there a cell could tie
+//! with it), which for almost every ray is none; the far side of a plane the ray lies in is
+//! such a child.
 
 use glam::Vec3;
 
 use super::{KdNode, KdTree};
 use crate::accel::Scratch;
-use crate::accel::leaf::{consider, first_hit_in};
+use crate::accel::leaf::{Ranked, consider, first_hit_in};
 use crate::cells::CellGrid;
-use crate::ray::{GridRay, Hit};
+use crate::ray::GridRay;
 use crate::sample::SampleSettings;
 
 /// Stack depth: more than the deepest tree the builder makes.
@@ -22,7 +29,8 @@ const STACK: usize = 64;
 
 /// Walks the leaves the ray meets on `[from, to]` of its clipped range `[t0, t1]`; cells are
 /// sampled over their whole segment within `[t0, t1]`, so a walk resumed part way (the hybrid
-/// variant) samples exactly what a full walk would.
+/// mode) samples exactly what a full walk would. `best` is a hit found before (by a packet
+/// walk), which a cell of this walk replaces only where it comes first by the rule.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn trace_range(
     tree: &KdTree,
@@ -34,7 +42,8 @@ pub(super) fn trace_range(
     t1: f32,
     settings: &SampleSettings,
     scratch: &mut Scratch,
-) -> Option<Hit> {
+    mut best: Option<Ranked>,
+) -> Option<Ranked> {
     // Zero components are never divided by; their planes are handled apart.
     let inv = Vec3::select(ray.dir.cmpeq(Vec3::ZERO), Vec3::ZERO, ray.dir.recip());
     let mut stack = [(0u32, 0f32, 0f32); STACK];
@@ -64,9 +73,16 @@ pub(super) fn trace_range(
                 (below, below + 1)
             };
             let t_split = if d == 0.0 {
-                // Never crosses: stay on the origin's side, below when lying in the plane.
-                let stays_below = o <= plane;
-                if stays_below != neg {
+                if o == plane {
+                    // Lying in the plane: the cells on both sides touch the ray, so both are
+                    // walked over the whole range.
+                    stack[sp] = (far as u32, t_min, t_max);
+                    sp += 1;
+                    index = near;
+                    continue;
+                }
+                // Never crosses: stay on the origin's side.
+                if (o < plane) != neg {
                     f32::INFINITY
                 } else {
                     f32::NEG_INFINITY
@@ -105,18 +121,28 @@ pub(super) fn trace_range(
                 for &cell in run {
                     consider(cells, ray, cell, t0, t1, cand);
                 }
+                if let Some(b) = best {
+                    cand.retain(|&(enter, _, cell)| b.ranks_before(enter, cell));
+                }
                 let counters = &mut scratch.counters;
                 if let Some(hit) = first_hit_in(cells, ray, cand, settings, counters) {
-                    return Some(hit);
+                    best = Some(hit);
                 }
             }
         }
-        if sp == 0 {
-            return None;
+        // The next stacked far child that could hold a cell before the best hit.
+        let limit = best.map_or(f32::INFINITY, |b| b.enter);
+        loop {
+            if sp == 0 {
+                return best;
+            }
+            sp -= 1;
+            let (i, a, b) = stack[sp];
+            if a <= limit {
+                (index, t_min, t_max) = (i as usize, a, b.min(limit));
+                break;
+            }
         }
-        sp -= 1;
-        let (i, a, b) = stack[sp];
-        (index, t_min, t_max) = (i as usize, a, b);
     }
 }
 
