@@ -14,10 +14,10 @@ use isocast::cells::CellGrid;
 use isocast::csg::{Op, run_value};
 use isocast::ray::RayPacket;
 use isocast::sample::packet::{Corners8, first_hit_x8, interpolate8, run8};
-use isocast::sample::trilinear::interpolate;
 use isocast::sample::{CellSampler, SampleSettings};
 use isocast::scene::BUILTIN;
 use isocast::simd::{F8, LANES};
+use isocast::trilinear::interpolate;
 use support::Rng;
 
 /// Interpolation at eight seeded points: eight scalar calls against one 8-lane call.

@@ -28,8 +28,8 @@ use rustc_hash::FxHashMap;
 
 use crate::csg::{Class, Op, Simplified};
 use crate::field::Grid;
-use crate::sample::trilinear;
 use crate::scene::Scene;
+use crate::trilinear;
 
 /// One slot of a cell: which field, and where its block starts in that field's slab.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, bytemuck::Pod, bytemuck::Zeroable)]

@@ -26,6 +26,7 @@ pub mod shade;
 pub mod simd;
 pub mod stats;
 pub mod traverse;
+pub mod trilinear;
 
 use std::time::Instant;
 

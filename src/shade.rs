@@ -14,9 +14,9 @@ use crate::cells::CellGrid;
 use crate::csg::Op;
 use crate::ray::{GridRay, Hit, RayPacket};
 use crate::sample::packet::{CACHED, Corners8, load_voxels, locate8, slot_gradient8};
-use crate::sample::trilinear;
 use crate::scene::{Light, Material};
 use crate::simd::{F8, LANES, arr, bits, eq, finite, le, lt, mask, select, splat};
+use crate::trilinear;
 use wide::f64x4;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

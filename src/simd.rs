@@ -154,7 +154,7 @@ pub const LEVEL: &str = if cfg!(all(target_feature = "avx2", target_feature = "f
 };
 
 /// `out[k]` lane `i` = corner `k` of the voxel at `base[i]` of a block of `side`³ values, in
-/// the order of [`crate::sample::trilinear::corners`]. Each lane's 8 corners are loaded into
+/// the order of [`crate::trilinear::corners`]. Each lane's 8 corners are loaded into
 /// one vector with two bounds checks, one per z layer, and the 8 lane vectors are transposed
 /// into corner vectors in registers. (AVX2 hardware gathers and lane-by-lane inserts
 /// measured slower.)
@@ -163,7 +163,7 @@ pub fn gather_corners(data: &[f32], base: &[u32; LANES], side: usize) -> [F8; 8]
     // A loop rather than `base.map`, which the compiler left as a call.
     let mut per_lane = [splat(0.0); LANES];
     for (v, &b) in per_lane.iter_mut().zip(base) {
-        *v = F8::from(crate::sample::trilinear::corners(data, b as usize, side));
+        *v = F8::from(crate::trilinear::corners(data, b as usize, side));
     }
     F8::transpose(per_lane)
 }

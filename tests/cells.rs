@@ -6,8 +6,8 @@ mod support;
 
 use glam::{UVec3, Vec3};
 use isocast::cells::CellGrid;
-use isocast::sample::trilinear;
 use isocast::scene::Scene;
+use isocast::trilinear;
 use support::*;
 
 /// The full CSG expression at grid point `p`, from every field's own nodes.

@@ -670,3 +670,52 @@ fn bench_sweeps_every_combination_and_writes_the_rows() {
         assert!(!d.join("img.png").exists());
     }
 }
+
+/// `bench --accel a,b` sweeps structures: a row per structure and mode, the same hits in each.
+#[test]
+fn bench_sweeps_structures() {
+    let d = tmp("bench-accel");
+    let o = isocast(
+        &[
+            "bench",
+            "box-minus-sphere",
+            "--accel",
+            "kd,linear",
+            "--traversal",
+            "single,packet",
+            "--threads",
+            "1",
+            "--width",
+            "24",
+            "--height",
+            "16",
+            "--repeat",
+            "1",
+            "--csv",
+            "rows.csv",
+        ],
+        &d,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let mut csv = csv::Reader::from_path(d.join("rows.csv")).expect("the CSV is written");
+    let header = csv.headers().unwrap().clone();
+    let col = |name: &str| header.iter().position(|h| h == name).unwrap();
+    let rows: Vec<csv::StringRecord> = csv.records().map(|r| r.unwrap()).collect();
+    let pairs: Vec<(&str, &str)> = rows
+        .iter()
+        .map(|r| (&r[col("accel")], &r[col("traversal")]))
+        .collect();
+    assert_eq!(
+        pairs,
+        [
+            ("kd", "single"),
+            ("kd", "packet"),
+            ("linear", "single"),
+            ("linear", "packet")
+        ]
+    );
+    assert!(rows.iter().all(|r| r[col("hits")] == rows[0][col("hits")]));
+    // linear has no nodes; the kd-tree's are its reachable ones.
+    assert_eq!(&rows[2][col("tree_nodes")], "0");
+    assert!(rows[0][col("tree_nodes")].parse::<u64>().unwrap() > 1);
+}

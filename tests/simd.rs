@@ -22,12 +22,12 @@ use isocast::csg::{Expr, Op, run, run_value};
 use isocast::ray::packet::{clip_box8, non_empty};
 use isocast::ray::{GridRay, Hit, PacketHits, Ray, RayPacket, clip_box};
 use isocast::sample::packet::{Corners8, decider8, first_hit_x8, gradient8, interpolate8, run8};
-use isocast::sample::trilinear::{corners, gradient, interpolate};
 use isocast::sample::{CellSampler, Refine, SampleSettings};
 use isocast::scene::{BUILTIN, CameraSpec, Scene};
 use isocast::shade::gradient_normals8;
 use isocast::simd::{F8, LANES, arr, gather_corners, inverse};
 use isocast::traverse;
+use isocast::trilinear::{corners, gradient, interpolate};
 use support::*;
 
 /// Equal bits, or both NaN: which NaN payload an operation returns is not part of any

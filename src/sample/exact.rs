@@ -19,8 +19,9 @@ use glam::Vec3;
 
 use crate::csg;
 
-use super::{CellSampler, trilinear};
+use super::CellSampler;
 use crate::ray::{GridRay, Hit};
+use crate::trilinear;
 
 /// Cells with more fields than this are solved with a heap-allocated scratch.
 const INLINE_SLOTS: usize = 8;

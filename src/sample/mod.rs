@@ -11,13 +11,13 @@
 
 pub mod exact;
 pub mod packet;
-pub mod trilinear;
 
 use glam::Vec3;
 
 use crate::cells::CellGrid;
 use crate::csg::{self, Op};
 use crate::ray::{GridRay, Hit};
+use crate::trilinear;
 
 /// How the bracket around the first sign change is narrowed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -102,7 +102,7 @@ pub const NEUBAUER_STEPS: u32 = 4;
 /// instead, so features thinner than it can be stepped over.
 pub const ADAPTIVE_MIN_STEP: f32 = 1.0 / 32.0;
 
-/// Sampling settings shared by every traversal variant.
+/// Sampling settings shared by every structure and traversal mode.
 #[derive(Clone, Copy, Debug)]
 pub struct SampleSettings {
     /// Samples per cell segment, ends included (at least 2).

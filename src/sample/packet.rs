@@ -188,7 +188,7 @@ pub fn first_hit_x8(
 }
 
 /// The lanes of `want` one by one with the scalar sampler: the fallback for cells with many
-/// fields, and for cells only a lane or two pass (the hybrid variant).
+/// fields, and for cells only a lane or two pass (the hybrid mode).
 pub fn scalar_lanes(
     cells: &CellGrid,
     cell: u32,
@@ -627,7 +627,7 @@ fn blend_groups<const G: usize>(
         let mut v = *c;
         for &(voxel, lanes) in &groups[..G] {
             let m = mask(lanes);
-            let new = crate::sample::trilinear::corners(block, voxel as usize, side);
+            let new = crate::trilinear::corners(block, voxel as usize, side);
             for (vk, nk) in v.iter_mut().zip(new) {
                 *vk = select(m, splat(nk), *vk);
             }
