@@ -15,7 +15,9 @@ use crate::csg::Op;
 use crate::ray::{GridRay, Hit, RayPacket};
 use crate::sample::packet::{CACHED, Corners8, load_voxels, locate8, slot_gradient8};
 use crate::scene::{Light, Material};
-use crate::simd::{F8, LANES, arr, bits, eq, finite, le, lt, mask, select, splat};
+use crate::simd::{
+    F8, LANES, arr, binned_code, binned_codes, bits, eq, finite, le, lt, mask, select, splat,
+};
 use crate::trilinear;
 use wide::f64x4;
 
@@ -433,27 +435,20 @@ fn srgb_bins() -> &'static [u8; SRGB_BINS + 4] {
     })
 }
 
-/// The code of `x` in [0, 1], which lies in bin `bin`: the bin's code, and one more if the
-/// one step the bin may hold is at most `x`.
-#[inline(always)]
-fn srgb_code(bins: &[u8; SRGB_BINS + 4], steps: &[f32; 256], bin: usize, x: f32) -> u8 {
-    let code = bins[bin] as usize;
-    (code + (steps[code] <= x) as usize) as u8
-}
-
 /// Linear to sRGB, 8 bits: the code nearest to the encoded value.
 pub fn to_srgb8(c: Vec3) -> [u8; 3] {
     let (steps, bins) = (srgb_steps(), srgb_bins());
     let enc = |x: f32| {
         let x = if x.is_nan() { 0.0 } else { x.clamp(0.0, 1.0) };
         // The bin count is a power of two, so the product is exact and the bin holds x.
-        srgb_code(bins, steps, (x * SRGB_BINS as f32) as usize, x)
+        // The code of the bin, and one more if the one step the bin may hold is at most `x`.
+        binned_code(bins, steps, (x * SRGB_BINS as f32) as usize, x)
     };
     [enc(c.x), enc(c.y), enc(c.z)]
 }
 
 /// The lane twin of [`to_srgb8`] for 8 pixels, bit for bit, all on lanes: the bins and the
-/// steps are gathered (looked up lane by lane in builds without AVX2).
+/// steps are gathered (`simd::binned_codes`).
 pub fn to_srgb8_x8(c: &[F8; 3]) -> [[u8; 3]; LANES] {
     let (steps, bins) = (srgb_steps(), srgb_bins());
     let mut out = [[0u8; 3]; LANES];
@@ -465,32 +460,9 @@ pub fn to_srgb8_x8(c: &[F8; 3]) -> [[u8; 3]; LANES] {
             .fast_min(splat(1.0));
         // `x · n` is exact (a power of two), in [0, SRGB_BINS].
         let bin = (x * n).fast_trunc_int();
-        #[cfg(target_feature = "avx2")]
-        let code: [i32; LANES] = {
-            use std::arch::x86_64::*;
-            // SAFETY: the build targets AVX2 (this block is compiled only then). Each lane
-            // reads 4 bytes at a bin in 0..=SRGB_BINS, inside `bins` with its padding, and
-            // then the step of a code in 0..=255, inside `steps`.
-            let up = unsafe {
-                let bin: __m256i = bytemuck::cast(bin);
-                let raw = _mm256_i32gather_epi32::<1>(bins.as_ptr().cast(), bin);
-                let code = _mm256_and_si256(raw, _mm256_set1_epi32(0xff));
-                let step = _mm256_i32gather_ps::<4>(steps.as_ptr(), code);
-                // A true lane is -1: subtracting it steps the code up.
-                _mm256_sub_epi32(
-                    code,
-                    _mm256_castps_si256(_mm256_cmp_ps::<_CMP_LE_OQ>(step, bytemuck::cast(x))),
-                )
-            };
-            bytemuck::cast(up)
-        };
-        #[cfg(not(target_feature = "avx2"))]
-        let code: [i32; LANES] = {
-            let (x, bin): ([f32; LANES], [i32; LANES]) = (arr(x), bytemuck::cast(bin));
-            std::array::from_fn(|l| srgb_code(bins, steps, bin[l] as usize, x[l]) as i32)
-        };
+        let code = binned_codes(bins, steps, bin.to_array(), x);
         for (o, &c) in out.iter_mut().zip(&code) {
-            o[a] = c as u8;
+            o[a] = c;
         }
     }
     out

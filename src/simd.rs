@@ -153,6 +153,135 @@ pub const LEVEL: &str = if cfg!(all(target_feature = "avx2", target_feature = "f
     "scalar, 8 x f32 lanes emulated"
 };
 
+/// A table look-up in two steps on lanes, as the sRGB encoding makes it: lane `l`'s code is
+/// `bins[bin[l]]`, plus one where `steps[code] <= x[l]`. `bins` ends in three bytes of padding
+/// (the AVX2 path reads four bytes at a bin); a bin past the last real one is clamped to it.
+/// Two hardware gathers with AVX2, lane by lane without it, the same codes either way.
+#[inline(always)]
+pub fn binned_codes(bins: &[u8], steps: &[f32; 256], bin: [i32; LANES], x: F8) -> [u8; LANES] {
+    assert!(bins.len() >= 4, "the bins end in three bytes of padding");
+    let last = (bins.len() - 4) as i32;
+    let bin = bin.map(|b| b.clamp(0, last));
+    #[cfg(target_feature = "avx2")]
+    {
+        use std::arch::x86_64::*;
+        // SAFETY: the build targets AVX2 (this block is compiled only then). Each lane reads 4
+        // bytes at a bin in 0..=last, inside `bins` with its padding, then the step of a code
+        // in 0..=255 (a byte), inside `steps`.
+        let up = unsafe {
+            let bin: __m256i = bytemuck::cast(bin);
+            let raw = _mm256_i32gather_epi32::<1>(bins.as_ptr().cast(), bin);
+            let code = _mm256_and_si256(raw, _mm256_set1_epi32(0xff));
+            let step = _mm256_i32gather_ps::<4>(steps.as_ptr(), code);
+            // A true lane is -1: subtracting it steps the code up.
+            _mm256_sub_epi32(
+                code,
+                _mm256_castps_si256(_mm256_cmp_ps::<_CMP_LE_OQ>(step, bytemuck::cast(x))),
+            )
+        };
+        let up: [i32; LANES] = bytemuck::cast(up);
+        up.map(|c| c as u8)
+    }
+    #[cfg(not(target_feature = "avx2"))]
+    {
+        let x = arr(x);
+        std::array::from_fn(|l| binned_code(bins, steps, bin[l] as usize, x[l]))
+    }
+}
+
+/// One lane of [`binned_codes`]: `bins[bin]`, plus one where `steps` at that code is at most `x`.
+#[inline(always)]
+pub fn binned_code(bins: &[u8], steps: &[f32; 256], bin: usize, x: f32) -> u8 {
+    let code = bins[bin] as usize;
+    (code + (steps[code] <= x) as usize) as u8
+}
+
+/// What a CPU without the instruction set of an x86-64-v3 build is told, and how to build for it.
+pub const CPU_MESSAGE: &str = "isocast: this build uses the x86-64-v3 instruction set (AVX2, FMA, \
+BMI1/2, F16C, LZCNT, MOVBE), which this CPU lacks; build it for this CPU with \
+RUSTFLAGS=\"-C target-cpu=native\" cargo build --release (or -C target-cpu=x86-64 for any x86-64)\n";
+
+// The start-up check of an x86-64-v3 build on Linux. It runs from `.init_array`, before `main`
+// and before any code compiled for the build's level, and is written in assembly because
+// compiled code may use those very instructions (VEX-encoded moves, BMI shifts) anywhere,
+// the check included. It asks CPUID for every extension of the level and XGETBV for the OS's
+// saving of the 256-bit registers; without them it writes `CPU_MESSAGE` to standard error and
+// exits with status 2.
+#[cfg(all(target_arch = "x86_64", target_os = "linux", target_feature = "avx2"))]
+std::arch::global_asm!(
+    ".pushsection .text.isocast_cpu_check,\"ax\",@progbits",
+    ".p2align 4",
+    "isocast_cpu_check:",
+    "push rbx",
+    "xor eax, eax",
+    "cpuid",
+    "cmp eax, 7",
+    "jb 9f",
+    "mov eax, 1",
+    "cpuid",
+    // FMA (12), MOVBE (22), OSXSAVE (27), AVX (28), F16C (29).
+    "and ecx, {leaf1}",
+    "cmp ecx, {leaf1}",
+    "jne 9f",
+    "xor ecx, ecx",
+    "xgetbv",
+    // The OS saves the SSE and AVX registers.
+    "and eax, 6",
+    "cmp eax, 6",
+    "jne 9f",
+    "mov eax, 7",
+    "xor ecx, ecx",
+    "cpuid",
+    // BMI1 (3), AVX2 (5), BMI2 (8).
+    "and ebx, {leaf7}",
+    "cmp ebx, {leaf7}",
+    "jne 9f",
+    "mov eax, 0x80000000",
+    "cpuid",
+    "cmp eax, 0x80000001",
+    "jb 9f",
+    "mov eax, 0x80000001",
+    "cpuid",
+    // LZCNT (5).
+    "test ecx, 0x20",
+    "jz 9f",
+    "pop rbx",
+    "ret",
+    "9:",
+    "mov eax, 1",
+    "mov edi, 2",
+    "lea rsi, [rip + {msg}]",
+    "mov edx, {len}",
+    "syscall",
+    "mov eax, 231",
+    "mov edi, 2",
+    "syscall",
+    "ud2",
+    ".popsection",
+    ".pushsection .init_array,\"aw\"",
+    ".p2align 3",
+    ".quad isocast_cpu_check",
+    ".popsection",
+    leaf1 = const (1u32 << 12) | (1 << 22) | (1 << 27) | (1 << 28) | (1 << 29),
+    leaf7 = const (1u32 << 3) | (1 << 5) | (1 << 8),
+    msg = sym CPU_MESSAGE_BYTES,
+    len = const CPU_MESSAGE.len(),
+);
+
+/// [`CPU_MESSAGE`] as a static the start-up check can point at.
+#[cfg(all(target_arch = "x86_64", target_os = "linux", target_feature = "avx2"))]
+#[used]
+static CPU_MESSAGE_BYTES: [u8; CPU_MESSAGE.len()] = {
+    let mut out = [0u8; CPU_MESSAGE.len()];
+    let b = CPU_MESSAGE.as_bytes();
+    let mut i = 0;
+    while i < b.len() {
+        out[i] = b[i];
+        i += 1;
+    }
+    out
+};
+
 /// `out[k]` lane `i` = corner `k` of the voxel at `base[i]` of a block of `side`³ values, in
 /// the order of [`crate::trilinear::corners`]. Each lane's 8 corners are loaded into
 /// one vector with two bounds checks, one per z layer, and the 8 lane vectors are transposed
@@ -171,6 +300,22 @@ pub fn gather_corners(data: &[f32], base: &[u32; LANES], side: usize) -> [F8; 8]
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn binned_codes_are_the_lane_by_lane_codes_and_clamp_their_bins() {
+        // Four bins and three bytes of padding; codes step up where the step is at most x.
+        let bins = [0u8, 1, 1, 3, 9, 9, 9];
+        let steps: [f32; 256] = std::array::from_fn(|i| i as f32 * 0.25);
+        let bin = [0, 1, 2, 3, 3, -5, 40, 2];
+        let x = F8::from([0.0, 0.2, 0.25, 0.8, 0.74, 0.1, 1.0, f32::NAN]);
+        let got = binned_codes(&bins, &steps, bin, x);
+        let xs = arr(x);
+        let want: [u8; LANES] =
+            std::array::from_fn(|l| binned_code(&bins, &steps, bin[l].clamp(0, 3) as usize, xs[l]));
+        assert_eq!(got, want);
+        // Bin 3 holds code 3, whose step 0.75 the lane's 0.8 reaches; NaN reaches no step.
+        assert_eq!((got[3], got[4], got[7]), (4, 3, 1));
+    }
 
     #[test]
     fn gathered_corners_are_the_indexed_values() {

@@ -719,3 +719,43 @@ fn bench_sweeps_structures() {
     assert_eq!(&rows[2][col("tree_nodes")], "0");
     assert!(rows[0][col("tree_nodes")].parse::<u64>().unwrap() > 1);
 }
+
+/// The AVX2 build on a CPU without it: the start-up check refuses with status 2 and says how
+/// to build for that CPU, instead of dying of an illegal instruction. The CPUs are emulated by
+/// qemu's user mode (Debian's `qemu-user`), where it is installed; a CPU with the whole
+/// x86-64-v3 set runs the binary as usual.
+#[test]
+fn a_cpu_without_the_builds_instruction_set_is_refused_clearly() {
+    let qemu = std::env::var_os("PATH").and_then(|p| {
+        std::env::split_paths(&p)
+            .map(|d| d.join("qemu-x86_64"))
+            .find(|q| q.is_file())
+    });
+    let Some(qemu) = qemu else {
+        eprintln!("skipped: qemu-x86_64 is not installed");
+        return;
+    };
+    if !cfg!(all(target_arch = "x86_64", target_feature = "avx2")) {
+        eprintln!("skipped: this build does not use AVX2");
+        return;
+    }
+    let run = |cpu: &str| {
+        std::process::Command::new(&qemu)
+            .args(["-cpu", cpu, env!("CARGO_BIN_EXE_isocast"), "scenes"])
+            .output()
+            .expect("qemu runs")
+    };
+    for cpu in ["Nehalem", "SandyBridge"] {
+        let o = run(cpu);
+        let e = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{cpu}: {e}");
+        assert!(
+            e.contains("AVX2") && e.contains("target-cpu=native"),
+            "{cpu}: {e}"
+        );
+        assert!(o.stdout.is_empty(), "{cpu}: nothing ran");
+    }
+    let o = run("Haswell");
+    assert!(o.status.success(), "Haswell: {}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("sphere"));
+}
