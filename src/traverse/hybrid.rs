@@ -9,7 +9,7 @@ use crate::ray::{PacketHits, RayPacket};
 use crate::sample::SampleSettings;
 
 /// Lanes at or below which the packet splits into single rays (chosen by measurement; see
-/// docs/PERFORMANCE.md).
+/// docs/PERFORMANCE-LOG.md, "The hybrid's switch point").
 pub const SINGLE_AT: u32 = 1;
 
 pub const INFO: TraversalInfo = TraversalInfo {
