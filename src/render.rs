@@ -44,7 +44,7 @@ const _: () = assert!(
         && BAND.is_multiple_of(BLOCK_H)
 );
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum ShadeMode {
     /// The Phong model with the scene's lights.
     Phong,

@@ -10,6 +10,8 @@ use glam::DVec3;
 
 use isocast::accel::{ACCELS, AccelInfo, AccelOptions, DEFAULT_ACCEL, DEFAULT_LEAF_CELLS};
 use isocast::error::{Error, Result};
+use isocast::field::MAX_CELL;
+use isocast::field::nrrd::Encoding;
 use isocast::ray::Camera;
 use isocast::render::{RenderOptions, Renderer, ShadeMode};
 use isocast::sample::{REFINE, Refine, SampleSettings};
@@ -53,21 +55,21 @@ struct AccuracyArgs {
     /// Scenes (.toml files or built-in names); default: every built-in scene.
     scenes: Vec<String>,
     /// Refine methods, comma separated; default: every method.
-    #[arg(long, value_delimiter = ',')]
-    refine: Vec<String>,
+    #[arg(long, value_delimiter = ',', value_parser = refine_arg)]
+    refine: Vec<Refine>,
     /// Sample counts for the fixed-step methods (adaptive and exact run once).
-    #[arg(long, value_delimiter = ',', default_value = "4,10,20")]
+    #[arg(long, value_delimiter = ',', default_value = "4,10,20", value_parser = samples_arg())]
     samples: Vec<u32>,
     /// Normal methods, comma separated.
-    #[arg(long, value_delimiter = ',', default_value = "gradient")]
-    normal_method: Vec<String>,
+    #[arg(long, value_delimiter = ',', default_value = "gradient", value_parser = normal_arg)]
+    normal_method: Vec<NormalMethod>,
     /// Acceleration structure (see `isocast variants`); default kd.
     #[arg(long)]
     accel: Option<String>,
     #[arg(long, default_value = DEFAULT_TRAVERSAL)]
     traversal: String,
     /// Threads for the timed renders; default: all cores.
-    #[arg(long)]
+    #[arg(long, value_parser = at_least_1::<usize>)]
     threads: Option<usize>,
     #[arg(long, default_value_t = 256)]
     width: u32,
@@ -97,9 +99,9 @@ struct VoxelizeArgs {
     /// The NRRD file to write.
     #[arg(long)]
     out: PathBuf,
-    /// `raw` or `gzip`.
-    #[arg(long, default_value = "raw")]
-    encoding: String,
+    /// How the samples are stored.
+    #[arg(long, value_enum, default_value_t = Encoding::Raw)]
+    encoding: Encoding,
     /// Memory budget for the mesh, the field and the written volume, in MiB.
     #[arg(long, default_value_t = 8192)]
     max_memory: u64,
@@ -116,14 +118,14 @@ struct BenchArgs {
     #[arg(long, value_delimiter = ',')]
     traversal: Vec<String>,
     /// Thread counts, comma separated; default: 1 and all cores.
-    #[arg(long, value_delimiter = ',')]
+    #[arg(long, value_delimiter = ',', value_parser = at_least_1::<usize>)]
     threads: Vec<usize>,
-    #[arg(long, value_delimiter = ',', default_value = "4")]
+    #[arg(long, value_delimiter = ',', default_value = "4", value_parser = at_least_1::<u32>)]
     leaf_cells: Vec<u32>,
-    #[arg(long, value_delimiter = ',', default_value = "10")]
+    #[arg(long, value_delimiter = ',', default_value = "10", value_parser = samples_arg())]
     samples: Vec<u32>,
-    #[arg(long, value_delimiter = ',', default_value = SampleSettings::default().refine.name())]
-    refine: Vec<String>,
+    #[arg(long, value_delimiter = ',', default_value = SampleSettings::default().refine.name(), value_parser = refine_arg)]
+    refine: Vec<Refine>,
     #[arg(long, default_value_t = 512)]
     width: u32,
     #[arg(long, default_value_t = 512)]
@@ -147,13 +149,13 @@ struct SceneArgs {
     #[arg(long, allow_hyphen_values = true)]
     iso: Option<f64>,
     /// Voxels per cell edge (overrides the scene's grid.cell).
-    #[arg(long)]
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=MAX_CELL as i64))]
     cell: Option<u32>,
     /// Acceleration structure (see `isocast variants`); default kd.
     #[arg(long)]
     accel: Option<String>,
     /// Maximum cells per leaf, for structures with leaves.
-    #[arg(long, default_value_t = DEFAULT_LEAF_CELLS)]
+    #[arg(long, default_value_t = DEFAULT_LEAF_CELLS, value_parser = at_least_1::<u32>)]
     leaf_cells: u32,
     /// Memory budget for loaded fields, in MiB.
     #[arg(long, default_value_t = 8192)]
@@ -199,20 +201,20 @@ struct RenderArgs {
     #[arg(long, default_value = DEFAULT_TRAVERSAL)]
     traversal: String,
     /// Samples per cell segment.
-    #[arg(long, default_value_t = SampleSettings::default().samples)]
+    #[arg(long, default_value_t = SampleSettings::default().samples, value_parser = samples_arg())]
     samples: u32,
     /// Refinement of the first sign change (see `isocast variants`).
-    #[arg(long, default_value = SampleSettings::default().refine.name())]
-    refine: String,
+    #[arg(long, default_value = SampleSettings::default().refine.name(), value_parser = refine_arg)]
+    refine: Refine,
     /// Normal method (see `isocast variants`).
-    #[arg(long, default_value = "gradient")]
-    normal_method: String,
+    #[arg(long, default_value = "gradient", value_parser = normal_arg)]
+    normal_method: NormalMethod,
     /// Worker threads (default: all cores).
-    #[arg(long)]
+    #[arg(long, value_parser = at_least_1::<usize>)]
     threads: Option<usize>,
-    /// `phong` or `depth` (grey by distance).
-    #[arg(long, default_value = "phong")]
-    shade: String,
+    /// `phong`, or `depth` (grey by distance).
+    #[arg(long, value_enum, default_value_t = ShadeMode::Phong)]
+    shade: ShadeMode,
     /// Hard shadows: one shadow ray per light through the same traversal.
     #[arg(long)]
     shadows: bool,
@@ -317,15 +319,7 @@ fn load(a: &SceneArgs) -> Result<(Scene, f64)> {
         scene.set_iso(iso)?;
     }
     if let Some(cell) = a.cell {
-        if !(1..=64).contains(&cell) {
-            return Err(Error::Usage(format!(
-                "--cell must be from 1 to 64 voxels, found {cell}"
-            )));
-        }
         scene.grid.cell = cell;
-    }
-    if a.leaf_cells == 0 {
-        return Err(Error::Usage("--leaf-cells must be at least 1".into()));
     }
     Ok((scene, start.elapsed().as_secs_f64() * 1e3))
 }
@@ -338,14 +332,36 @@ fn method(
     traverse::resolve(accel, traversal)
 }
 
-fn refine_method(name: &str) -> Result<Refine> {
+/// `--refine`: a name from the registry.
+fn refine_arg(name: &str) -> std::result::Result<Refine, String> {
     Refine::from_name(name).ok_or_else(|| {
         let names: Vec<_> = REFINE.iter().map(|r| r.name).collect();
-        Error::Usage(format!(
-            "--refine: unknown '{name}' (known: {})",
-            names.join(", ")
-        ))
+        format!("unknown '{name}' (known: {})", names.join(", "))
     })
+}
+
+/// `--normal-method`: a name from the registry.
+fn normal_arg(name: &str) -> std::result::Result<NormalMethod, String> {
+    NormalMethod::from_name(name).ok_or_else(|| {
+        let names: Vec<_> = NORMALS.iter().map(|n| n.name).collect();
+        format!("unknown '{name}' (known: {})", names.join(", "))
+    })
+}
+
+/// `--samples`: samples per cell segment, ends included.
+fn samples_arg() -> clap::builder::RangedU64ValueParser<u32> {
+    clap::builder::RangedU64ValueParser::new().range(2..=1_000_000)
+}
+
+/// A count of at least one (`--leaf-cells`, `--threads`).
+fn at_least_1<T: std::str::FromStr + PartialOrd + From<u8>>(
+    s: &str,
+) -> std::result::Result<T, String> {
+    match s.parse::<T>() {
+        Ok(n) if n >= T::from(1) => Ok(n),
+        Ok(_) => Err("must be at least 1".into()),
+        Err(_) => Err(format!("'{s}' is not a whole number")),
+    }
 }
 
 fn bench(a: BenchArgs) -> Result<()> {
@@ -394,24 +410,11 @@ fn bench(a: BenchArgs) -> Result<()> {
         },
         leaf_cells: a.leaf_cells.clone(),
         samples: a.samples.clone(),
-        refines: a
-            .refine
-            .iter()
-            .map(|n| refine_method(n))
-            .collect::<Result<_>>()?,
+        refines: a.refine.clone(),
         width: a.width,
         height: a.height,
         repeat: a.repeat,
     };
-    if sweep.threads.contains(&0) {
-        return Err(Error::Usage("--threads must be at least 1".into()));
-    }
-    if sweep.leaf_cells.contains(&0) {
-        return Err(Error::Usage("--leaf-cells must be at least 1".into()));
-    }
-    if sweep.samples.iter().any(|&s| !(2..=1_000_000).contains(&s)) {
-        return Err(Error::Usage("--samples must be from 2 to 1000000".into()));
-    }
     check_size(a.width, a.height)?;
     check_writable(a.json.iter().chain(&a.csv))?;
     let bar = indicatif::ProgressBar::new(sweep.frames() as u64);
@@ -436,21 +439,11 @@ fn bench(a: BenchArgs) -> Result<()> {
     Ok(())
 }
 
-fn normal_method(name: &str) -> Result<NormalMethod> {
-    NormalMethod::from_name(name).ok_or_else(|| {
-        let names: Vec<_> = NORMALS.iter().map(|n| n.name).collect();
-        Error::Usage(format!(
-            "--normal-method: unknown '{name}' (known: {})",
-            names.join(", ")
-        ))
-    })
-}
-
 fn check_size(width: u32, height: u32) -> Result<()> {
     if width == 0 || height == 0 || width as u64 * height as u64 > 1 << 28 {
-        return Err(Error::Usage(
-            "--width and --height must be at least 1 and at most 2^28 pixels together".into(),
-        ));
+        return Err(Error::Usage(format!(
+            "--width and --height must be at least 1 and at most 2^28 pixels together, found {width}x{height}"
+        )));
     }
     Ok(())
 }
@@ -465,17 +458,10 @@ fn accuracy(a: AccuracyArgs) -> Result<()> {
         refines: if a.refine.is_empty() {
             REFINE.iter().map(|r| r.refine).collect()
         } else {
-            a.refine
-                .iter()
-                .map(|n| refine_method(n))
-                .collect::<Result<_>>()?
+            a.refine.clone()
         },
         samples: a.samples.clone(),
-        normals: a
-            .normal_method
-            .iter()
-            .map(|n| normal_method(n))
-            .collect::<Result<_>>()?,
+        normals: a.normal_method.clone(),
         accel: method(a.accel.as_deref(), &a.traversal)?.0,
         traversal: method(a.accel.as_deref(), &a.traversal)?.1,
         threads: a.threads.unwrap_or_else(|| {
@@ -487,12 +473,6 @@ fn accuracy(a: AccuracyArgs) -> Result<()> {
         height: a.height,
         repeat: a.repeat,
     };
-    if sweep.threads == 0 {
-        return Err(Error::Usage("--threads must be at least 1".into()));
-    }
-    if sweep.samples.iter().any(|&s| !(2..=1_000_000).contains(&s)) {
-        return Err(Error::Usage("--samples must be from 2 to 1000000".into()));
-    }
     check_size(a.width, a.height)?;
     check_writable(std::iter::once(&a.out).chain(&a.csv))?;
     let bar = indicatif::ProgressBar::new(sweep.combinations() as u64);
@@ -536,13 +516,7 @@ fn check_writable<'a>(paths: impl IntoIterator<Item = &'a PathBuf>) -> Result<()
 }
 
 fn voxelize(a: VoxelizeArgs) -> Result<()> {
-    use isocast::field::mesh::{self, voxelize::Encoding};
-    let encoding = Encoding::parse(&a.encoding).ok_or_else(|| {
-        Error::Usage(format!(
-            "--encoding: expected raw or gzip, found '{}'",
-            a.encoding
-        ))
-    })?;
+    use isocast::field::mesh;
     if !(2..=isocast::scene::MAX_DIM).contains(&a.resolution) {
         return Err(Error::Usage(format!(
             "--resolution: expected 2 to {} nodes, found {}",
@@ -562,7 +536,7 @@ fn voxelize(a: VoxelizeArgs) -> Result<()> {
         a.resolution,
         a.band,
         &a.out,
-        encoding,
+        a.encoding,
         a.max_memory.saturating_mul(1 << 20),
     )?;
     let g = &v.grid;
@@ -661,36 +635,13 @@ fn info(a: SceneArgs) -> Result<()> {
 fn render(a: RenderArgs) -> Result<()> {
     let (scene, load_ms) = load(&a.scene)?;
     let (accel, traversal) = method(a.scene.accel.as_deref(), &a.traversal)?;
-    let refine = refine_method(&a.refine)?;
-    let normals = normal_method(&a.normal_method)?;
-    let shade = match a.shade.as_str() {
-        "phong" => ShadeMode::Phong,
-        "depth" => ShadeMode::Depth,
-        other => {
-            return Err(Error::Usage(format!(
-                "--shade: unknown '{other}' (known: phong, depth)"
-            )));
-        }
-    };
-    if a.samples < 2 || a.samples > 1_000_000 {
-        return Err(Error::Usage(format!(
-            "--samples must be from 2 to 1000000, found {}",
-            a.samples
-        )));
-    }
-    if a.width == 0 || a.height == 0 || a.width as u64 * a.height as u64 > 1 << 28 {
-        return Err(Error::Usage(format!(
-            "--width and --height must be at least 1 and at most 2^28 pixels together, found {}x{}",
-            a.width, a.height
-        )));
-    }
-    let threads = match a.threads {
-        Some(0) => return Err(Error::Usage("--threads must be at least 1".into())),
-        Some(n) => n,
-        None => std::thread::available_parallelism()
+    let (refine, normals, shade) = (a.refine, a.normal_method, a.shade);
+    check_size(a.width, a.height)?;
+    let threads = a.threads.unwrap_or_else(|| {
+        std::thread::available_parallelism()
             .map(|n| n.get())
-            .unwrap_or(1),
-    };
+            .unwrap_or(1)
+    });
     if a.background.min_element() < 0.0 || a.background.max_element() > 1.0 {
         return Err(Error::Usage(
             "--background components must be from 0 to 1".into(),

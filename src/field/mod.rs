@@ -28,6 +28,9 @@ pub use volume::Volume;
 /// far inside their bit fields.
 pub const MAX_DIM: u32 = 1 << 16;
 
+/// The most voxels per cell edge (`grid.cell`, `--cell`).
+pub const MAX_CELL: u32 = 64;
+
 /// The scene grid: `dims` nodes along each axis, placed in the world by `frame`. Grid space is
 /// the node index space: node (i, j, k) sits at grid point (i, j, k).
 #[derive(Clone, Debug, PartialEq)]

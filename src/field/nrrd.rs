@@ -35,20 +35,10 @@ const MAX_FILES: u64 = 1 << 16;
 const CHUNK: usize = 1 << 16;
 
 /// How the samples are stored in the data file.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum Encoding {
     Raw,
     Gzip,
-}
-
-impl Encoding {
-    pub fn parse(s: &str) -> Option<Encoding> {
-        match s {
-            "raw" => Some(Encoding::Raw),
-            "gzip" => Some(Encoding::Gzip),
-            _ => None,
-        }
-    }
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

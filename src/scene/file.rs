@@ -13,10 +13,10 @@ use toml::Spanned;
 use super::{CameraSpec, Light, LoadLimits, Material, Scene};
 use crate::csg::{Expr, MAX_STACK, Op};
 use crate::error::{Error, Result};
-use crate::field::Frame;
 use crate::field::mesh::{self, MeshField, MeshSdf, TriMesh};
 use crate::field::volume::{RawLayout, SampleType};
 use crate::field::{Field, Grid, MAX_DIM, Primitive, Source, Vdb, Volume, nrrd};
+use crate::field::{Frame, MAX_CELL};
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -511,10 +511,10 @@ fn grid_from_doc(cx: &Ctx, g: &Spanned<GridDoc>) -> Result<Grid> {
     finite(cx, &span, "grid.origin", &origin)?;
     let spacing = spacing(cx, &span, "grid.spacing", g.spacing)?;
     let cell = g.cell.unwrap_or(4);
-    if !(1..=64).contains(&cell) {
+    if !(1..=MAX_CELL as i64).contains(&cell) {
         return Err(cx.err(
             span,
-            format!("grid.cell: expected 1 to 64 voxels, found {cell}"),
+            format!("grid.cell: expected 1 to {MAX_CELL} voxels, found {cell}"),
         ));
     }
     Ok(Grid {
