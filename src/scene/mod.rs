@@ -1,5 +1,7 @@
 //! Scenes: the fields, the CSG expression that combines them, the camera, lights and material
-//! (SPEC 2 and 6). A scene is a description only; `cells` turns it into what rays meet.
+//! (SPEC 2 and 6). Loading a scene loads its fields too: volume and OpenVDB files are read,
+//! and mesh fields are turned into narrow-band distances on the scene grid, so a `Scene` holds
+//! every field's values; `cells` then keeps the cells the surface passes, for rays to meet.
 //!
 //! Built-in scenes are written in the scene format itself and read by the same parser, so the
 //! format and the built-ins cannot drift apart. The data scenes (`data.rs`) are written the
