@@ -215,7 +215,7 @@ struct RenderArgs {
     /// `phong`, or `depth` (grey by distance).
     #[arg(long, value_enum, default_value_t = ShadeMode::Phong)]
     shade: ShadeMode,
-    /// Hard shadows: one shadow ray per light through the same traversal.
+    /// Hard shadows: one shadow ray per light, through the structure's single-ray walk.
     #[arg(long)]
     shadows: bool,
     /// Background colour, linear RGB from 0 to 1.
