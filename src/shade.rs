@@ -13,7 +13,8 @@ use glam::{DVec3, Vec3};
 use crate::cells::CellGrid;
 use crate::csg::Op;
 use crate::ray::{GridRay, Hit, RayPacket};
-use crate::sample::packet::{CACHED, Corners8, load_voxels, locate8, slot_gradient8};
+use crate::sample::corners::Corners8;
+use crate::sample::lanes::cell_gradient8;
 use crate::scene::{Light, Material};
 use crate::simd::{
     F8, LANES, arr, binned_code, binned_codes, bits, eq, finite, le, lt, mask, select, splat,
@@ -155,28 +156,11 @@ pub fn gradient_normals8(
         let c = cell[rest.trailing_zeros() as usize];
         let here = (0..LANES).fold(0, |m, l| m | ((cell[l] == c) as u32) << l) & rest;
         rest &= !here;
-        let (slots, prog) = (cells.cell_slots(c), cells.program(c));
-        let n = slots.len();
-        if n > CACHED || prog.is_empty() {
+        let Some(d) = cell_gradient8(cells, c, rays, F8::from(*t), here, room) else {
             continue;
-        }
+        };
         let m = mask(here);
-        // Other lanes sample at the ray origin, clamped into the cell like every point.
-        let t = select(m, F8::from(*t), splat(0.0));
-        let (lo, hi) = (cells.lo[c as usize], cells.hi[c as usize]);
-        let (ext, last) = (
-            (hi - lo).to_array().map(splat),
-            (hi - lo - Vec3::ONE).to_array().map(splat),
-        );
-        let side = splat(cells.side as f32);
-        let (base, f) = locate8(rays, t, &lo.to_array().map(splat), &ext, &last, side);
-        let mut blocks: [&[f32]; CACHED] = [&[]; CACHED];
-        for (b, &slot) in blocks.iter_mut().zip(slots) {
-            *b = cells.block(slot);
-        }
-        let corners = &mut room.corners[..n];
-        load_voxels(&blocks[..n], cells.side, base, here, corners);
-        for (ga, d) in g.iter_mut().zip(slot_gradient8(prog, corners, f)) {
+        for (ga, d) in g.iter_mut().zip(d) {
             *ga = select(m, d, *ga);
         }
         done |= here;

@@ -24,7 +24,7 @@ use crate::cells::CellGrid;
 use crate::error::Result;
 use crate::ray::{GridRay, Hit, PacketHits, RayPacket};
 use crate::sample::SampleSettings;
-use crate::sample::packet::Corners8;
+use crate::sample::corners::Corners8;
 use crate::simd::{F8, LANES};
 use crate::stats::Counters;
 

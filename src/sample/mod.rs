@@ -9,7 +9,9 @@
 //! already inside reports its entry point, flagged, so that shading can give a box face
 //! its flat normal (SPEC 1).
 
+pub mod corners;
 pub mod exact;
+pub mod lanes;
 pub mod packet;
 
 use glam::Vec3;

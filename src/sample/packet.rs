@@ -2,37 +2,25 @@
 //!
 //! Each lane has its own segment `[a, b]` in the cell and takes the same evenly spaced samples
 //! as the scalar path, in the same operation order (no fused multiply-adds), so the lanes give
-//! bit for bit the scalar results; the tests hold them to that. Corner values are gathered lane
-//! by lane from the slabs; interpolation, the CSG program (min / max / negate on lanes), the
-//! sign-change search and the refinement run on all lanes together. The sampler is compiled
-//! once for each form a cell's CSG program takes (`±a`, `±min/max(±a, ±b)`, the interpreter),
-//! chosen once a cell: no sample tests its cell's form.
+//! bit for bit the scalar results; the tests hold them to that. Corner values come from the
+//! corner cache ([`super::corners`]); interpolation ([`super::lanes`]), the CSG program
+//! (`crate::csg::lanes`, or one of the short forms here), the sign-change search and the
+//! refinement run on all lanes together. The sampler is compiled once for each form a cell's
+//! CSG program takes (`±a`, `±min/max(±a, ±b)`, the interpreter), chosen once a cell: no
+//! sample tests its cell's form.
 
 use crate::cells::CellGrid;
-use crate::csg::{MAX_STACK, Op, Short};
-use crate::simd::{
-    F8, LANES, arr, bits, broadcast_lane, eq, gather_corners, ge, le, lt, mask, rotate_lanes,
-    select, splat,
-};
+use crate::csg::lanes::run8;
+use crate::csg::{Op, Short};
+use crate::simd::{F8, LANES, arr, bits, eq, gather_corners, ge, le, lt, mask, select, splat};
+
+use super::corners::{CACHED, Corners8, load_voxels, locate8};
+use super::lanes::{interpolate8, slot_gradient8};
 
 use super::{
     BISECT_STEPS, CellSampler, NEUBAUER_STEPS, Refine, SECANT_STEPS, SKIP_SLACK, SampleSettings,
 };
 use crate::ray::{GridRay, PacketHits, RayPacket};
-
-/// Room for the corner values a cell's lanes keep while they stay in their voxels; reused
-/// from cell to cell (a caller keeps one per thread), so that no cell pays for clearing it.
-pub struct Corners8 {
-    pub(crate) corners: [[F8; 8]; CACHED],
-}
-
-impl Default for Corners8 {
-    fn default() -> Self {
-        Corners8 {
-            corners: [[splat(0.0); 8]; CACHED],
-        }
-    }
-}
 
 /// How a cell's program makes its value from its slots' values on lanes. The form is chosen
 /// once a cell ([`first_hit_x8`]) and the sampler is compiled for each, so that every sample
@@ -236,13 +224,6 @@ struct Sampler8<'a> {
     corners: &'a mut [[F8; 8]; CACHED],
     prog: &'a [Op],
 }
-
-/// A load whose lanes moved into at most this many voxels blends each voxel's corners into its
-/// lanes; more take one gather of all lanes (chosen by measurement).
-const GROUPS: usize = 3;
-
-/// Cells with at most this many slots keep their lanes' last voxel corners (`Sampler8::cached`).
-pub const CACHED: usize = 4;
 
 /// The lane twin of [`super::Skip`], in its operation order.
 struct Skip8 {
@@ -522,246 +503,6 @@ impl<'a> Sampler8<'a> {
             }
         }
     }
-}
-
-/// Trilinear interpolation on lanes, in the scalar kernel's operation order.
-#[inline(always)]
-pub fn interpolate8(c: &[F8; 8], f: [F8; 3]) -> F8 {
-    let x00 = c[0] + (c[1] - c[0]) * f[0];
-    let x10 = c[2] + (c[3] - c[2]) * f[0];
-    let x01 = c[4] + (c[5] - c[4]) * f[0];
-    let x11 = c[6] + (c[7] - c[6]) * f[0];
-    let y0 = x00 + (x10 - x00) * f[1];
-    let y1 = x01 + (x11 - x01) * f[1];
-    y0 + (y1 - y0) * f[2]
-}
-
-/// Per lane, the block index (in f32, exact: blocks hold far fewer than 2^24 samples) of the
-/// voxel holding `origin + dir * t` clamped into a cell at `lo` of extent `ext` (`last` is
-/// `ext - 1`) in blocks of `side` samples a row, and the fractions inside it: the lane twin of
-/// `trilinear::locate`. (Being exact small integers, the indices convert to integers by the
-/// plain truncation, `fast_trunc_int`.)
-#[inline(always)]
-pub fn locate8(
-    rays: &RayPacket,
-    t: F8,
-    lo: &[F8; 3],
-    ext: &[F8; 3],
-    last: &[F8; 3],
-    side: F8,
-) -> (F8, [F8; 3]) {
-    let mut f = [splat(0.0); 3];
-    let mut v = [splat(0.0); 3];
-    for a in 0..3 {
-        let p = rays.origin[a] + rays.dir[a] * t;
-        // No lane is NaN (callers give lanes they do not want a finite point), so the plain
-        // min and max give the scalar twin's clamps. `local` is at least 0, so its floor is
-        // too (the scalar twin's clamp below 0 changes nothing either).
-        let local = (p - lo[a]).fast_max(splat(0.0)).fast_min(ext[a]);
-        v[a] = local.floor().fast_min(last[a]);
-        f[a] = local - v[a];
-    }
-    (v[0] + side * (v[1] + side * v[2]), f)
-}
-
-/// Loads per lane the 8 corners of the voxel at block index `base` from each of `blocks` into
-/// `corners`, for at least the lanes of `want`, and returns the lanes loaded.
-///
-/// Neighbouring rays often sample the same voxel (a packet's pixels are usually smaller than a
-/// voxel), and often only some lanes move on: the lanes wanted then fall into a few voxels,
-/// each loaded once and blended into the lanes in it (any lane in it, wanted or not, so that a
-/// cache of the lanes' voxels stays right for all). Lanes spread over more voxels take one
-/// gather of all lanes. (Always inlined: called through slices it costs a tenth more.)
-#[inline(always)]
-pub fn load_voxels(
-    blocks: &[&[f32]],
-    side: usize,
-    base: F8,
-    want: u32,
-    corners: &mut [[F8; 8]],
-) -> u32 {
-    let idx: [u32; LANES] = bytemuck::cast(base.fast_trunc_int());
-    // The first wanted lane at each voxel leads its group. Comparing each lane with all
-    // others at once, by rotations, is shorter than finding the groups one after another,
-    // where each waits for the lanes the one before took.
-    let mut later = 0u32;
-    for r in 1..LANES {
-        later |= bits(eq(base, rotate_lanes(base, r))) & (want << r);
-    }
-    let leaders = want & !later;
-    let count = leaders.count_ones() as usize;
-    if count <= GROUPS {
-        // The first three leaders without a loop (a spare one is lane 7's group, unused):
-        // the loops below then run a fixed number of times, and branch only once, on
-        // `count`, where a loop's exit would be mispredicted once per slot.
-        let r1 = leaders & leaders.wrapping_sub(1);
-        let r2 = r1 & r1.wrapping_sub(1);
-        let lanes = [leaders, r1, r2].map(|r| (r.trailing_zeros() as usize).min(LANES - 1));
-        let groups = lanes.map(|l| (idx[l], bits(eq(base, broadcast_lane(base, l)))));
-        match count {
-            0 | 1 => blend_groups::<1>(blocks, side, &groups, corners),
-            2 => blend_groups::<2>(blocks, side, &groups, corners),
-            _ => blend_groups::<3>(blocks, side, &groups, corners),
-        }
-    } else {
-        for (c, block) in corners.iter_mut().zip(blocks) {
-            *c = gather_corners(block, &idx, side);
-        }
-        (1 << LANES) - 1
-    }
-}
-
-/// Blends the corners of the first `G` of `groups` (voxel, lanes) into each slot's corners,
-/// and returns the lanes they set: all lanes at those voxels, wanted or not.
-#[inline(always)]
-fn blend_groups<const G: usize>(
-    blocks: &[&[f32]],
-    side: usize,
-    groups: &[(u32, u32); GROUPS],
-    corners: &mut [[F8; 8]],
-) -> u32 {
-    // Each slot's corners are blended in registers and stored once, whole: a blend into
-    // memory would compile to masked stores, which some x86 cores run microcoded, far slower
-    // than a plain store.
-    for (c, block) in corners.iter_mut().zip(blocks) {
-        let mut v = *c;
-        for &(voxel, lanes) in &groups[..G] {
-            let m = mask(lanes);
-            let new = crate::trilinear::corners(block, voxel as usize, side);
-            for (vk, nk) in v.iter_mut().zip(new) {
-                *vk = select(m, splat(nk), *vk);
-            }
-        }
-        *c = v;
-    }
-    groups[..G].iter().fold(0, |m, &(_, lanes)| m | lanes)
-}
-
-/// The gradient of a cell program on lanes at fractions `f` of the voxels whose slot corners
-/// are `corners`: the gradient of the slot that decides the value, negated where the program
-/// negates it (the lane twin of `shade::normal`'s gradient before scaling).
-#[inline]
-pub fn slot_gradient8(prog: &[Op], corners: &[[F8; 8]], f: [F8; 3]) -> [F8; 3] {
-    let mut vals = [splat(0.0); CACHED];
-    for (val, cs) in vals.iter_mut().zip(corners) {
-        *val = interpolate8(cs, f);
-    }
-    let (decider, negated) = decider8(prog, &vals[..corners.len()]);
-    let mut chosen = corners[0];
-    for (s, cs) in corners.iter().enumerate().skip(1) {
-        let take = eq(decider, splat(s as f32));
-        for (ck, &sk) in chosen.iter_mut().zip(cs) {
-            *ck = select(take, sk, *ck);
-        }
-    }
-    gradient8(&chosen, f).map(|d| select(negated, -d, d))
-}
-
-/// The analytic gradient of the trilinear interpolant on lanes, the twin of
-/// `trilinear::gradient` in its operation order.
-#[inline(always)]
-pub fn gradient8(c: &[F8; 8], f: [F8; 3]) -> [F8; 3] {
-    let lerp = |a: F8, b: F8, t: F8| a + (b - a) * t;
-    let [gx, gy, gz] = f;
-    [
-        lerp(
-            lerp(c[1] - c[0], c[3] - c[2], gy),
-            lerp(c[5] - c[4], c[7] - c[6], gy),
-            gz,
-        ),
-        lerp(
-            lerp(c[2] - c[0], c[3] - c[1], gx),
-            lerp(c[6] - c[4], c[7] - c[5], gx),
-            gz,
-        ),
-        lerp(
-            lerp(c[4] - c[0], c[5] - c[1], gx),
-            lerp(c[6] - c[2], c[7] - c[3], gx),
-            gy,
-        ),
-    ]
-}
-
-/// Per lane, the slot that decides a cell program's value (as a float) and whether the
-/// program negates it: the twin of `csg::run`, whose ties keep the left operand.
-#[inline]
-pub fn decider8(prog: &[Op], slots: &[F8]) -> (F8, F8) {
-    // As in `run8`: short programs get a short stack.
-    if prog.len() <= 15 {
-        return decider8_with::<8>(prog, slots);
-    }
-    decider8_with::<MAX_STACK>(prog, slots)
-}
-
-#[inline(always)]
-fn decider8_with<const N: usize>(prog: &[Op], slots: &[F8]) -> (F8, F8) {
-    let mut value = [splat(0.0); N];
-    let mut slot = [splat(0.0); N];
-    let mut negated = [splat(0.0); N];
-    let mut sp = 0;
-    for &op in prog {
-        match op {
-            Op::MIN | Op::MAX => {
-                sp -= 1;
-                let (a, b) = (value[sp - 1], value[sp]);
-                let take_b = if op == Op::MIN { lt(b, a) } else { lt(a, b) };
-                value[sp - 1] = select(take_b, b, a);
-                slot[sp - 1] = select(take_b, slot[sp], slot[sp - 1]);
-                negated[sp - 1] = select(take_b, negated[sp], negated[sp - 1]);
-            }
-            Op::NEG => {
-                value[sp - 1] = -value[sp - 1];
-                negated[sp - 1] = !negated[sp - 1];
-            }
-            Op(s) => {
-                value[sp] = slots[s as usize];
-                slot[sp] = splat(s as f32);
-                negated[sp] = splat(0.0);
-                sp += 1;
-            }
-        }
-    }
-    (slot[0], negated[0])
-}
-
-/// A cell program on lanes: the twin of `csg::run_value`.
-#[inline]
-pub fn run8(prog: &[Op], slots: &[F8]) -> F8 {
-    if let [Op(s)] = prog {
-        return slots[*s as usize];
-    }
-    // A postfix program of n ops needs at most (n + 1) / 2 stack slots: short programs get a
-    // short stack, which is cheaper to set up per sample.
-    if prog.len() <= 15 {
-        return run8_with::<8>(prog, slots);
-    }
-    run8_with::<MAX_STACK>(prog, slots)
-}
-
-#[inline(always)]
-fn run8_with<const N: usize>(prog: &[Op], slots: &[F8]) -> F8 {
-    let mut stack = [splat(0.0); N];
-    let mut sp = 0;
-    for &op in prog {
-        match op {
-            // Node values are finite (loaders refuse NaN), and so are interpolated values in
-            // the lanes that are read: the plain min and max agree with the scalar twin there.
-            Op::MIN => {
-                sp -= 1;
-                stack[sp - 1] = stack[sp - 1].fast_min(stack[sp]);
-            }
-            Op::MAX => {
-                sp -= 1;
-                stack[sp - 1] = stack[sp - 1].fast_max(stack[sp]);
-            }
-            Op::NEG => stack[sp - 1] = -stack[sp - 1],
-            Op(slot) => {
-                stack[sp] = slots[slot as usize];
-                sp += 1;
-            }
-        }
-    }
-    stack[0]
 }
 
 #[cfg(test)]

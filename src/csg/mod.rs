@@ -1,5 +1,6 @@
 //! CSG expressions over named fields (SPEC 2): parsing, interval bounds, per-cell
-//! simplification and the flat programs that cells run.
+//! simplification and the flat programs that cells run, with their scalar interpreter here and
+//! its 8-lane twin in [`lanes`].
 //!
 //! Union is min, intersection max, difference `a - b = max(a, -b)`, complement `-a`, evaluated
 //! per sample on the interpolated fields so that CSG edges stay sharp at any resolution.
@@ -9,6 +10,8 @@
 //! Min, max and negation preserve the sign of the result under that replacement, so the
 //! simplified expression has the same zero set and the same deciding field at every point of
 //! the cell. What is left compiles to a postfix program of [`Op`]s over cell-local slots.
+
+pub mod lanes;
 
 use std::fmt;
 
