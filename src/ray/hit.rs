@@ -71,13 +71,4 @@ impl PacketHits {
             }
         }
     }
-
-    /// Lane by lane.
-    pub fn from_hits(hits: [Option<Hit>; LANES]) -> PacketHits {
-        let mut out = PacketHits::none();
-        for (l, h) in hits.into_iter().enumerate() {
-            out.set(l, h);
-        }
-        out
-    }
 }

@@ -86,11 +86,6 @@ impl RayPacket {
             dir: Vec3::from_array(d),
         }
     }
-
-    /// Every lane as a single ray.
-    pub fn lanes(&self) -> [GridRay; LANES] {
-        std::array::from_fn(|l| self.lane(l))
-    }
 }
 
 /// Per-lane entry and exit of the box `[lo, hi]` for the packet's rays (all lanes), the
