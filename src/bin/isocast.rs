@@ -324,14 +324,6 @@ fn load(a: &SceneArgs) -> Result<(Scene, f64)> {
     Ok((scene, start.elapsed().as_secs_f64() * 1e3))
 }
 
-/// The structure and traversal mode that `--accel` and `--traversal` name.
-fn method(
-    accel: Option<&str>,
-    traversal: &str,
-) -> Result<(&'static AccelInfo, &'static TraversalInfo)> {
-    traverse::resolve(accel, traversal)
-}
-
 /// `--refine`: a name from the registry.
 fn refine_arg(name: &str) -> std::result::Result<Refine, String> {
     Refine::from_name(name).ok_or_else(|| {
@@ -388,7 +380,7 @@ fn bench(a: BenchArgs) -> Result<()> {
             let mut methods = vec![];
             for &accel in &accels {
                 for t in &traversals {
-                    let m = method(accel, t)?;
+                    let m = traverse::resolve(accel, t)?;
                     if !methods
                         .iter()
                         .any(|&(x, y): &(&AccelInfo, &TraversalInfo)| {
@@ -449,6 +441,7 @@ fn check_size(width: u32, height: u32) -> Result<()> {
 }
 
 fn accuracy(a: AccuracyArgs) -> Result<()> {
+    let (accel, traversal) = traverse::resolve(a.accel.as_deref(), &a.traversal)?;
     let sweep = isocast::accuracy::Sweep {
         scenes: if a.scenes.is_empty() {
             BUILTIN.iter().map(|b| b.name.to_string()).collect()
@@ -462,8 +455,8 @@ fn accuracy(a: AccuracyArgs) -> Result<()> {
         },
         samples: a.samples.clone(),
         normals: a.normal_method.clone(),
-        accel: method(a.accel.as_deref(), &a.traversal)?.0,
-        traversal: method(a.accel.as_deref(), &a.traversal)?.1,
+        accel,
+        traversal,
         threads: a.threads.unwrap_or_else(|| {
             std::thread::available_parallelism()
                 .map(|n| n.get())
@@ -558,7 +551,7 @@ fn voxelize(a: VoxelizeArgs) -> Result<()> {
 
 fn info(a: SceneArgs) -> Result<()> {
     let (scene, load_ms) = load(&a)?;
-    let (accel, _) = method(a.accel.as_deref(), DEFAULT_TRAVERSAL)?;
+    let (accel, _) = traverse::resolve(a.accel.as_deref(), DEFAULT_TRAVERSAL)?;
     let opts = AccelOptions {
         leaf_cells: a.leaf_cells,
     };
@@ -634,7 +627,7 @@ fn info(a: SceneArgs) -> Result<()> {
 
 fn render(a: RenderArgs) -> Result<()> {
     let (scene, load_ms) = load(&a.scene)?;
-    let (accel, traversal) = method(a.scene.accel.as_deref(), &a.traversal)?;
+    let (accel, traversal) = traverse::resolve(a.scene.accel.as_deref(), &a.traversal)?;
     let (refine, normals, shade) = (a.refine, a.normal_method, a.shade);
     check_size(a.width, a.height)?;
     let threads = a.threads.unwrap_or_else(|| {
