@@ -48,9 +48,10 @@ fn traverse(c: &mut Criterion) {
                 bench.iter(|| {
                     let mut hits = 0u32;
                     for p in &packets {
+                        let q = iso.query(&settings);
                         let h = v
                             .imp
-                            .trace_packet(&iso, black_box(p), &settings, &mut scratch);
+                            .trace_packet(&*iso.accel, q, black_box(p), &mut scratch);
                         hits += h.hit.count_ones();
                     }
                     hits

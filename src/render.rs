@@ -148,7 +148,8 @@ impl<'a> Renderer<'a> {
             return None;
         }
         let cells = &self.iso.cells;
-        let hit = (self.iso.accel).trace(cells, ray, t0, exit, &self.opts.settings, scratch)?;
+        let q = self.iso.query(&self.opts.settings);
+        let hit = self.iso.accel.trace(q, ray, t0, exit, scratch)?;
         // The entry face counts only where the ray came in from outside the box.
         let face = match axis {
             Some(a) if enter >= 0.0 && hit.t <= t0 => {
@@ -202,11 +203,8 @@ impl<'a> Renderer<'a> {
             return out;
         }
         (p.t0, p.t1, p.valid) = (arr(t0), arr(exit), valid);
-        let found =
-            self.opts
-                .traversal
-                .imp
-                .trace_packet(self.iso, &p, &self.opts.settings, scratch);
+        let q = self.iso.query(&self.opts.settings);
+        let found = (self.opts.traversal.imp).trace_packet(&*self.iso.accel, q, &p, scratch);
         let frame = &self.iso.cells.grid.frame;
         // A hit at the box entry of a ray from outside the box is on a cut face.
         let mut faces = [None; LANES];

@@ -931,11 +931,13 @@ fn check_packet(
         if p.valid & (1 << l) == 0 {
             return None;
         }
-        (iso.accel).trace(&iso.cells, &p.lane(l), p.t0[l], p.t1[l], settings, scratch)
+        (iso.accel).trace(iso.query(settings), &p.lane(l), p.t0[l], p.t1[l], scratch)
     });
     for name in ["packet", "hybrid"] {
         let v = traverse::find(name).expect("packet modes are registered");
-        let found = v.imp.trace_packet(iso, p, settings, scratch);
+        let found = v
+            .imp
+            .trace_packet(&*iso.accel, iso.query(settings), p, scratch);
         check_gradients(&format!("{label}: {name}"), iso, p, &found);
         let got = found.hits();
         for l in 0..LANES {
@@ -944,8 +946,8 @@ fn check_packet(
                 continue;
             }
             // The brute-force list as a third opinion, for the report.
-            let (ray, cells) = (p.lane(l), &iso.cells);
-            let reference = linear.trace(cells, &ray, p.t0[l], p.t1[l], settings, scratch);
+            let (ray, q) = (p.lane(l), iso.query(settings));
+            let reference = linear.trace(q, &ray, p.t0[l], p.t1[l], scratch);
             panic!(
                 "{label}: {name} lane {l} (valid {:#04x}, samples {} refine {:?}): \
                  ray origin {:?} dir {:?}, t [{:?}, {:?}]: packet {:?} vs kd {:?} \
@@ -1065,7 +1067,8 @@ fn packet_samplers_hand_over_the_renderers_gradients() {
                         Some(cam.ray(x, y).to_grid(&scene.grid.frame))
                     });
                     let p = packet(&iso, &rays);
-                    let found = imp.trace_packet(&iso, &p, &settings, &mut scratch);
+                    let q = iso.query(&settings);
+                    let found = imp.trace_packet(&*iso.accel, q, &p, &mut scratch);
                     hits += found.hits().iter().filter(|h| h.is_some()).count();
                     let label = format!("{} {v} block ({bx}, {by})", b.name);
                     graded += check_gradients(&label, &iso, &p, &found);

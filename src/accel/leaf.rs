@@ -15,11 +15,11 @@
 //! found (a hierarchy's far child that starts where the best cell is entered): each walk keeps
 //! the best (entry, index) so far and goes on while a node could hold a cell before it.
 
-use super::Scratch;
+use super::{Query, Scratch};
 use crate::cells::CellGrid;
 use crate::ray::{GridRay, Hit, PacketHits, RayPacket, clip_box};
+use crate::sample::CellSampler;
 use crate::sample::packet::{first_hit_x8, scalar_lanes};
-use crate::sample::{CellSampler, SampleSettings};
 use crate::simd::{F8, arr, bits, bits_above, eq, le, lt, mask, min_lane, select, splat};
 use crate::stats::Counters;
 
@@ -41,12 +41,12 @@ impl Ranked {
 /// Samples the candidate cells in `candidates` in order of entry distance (then index) and
 /// returns the first hit.
 pub fn first_hit_in(
-    cells: &CellGrid,
+    q: Query,
     ray: &GridRay,
     candidates: &mut [(f32, f32, u32)],
-    settings: &SampleSettings,
     counters: &mut Counters,
 ) -> Option<Ranked> {
+    let (cells, settings) = (q.cells, q.settings);
     candidates.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.2.cmp(&b.2)));
     let _ = &counters;
     for &(enter, exit, cell) in candidates.iter() {
@@ -62,7 +62,7 @@ pub fn first_hit_in(
 
 /// Samples the search took in a cell when it stopped at `t` (refinement not counted).
 #[cfg(feature = "stats")]
-fn sample_count(t: f32, enter: f32, exit: f32, s: &SampleSettings) -> u32 {
+fn sample_count(t: f32, enter: f32, exit: f32, s: &crate::sample::SampleSettings) -> u32 {
     let n = s.samples.max(2);
     if exit <= enter {
         return 1;
@@ -143,15 +143,15 @@ impl Nearest8 {
     #[allow(clippy::too_many_arguments)]
     pub fn sample_run(
         &mut self,
-        cells: &CellGrid,
+        q: Query,
         run: &[u32],
         p: &RayPacket,
         finite: [bool; 3],
         live: u32,
-        settings: &SampleSettings,
-        scratch: &mut Scratch,
         single_at: u32,
+        scratch: &mut Scratch,
     ) {
+        let (cells, settings) = (q.cells, q.settings);
         let (order, segs) = (&mut scratch.packet_cells, &mut scratch.packet_segs);
         order.clear();
         segs.clear();

@@ -5,11 +5,10 @@
 use glam::Vec3;
 
 use super::leaf::{Nearest8, consider, first_hit_in};
-use super::{Accel, AccelInfo, Scratch, Shape, cells_box};
+use super::{Accel, AccelInfo, Query, Scratch, Shape, cells_box};
 use crate::cells::CellGrid;
 use crate::ray::packet::finite_axes;
 use crate::ray::{GridRay, Hit, PacketHits, RayPacket};
-use crate::sample::SampleSettings;
 
 pub const INFO: AccelInfo = AccelInfo {
     name: "linear",
@@ -74,38 +73,20 @@ impl Accel for Linear {
         Ok(())
     }
 
-    fn trace(
-        &self,
-        cells: &CellGrid,
-        ray: &GridRay,
-        t0: f32,
-        t1: f32,
-        settings: &SampleSettings,
-        scratch: &mut Scratch,
-    ) -> Option<Hit> {
-        crate::count!(scratch.counters.rays += 1);
-        let cand = &mut scratch.candidates;
+    fn trace(&self, q: Query, ray: &GridRay, t0: f32, t1: f32, s: &mut Scratch) -> Option<Hit> {
+        crate::count!(s.counters.rays += 1);
+        let cand = &mut s.candidates;
         cand.clear();
         for &cell in &self.all {
-            consider(cells, ray, cell, t0, t1, cand);
+            consider(q.cells, ray, cell, t0, t1, cand);
         }
-        first_hit_in(cells, ray, cand, settings, &mut scratch.counters).map(|r| r.hit)
+        first_hit_in(q, ray, cand, &mut s.counters).map(|r| r.hit)
     }
 
-    fn trace_packet(
-        &self,
-        cells: &CellGrid,
-        p: &RayPacket,
-        settings: &SampleSettings,
-        scratch: &mut Scratch,
-        single_at: u32,
-    ) -> PacketHits {
-        crate::count!(scratch.counters.rays += p.valid.count_ones() as u64);
+    fn trace_packet(&self, q: Query, p: &RayPacket, single_at: u32, s: &mut Scratch) -> PacketHits {
+        crate::count!(s.counters.rays += p.valid.count_ones() as u64);
         let mut best = Nearest8::new();
-        let finite = finite_axes(p);
-        best.sample_run(
-            cells, &self.all, p, finite, p.valid, settings, scratch, single_at,
-        );
+        best.sample_run(q, &self.all, p, finite_axes(p), p.valid, single_at, s);
         best.hits(p.valid)
     }
 }

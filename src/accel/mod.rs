@@ -34,6 +34,24 @@ pub struct Isosurface {
     pub accel: Box<dyn Accel>,
 }
 
+/// What every walk reads besides its rays: the cells and how to sample them. Two pointers,
+/// passed by value.
+#[derive(Clone, Copy)]
+pub struct Query<'a> {
+    pub cells: &'a CellGrid,
+    pub settings: &'a SampleSettings,
+}
+
+impl Isosurface {
+    /// The query of these cells under `settings`.
+    pub fn query<'a>(&'a self, settings: &'a SampleSettings) -> Query<'a> {
+        Query {
+            cells: &self.cells,
+            settings,
+        }
+    }
+}
+
 /// Options a structure is built with.
 #[derive(Clone, Copy, Debug)]
 pub struct AccelOptions {
@@ -90,45 +108,29 @@ pub trait Accel: Send + Sync {
     fn validate(&self, cells: &CellGrid) -> std::result::Result<(), String>;
 
     /// The first hit on `[t0, t1]` of a single ray.
-    fn trace(
-        &self,
-        cells: &CellGrid,
-        ray: &GridRay,
-        t0: f32,
-        t1: f32,
-        settings: &SampleSettings,
-        scratch: &mut Scratch,
-    ) -> Option<Hit>;
+    fn trace(&self, q: Query, ray: &GridRay, t0: f32, t1: f32, s: &mut Scratch) -> Option<Hit>;
 
     /// The first hits of a packet's valid lanes, walked together. Lanes still looking once no
     /// more than `single_at` remain may be finished as single rays, and a cell that no more
     /// than `single_at` lanes pass sampled lane by lane (0: never). The default traces the
     /// lanes one by one, for a structure without a packet walk.
-    fn trace_packet(
-        &self,
-        cells: &CellGrid,
-        p: &RayPacket,
-        settings: &SampleSettings,
-        scratch: &mut Scratch,
-        single_at: u32,
-    ) -> PacketHits {
+    fn trace_packet(&self, q: Query, p: &RayPacket, single_at: u32, s: &mut Scratch) -> PacketHits {
         let _ = single_at;
-        trace_lanes(self, cells, p, settings, scratch)
+        trace_lanes(self, q, p, s)
     }
 }
 
 /// The packet's valid lanes one by one through `accel`'s single-ray walk.
 pub fn trace_lanes<A: Accel + ?Sized>(
     accel: &A,
-    cells: &CellGrid,
+    q: Query,
     p: &RayPacket,
-    settings: &SampleSettings,
-    scratch: &mut Scratch,
+    s: &mut Scratch,
 ) -> PacketHits {
     let mut out = PacketHits::none();
     for l in 0..LANES {
         if p.valid & (1 << l) != 0 {
-            let hit = accel.trace(cells, &p.lane(l), p.t0[l], p.t1[l], settings, scratch);
+            let hit = accel.trace(q, &p.lane(l), p.t0[l], p.t1[l], s);
             out.set(l, hit);
         }
     }

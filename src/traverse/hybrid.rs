@@ -4,9 +4,8 @@
 //! for one or two rays, which single rays do not.
 
 use super::{Traversal, TraversalInfo};
-use crate::accel::{Isosurface, Scratch};
+use crate::accel::{Accel, Query, Scratch};
 use crate::ray::{PacketHits, RayPacket};
-use crate::sample::SampleSettings;
 
 /// Lanes at or below which the packet splits into single rays (chosen by measurement; see
 /// docs/PERFORMANCE-LOG.md, "The hybrid's switch point").
@@ -23,12 +22,11 @@ pub struct Hybrid;
 impl Traversal for Hybrid {
     fn trace_packet(
         &self,
-        iso: &Isosurface,
+        accel: &dyn Accel,
+        q: Query,
         p: &RayPacket,
-        settings: &SampleSettings,
-        scratch: &mut Scratch,
+        s: &mut Scratch,
     ) -> PacketHits {
-        iso.accel
-            .trace_packet(&iso.cells, p, settings, scratch, SINGLE_AT)
+        accel.trace_packet(q, p, SINGLE_AT, s)
     }
 }

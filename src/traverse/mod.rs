@@ -15,19 +15,18 @@ mod hybrid;
 mod packet;
 mod single;
 
-use crate::accel::{self, AccelInfo, Isosurface, Scratch};
+use crate::accel::{self, Accel, AccelInfo, Query, Scratch};
 use crate::error::{Error, Result};
 use crate::ray::{PacketHits, RayPacket};
-use crate::sample::SampleSettings;
 
 pub trait Traversal: Sync {
     /// The first hits of the packet's valid lanes.
     fn trace_packet(
         &self,
-        iso: &Isosurface,
+        accel: &dyn Accel,
+        q: Query,
         p: &RayPacket,
-        settings: &SampleSettings,
-        scratch: &mut Scratch,
+        s: &mut Scratch,
     ) -> PacketHits;
 }
 

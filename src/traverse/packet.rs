@@ -2,9 +2,8 @@
 //! stack of far children), and each cell is sampled for all the lanes that pass it at once.
 
 use super::{Traversal, TraversalInfo};
-use crate::accel::{Isosurface, Scratch};
+use crate::accel::{Accel, Query, Scratch};
 use crate::ray::{PacketHits, RayPacket};
-use crate::sample::SampleSettings;
 
 pub const INFO: TraversalInfo = TraversalInfo {
     name: "packet",
@@ -17,11 +16,11 @@ pub struct Packet;
 impl Traversal for Packet {
     fn trace_packet(
         &self,
-        iso: &Isosurface,
+        accel: &dyn Accel,
+        q: Query,
         p: &RayPacket,
-        settings: &SampleSettings,
-        scratch: &mut Scratch,
+        s: &mut Scratch,
     ) -> PacketHits {
-        iso.accel.trace_packet(&iso.cells, p, settings, scratch, 0)
+        accel.trace_packet(q, p, 0, s)
     }
 }

@@ -1,9 +1,8 @@
 //! `single`: the packet's lanes one at a time, each through the structure's single-ray walk.
 
 use super::{Traversal, TraversalInfo};
-use crate::accel::{Isosurface, Scratch, trace_lanes};
+use crate::accel::{Accel, Query, Scratch, trace_lanes};
 use crate::ray::{PacketHits, RayPacket};
-use crate::sample::SampleSettings;
 
 pub const INFO: TraversalInfo = TraversalInfo {
     name: "single",
@@ -16,11 +15,11 @@ pub struct Single;
 impl Traversal for Single {
     fn trace_packet(
         &self,
-        iso: &Isosurface,
+        accel: &dyn Accel,
+        q: Query,
         p: &RayPacket,
-        settings: &SampleSettings,
-        scratch: &mut Scratch,
+        s: &mut Scratch,
     ) -> PacketHits {
-        trace_lanes(iso.accel.as_ref(), &iso.cells, p, settings, scratch)
+        trace_lanes(accel, q, p, s)
     }
 }

@@ -18,10 +18,9 @@ mod validate;
 
 pub use node::KdNode;
 
-use super::{Accel, AccelInfo, Scratch, Shape};
+use super::{Accel, AccelInfo, Query, Scratch, Shape};
 use crate::cells::CellGrid;
 use crate::ray::{GridRay, Hit, PacketHits, RayPacket};
-use crate::sample::SampleSettings;
 
 pub const INFO: AccelInfo = AccelInfo {
     name: "kd",
@@ -95,28 +94,12 @@ impl Accel for KdTree {
         KdTree::validate(self, cells)
     }
 
-    fn trace(
-        &self,
-        cells: &CellGrid,
-        ray: &GridRay,
-        t0: f32,
-        t1: f32,
-        settings: &SampleSettings,
-        scratch: &mut Scratch,
-    ) -> Option<Hit> {
-        crate::count!(scratch.counters.rays += 1);
-        single::trace_range(self, cells, ray, t0, t1, t0, t1, settings, scratch, None)
-            .map(|r| r.hit)
+    fn trace(&self, q: Query, ray: &GridRay, t0: f32, t1: f32, s: &mut Scratch) -> Option<Hit> {
+        crate::count!(s.counters.rays += 1);
+        single::trace_range(self, q, ray, [t0, t1], [t0, t1], None, s).map(|r| r.hit)
     }
 
-    fn trace_packet(
-        &self,
-        cells: &CellGrid,
-        p: &RayPacket,
-        settings: &SampleSettings,
-        scratch: &mut Scratch,
-        single_at: u32,
-    ) -> PacketHits {
-        packet::trace_packet(self, cells, p, settings, scratch, single_at)
+    fn trace_packet(&self, q: Query, p: &RayPacket, single_at: u32, s: &mut Scratch) -> PacketHits {
+        packet::trace_packet(self, q, p, single_at, s)
     }
 }

@@ -19,12 +19,10 @@
 
 use super::single::trace_range;
 use super::{KdNode, KdTree};
-use crate::accel::Scratch;
 use crate::accel::leaf::{Nearest8, Ranked};
-use crate::cells::CellGrid;
+use crate::accel::{Query, Scratch};
 use crate::ray::packet::{clip_box8_with, finite_axes};
 use crate::ray::{PacketHits, RayPacket};
-use crate::sample::SampleSettings;
 use crate::simd::{F8, LANES, arr, bits, le, lt, mask, select, splat};
 
 /// The packet walk; lanes still alive are finished as single rays once no more than
@@ -32,11 +30,10 @@ use crate::simd::{F8, LANES, arr, bits, le, lt, mask, select, splat};
 /// lane (0: never).
 pub(super) fn trace_packet(
     tree: &KdTree,
-    cells: &CellGrid,
+    q: Query,
     p: &RayPacket,
-    settings: &SampleSettings,
-    scratch: &mut Scratch,
     single_at: u32,
+    scratch: &mut Scratch,
 ) -> PacketHits {
     if p.valid == 0 {
         return PacketHits::none();
@@ -49,7 +46,7 @@ pub(super) fn trace_packet(
         if s != 0 && s != p.valid {
             let none = (PacketHits::none(), [f32::INFINITY; LANES]);
             let from = [f32::NEG_INFINITY; LANES];
-            return single_rays(tree, cells, p, p.valid, &from, settings, scratch, none);
+            return single_rays(tree, q, p, p.valid, &from, none, scratch);
         }
         *n = s != 0;
     }
@@ -98,7 +95,7 @@ pub(super) fn trace_packet(
             // come before (almost never).
             let rest = alive | (done & bits(lt(from, inf)));
             let found = (best.hits(done), arr(best.enter));
-            return single_rays(tree, cells, p, rest, &arr(from), settings, scratch, found);
+            return single_rays(tree, q, p, rest, &arr(from), found, scratch);
         }
         crate::count!(scratch.counters.packet_steps += 1);
         crate::count!(scratch.counters.active_lanes += live.count_ones());
@@ -160,7 +157,7 @@ pub(super) fn trace_packet(
         }
         // A leaf: every cell for the lanes that pass it; each lane keeps its nearest hit.
         let run = tree.leaf_run(node);
-        best.sample_run(cells, run, p, finite, live, settings, scratch, single_at);
+        best.sample_run(q, run, p, finite, live, single_at, scratch);
         done |= best.found() & live;
         tmax = -inf;
     }
@@ -169,16 +166,14 @@ pub(super) fn trace_packet(
 
 /// Traces lanes `lanes` one by one from `from` (or their start), keeping the hits already in
 /// `found.0` (with their cells' entries, `found.1`) unless a cell comes before them by the rule.
-#[allow(clippy::too_many_arguments)]
 fn single_rays(
     tree: &KdTree,
-    cells: &CellGrid,
+    q: Query,
     p: &RayPacket,
     lanes: u32,
     from: &[f32; LANES],
-    settings: &SampleSettings,
-    scratch: &mut Scratch,
     found: (PacketHits, [f32; LANES]),
+    scratch: &mut Scratch,
 ) -> PacketHits {
     let (mut out, enter) = found;
     for (l, &from) in from.iter().enumerate() {
@@ -193,9 +188,7 @@ fn single_rays(
             enter: enter[l],
         });
         let (t0, t1) = (p.t0[l], p.t1[l]);
-        let best = trace_range(
-            tree, cells, &ray, start, t1, t0, t1, settings, scratch, before,
-        );
+        let best = trace_range(tree, q, &ray, [start, t1], [t0, t1], before, scratch);
         // A hit kept keeps its gradient.
         if best.map(|b| (b.hit, b.enter)) != before.map(|b| (b.hit, b.enter)) {
             out.set(l, best.map(|b| b.hit));

@@ -18,31 +18,25 @@
 use glam::Vec3;
 
 use super::{KdNode, KdTree};
-use crate::accel::Scratch;
 use crate::accel::leaf::{Ranked, consider, first_hit_in};
-use crate::cells::CellGrid;
+use crate::accel::{Query, Scratch};
 use crate::ray::GridRay;
-use crate::sample::SampleSettings;
 
 /// Stack depth: more than the deepest tree the builder makes.
 const STACK: usize = 64;
 
-/// Walks the leaves the ray meets on `[from, to]` of its clipped range `[t0, t1]`; cells are
+/// Walks the leaves the ray meets on `walk = [from, to]` of its clipped range `[t0, t1]`; cells are
 /// sampled over their whole segment within `[t0, t1]`, so a walk resumed part way (the hybrid
 /// mode) samples exactly what a full walk would. `best` is a hit found before (by a packet
 /// walk), which a cell of this walk replaces only where it comes first by the rule.
-#[allow(clippy::too_many_arguments)]
 pub(super) fn trace_range(
     tree: &KdTree,
-    cells: &CellGrid,
+    q: Query,
     ray: &GridRay,
-    from: f32,
-    to: f32,
-    t0: f32,
-    t1: f32,
-    settings: &SampleSettings,
-    scratch: &mut Scratch,
+    [from, to]: [f32; 2],
+    [t0, t1]: [f32; 2],
     mut best: Option<Ranked>,
+    scratch: &mut Scratch,
 ) -> Option<Ranked> {
     // Zero components are never divided by; their planes are handled apart.
     let inv = Vec3::select(ray.dir.cmpeq(Vec3::ZERO), Vec3::ZERO, ray.dir.recip());
@@ -119,13 +113,13 @@ pub(super) fn trace_range(
                 let cand = &mut scratch.candidates;
                 cand.clear();
                 for &cell in run {
-                    consider(cells, ray, cell, t0, t1, cand);
+                    consider(q.cells, ray, cell, t0, t1, cand);
                 }
                 if let Some(b) = best {
                     cand.retain(|&(enter, _, cell)| b.ranks_before(enter, cell));
                 }
                 let counters = &mut scratch.counters;
-                if let Some(hit) = first_hit_in(cells, ray, cand, settings, counters) {
+                if let Some(hit) = first_hit_in(q, ray, cand, counters) {
                     best = Some(hit);
                 }
             }
