@@ -49,9 +49,7 @@ fn traverse(c: &mut Criterion) {
                     let mut hits = 0u32;
                     for p in &packets {
                         let q = iso.query(&settings);
-                        let h = v
-                            .imp
-                            .trace_packet(&*iso.accel, q, black_box(p), &mut scratch);
+                        let h = (v.trace)(&*iso.accel, q, black_box(p), &mut scratch);
                         hits += h.hit.count_ones();
                     }
                     hits

@@ -204,7 +204,7 @@ impl<'a> Renderer<'a> {
         }
         (p.t0, p.t1, p.valid) = (arr(t0), arr(exit), valid);
         let q = self.iso.query(&self.opts.settings);
-        let found = (self.opts.traversal.imp).trace_packet(&*self.iso.accel, q, &p, scratch);
+        let found = (self.opts.traversal.trace)(&*self.iso.accel, q, &p, scratch);
         let frame = &self.iso.cells.grid.frame;
         // A hit at the box entry of a ray from outside the box is on a cut face.
         let mut faces = [None; LANES];

@@ -11,7 +11,7 @@
 //! `simd::inverse` / `1.0 / x`, `simd::gather_corners` / `trilinear::corners`,
 //! `ray::packet::clip_box8` / `ray::clip_box`, `first_hit_x8` / `CellSampler::first_hit`, and
 //! the packet walks `kd-packet` and `kd-hybrid` / the single-ray `kd`, through
-//! `Traversal::trace_packet`.
+//! a traversal mode (`TraversalInfo::trace`).
 
 mod support;
 
@@ -935,9 +935,7 @@ fn check_packet(
     });
     for name in ["packet", "hybrid"] {
         let v = traverse::find(name).expect("packet modes are registered");
-        let found = v
-            .imp
-            .trace_packet(&*iso.accel, iso.query(settings), p, scratch);
+        let found = (v.trace)(&*iso.accel, iso.query(settings), p, scratch);
         check_gradients(&format!("{label}: {name}"), iso, p, &found);
         let got = found.hits();
         for l in 0..LANES {
@@ -1059,7 +1057,9 @@ fn packet_samplers_hand_over_the_renderers_gradients() {
         let mut scratch = Scratch::default();
         let (mut hits, mut graded) = (0, 0);
         for v in ["packet", "hybrid"] {
-            let imp = traverse::find(v).expect("packet modes are registered").imp;
+            let trace = traverse::find(v)
+                .expect("packet modes are registered")
+                .trace;
             for by in (0..h).step_by(2) {
                 for bx in (0..w).step_by(4) {
                     let rays: [Option<GridRay>; LANES] = std::array::from_fn(|l| {
@@ -1068,7 +1068,7 @@ fn packet_samplers_hand_over_the_renderers_gradients() {
                     });
                     let p = packet(&iso, &rays);
                     let q = iso.query(&settings);
-                    let found = imp.trace_packet(&*iso.accel, q, &p, &mut scratch);
+                    let found = trace(&*iso.accel, q, &p, &mut scratch);
                     hits += found.hits().iter().filter(|h| h.is_some()).count();
                     let label = format!("{} {v} block ({bx}, {by})", b.name);
                     graded += check_gradients(&label, &iso, &p, &found);

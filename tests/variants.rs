@@ -252,14 +252,12 @@ fn ties_at_cell_corners_and_faces_go_by_the_rule() {
                 };
                 let mut scratch = Scratch::default();
                 let linear = &isos.iter().find(|(n, _)| *n == "linear").unwrap().1;
-                let single = isocast::traverse::find("single").unwrap().imp;
-                let want = single
-                    .trace_packet(&*linear.accel, linear.query(&settings), &p, &mut scratch)
-                    .hits();
+                let single = isocast::traverse::find("single").unwrap().trace;
+                let want = single(&*linear.accel, linear.query(&settings), &p, &mut scratch).hits();
                 for (accel, iso) in &isos {
                     for t in TRAVERSALS {
                         let q = iso.query(&settings);
-                        let got = t.imp.trace_packet(&*iso.accel, q, &p, &mut scratch).hits();
+                        let got = (t.trace)(&*iso.accel, q, &p, &mut scratch).hits();
                         for l in 0..LANES {
                             let bits = |h: Option<isocast::ray::Hit>| {
                                 h.map(|h| (h.t.to_bits(), h.cell, h.entered_inside))

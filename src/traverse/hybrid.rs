@@ -3,9 +3,7 @@
 //! traversal). Packets pay off while lanes are coherent; a nearly empty packet pays SIMD work
 //! for one or two rays, which single rays do not.
 
-use super::{Traversal, TraversalInfo};
-use crate::accel::{Accel, Query, Scratch};
-use crate::ray::{PacketHits, RayPacket};
+use super::TraversalInfo;
 
 /// Lanes at or below which the packet splits into single rays (chosen by measurement; see
 /// docs/PERFORMANCE-LOG.md, "The hybrid's switch point").
@@ -14,19 +12,5 @@ pub const SINGLE_AT: u32 = 1;
 pub const INFO: TraversalInfo = TraversalInfo {
     name: "hybrid",
     about: "8-ray packets that finish as single rays once few lanes remain active",
-    imp: &Hybrid,
+    trace: |accel, q, p, s| accel.trace_packet(q, p, SINGLE_AT, s),
 };
-
-pub struct Hybrid;
-
-impl Traversal for Hybrid {
-    fn trace_packet(
-        &self,
-        accel: &dyn Accel,
-        q: Query,
-        p: &RayPacket,
-        s: &mut Scratch,
-    ) -> PacketHits {
-        accel.trace_packet(q, p, SINGLE_AT, s)
-    }
-}

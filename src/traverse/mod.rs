@@ -19,21 +19,14 @@ use crate::accel::{self, Accel, AccelInfo, Query, Scratch};
 use crate::error::{Error, Result};
 use crate::ray::{PacketHits, RayPacket};
 
-pub trait Traversal: Sync {
-    /// The first hits of the packet's valid lanes.
-    fn trace_packet(
-        &self,
-        accel: &dyn Accel,
-        q: Query,
-        p: &RayPacket,
-        s: &mut Scratch,
-    ) -> PacketHits;
-}
+/// What a mode is: how it traces a packet through a structure, returning the first hits of the
+/// packet's valid lanes.
+pub type TraceFn = fn(&dyn Accel, Query, &RayPacket, &mut Scratch) -> PacketHits;
 
 pub struct TraversalInfo {
     pub name: &'static str,
     pub about: &'static str,
-    pub imp: &'static dyn Traversal,
+    pub trace: TraceFn,
 }
 
 pub static TRAVERSALS: &[TraversalInfo] = &[single::INFO, packet::INFO, hybrid::INFO];
