@@ -331,19 +331,33 @@ fn rand_csg(rng: &mut Rng, n_prims: usize, depth: usize) -> Csg {
     }
 }
 
+/// `least` to `least + 2` random primitives of any kind at scale 1 and a random CSG tree of
+/// them at most `depth` deep.
+fn rand_scene(rng: &mut Rng, least: usize, depth: usize) -> (Vec<Prim>, Csg) {
+    let np = least + rng.below(3);
+    let prims = (0..np)
+        .map(|_| {
+            let k = rng.below(6);
+            rand_prim(rng, 1.0, k)
+        })
+        .collect();
+    (prims, rand_csg(rng, np, depth))
+}
+
+/// How many of `prims` have their surface within 1e-3 of `p`.
+fn active_prims(prims: &[Prim], p: DVec3) -> usize {
+    prims
+        .iter()
+        .filter(|q| prim_distance(q, p).abs() < 1e-3)
+        .count()
+}
+
 #[test]
 fn csg_random_against_distance_sampling() {
     let mut rng = Rng(seed(777));
     let (mut nonempty, mut ends, mut normals) = (0, 0, 0);
     for _ in 0..1500 {
-        let np = 2 + rng.below(3);
-        let prims: Vec<Prim> = (0..np)
-            .map(|_| {
-                let k = rng.below(6);
-                rand_prim(&mut rng, 1.0, k)
-            })
-            .collect();
-        let csg = rand_csg(&mut rng, np, 3);
+        let (prims, csg) = rand_scene(&mut rng, 2, 3);
         for _ in 0..10 {
             let (o, d) = rand_ray(&mut rng, 1.0);
             let spans = csg_spans(&csg, &prims, o, d);
@@ -351,13 +365,7 @@ fn csg_random_against_distance_sampling() {
             check_structure(&spans, &what);
             let dist = |p: DVec3| csg_distance(&csg, &prims, p);
             // The min/max distance has the right gradient only where one primitive is active.
-            let one_active = |p: DVec3| {
-                prims
-                    .iter()
-                    .filter(|q| prim_distance(q, p).abs() < 1e-3)
-                    .count()
-                    == 1
-            };
+            let one_active = |p: DVec3| active_prims(&prims, p) == 1;
             let (e, n) = check_against_distance(&spans, &dist, o, d, 1.0, &one_active, &what);
             nonempty += (!spans.is_empty()) as usize;
             ends += e;
@@ -449,59 +457,75 @@ fn hit(
     h
 }
 
+/// What a hand-made ray must give: a hit at `t` to within `tol` with the normal `n` (`Hit`) or
+/// any normal (`HitAt`), exactly `(t, n)`, or nothing.
+#[derive(Clone, Copy, Debug)]
+enum Want {
+    Hit(f64, f64, DVec3),
+    HitAt(f64, f64),
+    Exactly(f64, DVec3),
+    Miss,
+}
+use Want::*;
+
+/// Casts each `(origin, dir, want)` at `csg` over `prims` clipped to `clip`.
+fn check_hits(
+    what: &str,
+    csg: &Csg,
+    prims: &[Prim],
+    clip: (DVec3, DVec3),
+    rays: &[([f64; 3], DVec3, Want)],
+) {
+    for &(o, d, want) in rays {
+        let o = DVec3::from_array(o);
+        let got = hit(csg, prims, o, d, clip.0, clip.1);
+        let ok = match (want, got) {
+            (Hit(t, tol, n), Some((gt, gn))) => (gt - t).abs() < tol && close(gn, n),
+            (HitAt(t, tol), Some((gt, _))) => (gt - t).abs() < tol,
+            (Exactly(t, n), _) => got == Some((t, n)),
+            (Miss, _) => got.is_none(),
+            _ => false,
+        };
+        assert!(ok, "{what}: from {o} along {d}: {got:?}, want {want:?}");
+    }
+}
+
+/// A ring torus around z, R = 2, r = 0.5.
+fn ring_torus() -> Prim {
+    Prim::Torus {
+        center: DVec3::ZERO,
+        axis: DVec3::Z,
+        major: 2.0,
+        minor: 0.5,
+    }
+}
+
 #[test]
 fn first_hit_hand_cases() {
     let big = DVec3::splat(2.0);
+    let unit = (-DVec3::ONE, DVec3::ONE);
+    let down = -DVec3::Z;
+    let leaf = Csg::Leaf(0);
+
     let unit_box = Prim::Box {
         min: -DVec3::ONE,
         max: DVec3::ONE,
     };
-    let down = -DVec3::Z;
-    let leaf = Csg::Leaf(0);
-
-    // Straight down onto a box face, dir with two zero components.
-    let (t, n) = hit(
+    check_hits(
+        "unit box",
         &leaf,
-        std::slice::from_ref(&unit_box),
-        DVec3::new(0.3, -0.2, 5.0),
-        down,
-        -big,
-        big,
-    )
-    .unwrap();
-    assert!((t - 4.0).abs() < 1e-15 && close(n, DVec3::Z));
-    // Exactly in the face plane x = 1 and along the edge x = y = 1: closed solid, still a hit.
-    let (t, n) = hit(
-        &leaf,
-        std::slice::from_ref(&unit_box),
-        DVec3::new(1.0, 0.0, 5.0),
-        down,
-        -big,
-        big,
-    )
-    .unwrap();
-    assert!((t - 4.0).abs() < 1e-15 && close(n, DVec3::Z));
-    let (t, _) = hit(
-        &leaf,
-        std::slice::from_ref(&unit_box),
-        DVec3::new(1.0, 1.0, 5.0),
-        down,
-        -big,
-        big,
-    )
-    .unwrap();
-    assert!((t - 4.0).abs() < 1e-15);
-    // Just outside the face plane: miss.
-    assert!(
-        hit(
-            &leaf,
-            std::slice::from_ref(&unit_box),
-            DVec3::new(1.0 + 1e-12, 0.0, 5.0),
-            down,
-            -big,
-            big
-        )
-        .is_none()
+        &[unit_box],
+        (-big, big),
+        &[
+            // Straight down onto a box face, dir with two zero components.
+            ([0.3, -0.2, 5.0], down, Hit(4.0, 1e-15, DVec3::Z)),
+            // Exactly in the face plane x = 1 and along the edge x = y = 1: closed solid,
+            // still a hit.
+            ([1.0, 0.0, 5.0], down, Hit(4.0, 1e-15, DVec3::Z)),
+            ([1.0, 1.0, 5.0], down, HitAt(4.0, 1e-15)),
+            // Just outside the face plane: miss.
+            ([1.0 + 1e-12, 0.0, 5.0], down, Miss),
+        ],
     );
 
     // Solid larger than the clip box: the ray enters the clip box already inside the solid,
@@ -510,77 +534,30 @@ fn first_hit_hand_cases() {
         min: DVec3::splat(-3.0),
         max: DVec3::splat(3.0),
     };
-    let (t, n) = hit(
+    let d = DVec3::new(1.0, 2.0, -2.0) / 3.0;
+    check_hits(
+        "box larger than the clip box",
         &leaf,
-        std::slice::from_ref(&huge),
-        DVec3::new(0.5, 0.5, 5.0),
-        down,
-        -DVec3::ONE,
-        DVec3::ONE,
-    )
-    .unwrap();
-    assert!((t - 4.0).abs() < 1e-15 && close(n, DVec3::Z));
-    let (t, n) = hit(
-        &leaf,
-        std::slice::from_ref(&huge),
-        DVec3::new(5.0, 0.25, 0.5),
-        -DVec3::X,
-        -DVec3::ONE,
-        DVec3::ONE,
-    )
-    .unwrap();
-    assert!((t - 4.0).abs() < 1e-15 && close(n, DVec3::X));
+        &[huge],
+        unit,
+        &[
+            ([0.5, 0.5, 5.0], down, Hit(4.0, 1e-15, DVec3::Z)),
+            ([5.0, 0.25, 0.5], -DVec3::X, Hit(4.0, 1e-15, DVec3::X)),
+            // Origin inside both: (0, -dir).
+            ([0.0; 3], d, Exactly(0.0, -d)),
+            // Inside the solid, outside the clip box, looking into it: box entry.
+            ([0.0, 0.0, 2.0], down, Hit(1.0, 1e-15, DVec3::Z)),
+            // Looking away from the clip box: nothing.
+            ([0.0, 0.0, 2.0], DVec3::Z, Miss),
+        ],
+    );
     // Origin inside the clip box but outside a small solid box below it.
     let small = Prim::Box {
         min: DVec3::new(-0.2, -0.2, -0.3),
         max: DVec3::new(0.2, 0.2, 0.1),
     };
-    let (t, n) = hit(
-        &leaf,
-        &[small],
-        DVec3::new(0.0, 0.0, 0.5),
-        down,
-        -DVec3::ONE,
-        DVec3::ONE,
-    )
-    .unwrap();
-    assert!((t - 0.4).abs() < 1e-15 && close(n, DVec3::Z));
-    // Origin inside both: (0, -dir).
-    let d = DVec3::new(1.0, 2.0, -2.0) / 3.0;
-    assert_eq!(
-        hit(
-            &leaf,
-            std::slice::from_ref(&huge),
-            DVec3::ZERO,
-            d,
-            -DVec3::ONE,
-            DVec3::ONE
-        ),
-        Some((0.0, -d))
-    );
-    // Inside the solid, outside the clip box, looking into it: box entry.
-    let (t, n) = hit(
-        &leaf,
-        std::slice::from_ref(&huge),
-        DVec3::new(0.0, 0.0, 2.0),
-        down,
-        -DVec3::ONE,
-        DVec3::ONE,
-    )
-    .unwrap();
-    assert!((t - 1.0).abs() < 1e-15 && close(n, DVec3::Z));
-    // Looking away from the clip box: nothing.
-    assert!(
-        hit(
-            &leaf,
-            &[huge],
-            DVec3::new(0.0, 0.0, 2.0),
-            DVec3::Z,
-            -DVec3::ONE,
-            DVec3::ONE
-        )
-        .is_none()
-    );
+    let rays = [([0.0, 0.0, 0.5], down, Hit(0.4, 1e-15, DVec3::Z))];
+    check_hits("small box", &leaf, &[small], unit, &rays);
 
     // Sphere cut by the clip box top at z = 0.5: a flat face with the box normal in the middle,
     // the sphere's own surface outside the cut circle (radius sqrt(0.75)).
@@ -588,79 +565,39 @@ fn first_hit_hand_cases() {
         center: DVec3::ZERO,
         radius: 1.0,
     };
-    let (bmin, bmax) = (DVec3::splat(-2.0), DVec3::new(2.0, 2.0, 0.5));
-    let (t, n) = hit(
-        &leaf,
-        std::slice::from_ref(&sphere),
-        DVec3::new(0.0, 0.0, 5.0),
-        down,
-        bmin,
-        bmax,
-    )
-    .unwrap();
-    assert!((t - 4.5).abs() < 1e-15 && close(n, DVec3::Z));
-    let (t, n) = hit(
-        &leaf,
-        std::slice::from_ref(&sphere),
-        DVec3::new(0.8, 0.0, 5.0),
-        down,
-        bmin,
-        bmax,
-    )
-    .unwrap();
-    assert!((t - 4.5).abs() < 1e-15 && close(n, DVec3::Z));
+    let cut = (DVec3::splat(-2.0), DVec3::new(2.0, 2.0, 0.5));
     let z = (1.0f64 - 0.95 * 0.95).sqrt();
-    let (t, n) = hit(
+    check_hits(
+        "sphere cut by the clip box",
         &leaf,
         std::slice::from_ref(&sphere),
-        DVec3::new(0.95, 0.0, 5.0),
-        down,
-        bmin,
-        bmax,
-    )
-    .unwrap();
-    assert!((t - (5.0 - z)).abs() < 1e-14 && close(n, DVec3::new(0.95, 0.0, z)));
-    // Sideways into the sphere, under the cut: sphere surface.
-    let (t, n) = hit(
-        &leaf,
-        std::slice::from_ref(&sphere),
-        DVec3::new(-5.0, 0.0, 0.0),
-        DVec3::X,
-        bmin,
-        bmax,
-    )
-    .unwrap();
-    assert!((t - 4.0).abs() < 1e-14 && close(n, -DVec3::X));
-    // Misses: beside the sphere; and a sphere wholly outside the clip box.
-    assert!(
-        hit(
-            &leaf,
-            std::slice::from_ref(&sphere),
-            DVec3::new(0.0, 1.5, 5.0),
-            down,
-            bmin,
-            bmax
-        )
-        .is_none()
+        cut,
+        &[
+            ([0.0, 0.0, 5.0], down, Hit(4.5, 1e-15, DVec3::Z)),
+            ([0.8, 0.0, 5.0], down, Hit(4.5, 1e-15, DVec3::Z)),
+            (
+                [0.95, 0.0, 5.0],
+                down,
+                Hit(5.0 - z, 1e-14, DVec3::new(0.95, 0.0, z)),
+            ),
+            // Sideways into the sphere, under the cut: sphere surface.
+            ([-5.0, 0.0, 0.0], DVec3::X, Hit(4.0, 1e-14, -DVec3::X)),
+            // Misses: beside the sphere.
+            ([0.0, 1.5, 5.0], down, Miss),
+        ],
     );
+    // A sphere wholly outside the clip box.
     let far = Prim::Sphere {
         center: DVec3::new(0.0, 0.0, 4.0),
         radius: 1.0,
     };
-    assert!(hit(&leaf, &[far], DVec3::new(0.0, 0.0, 10.0), down, bmin, bmax).is_none());
+    let rays = [([0.0, 0.0, 10.0], down, Miss)];
+    check_hits("sphere above the clip box", &leaf, &[far], cut, &rays);
     // Ray misses the clip box entirely although it would hit the solid.
-    let (tmin, tmax) = (DVec3::splat(-0.1), DVec3::splat(0.1));
-    assert!(
-        hit(
-            &leaf,
-            std::slice::from_ref(&sphere),
-            DVec3::new(0.5, 0.0, 5.0),
-            down,
-            tmin,
-            tmax
-        )
-        .is_none()
-    );
+    let tiny = (DVec3::splat(-0.1), DVec3::splat(0.1));
+    let rays = [([0.5, 0.0, 5.0], down, Miss)];
+    let what = "sphere beside a small clip box";
+    check_hits(what, &leaf, std::slice::from_ref(&sphere), tiny, &rays);
 
     // Difference: a sphere with a box bitten out of its top shows the box's floor facing up.
     let bite = Prim::Box {
@@ -668,47 +605,32 @@ fn first_hit_hand_cases() {
         max: DVec3::new(0.3, 0.3, 5.0),
     };
     let diff = Csg::Diff(Box::new(Csg::Leaf(0)), Box::new(Csg::Leaf(1)));
-    let prims = [sphere.clone(), bite];
-    let (t, n) = hit(&diff, &prims, DVec3::new(0.1, 0.1, 5.0), down, -big, big).unwrap();
-    assert!((t - 4.8).abs() < 1e-14 && close(n, DVec3::Z));
-    // A sideways ray through the bite at z = 0.5 enters the sphere, then meets the bite's wall
-    // from the inside of the difference: the first hit is the sphere's surface.
-    let (t, n) = hit(
-        &diff,
-        &prims,
-        DVec3::new(-5.0, 0.0, 0.5),
-        DVec3::X,
-        -big,
-        big,
-    )
-    .unwrap();
     let x = (1.0f64 - 0.25).sqrt();
-    assert!((t - (5.0 - x)).abs() < 1e-14 && close(n, DVec3::new(-x, 0.0, 0.5)));
-    // Starting inside the bite hole, looking +x: hits the bite's wall, normal facing -x.
-    let (t, n) = hit(
+    check_hits(
+        "sphere minus a box",
         &diff,
-        &prims,
-        DVec3::new(0.0, 0.0, 0.5),
-        DVec3::X,
-        -big,
-        big,
-    )
-    .unwrap();
-    assert!((t - 0.3).abs() < 1e-15 && close(n, -DVec3::X));
+        &[sphere.clone(), bite],
+        (-big, big),
+        &[
+            ([0.1, 0.1, 5.0], down, Hit(4.8, 1e-14, DVec3::Z)),
+            // A sideways ray through the bite at z = 0.5 enters the sphere, then meets the
+            // bite's wall from the inside of the difference: the first hit is the sphere's
+            // surface.
+            (
+                [-5.0, 0.0, 0.5],
+                DVec3::X,
+                Hit(5.0 - x, 1e-14, DVec3::new(-x, 0.0, 0.5)),
+            ),
+            // Starting inside the bite hole, looking +x: hits the bite's wall, normal facing -x.
+            ([0.0, 0.0, 0.5], DVec3::X, Hit(0.3, 1e-15, -DVec3::X)),
+        ],
+    );
 
     // Complement of a sphere inside the clip box: from the centre outwards the first hit is the
     // sphere's surface with the normal pointing back at the centre.
     let not = Csg::Not(Box::new(Csg::Leaf(0)));
-    let (t, n) = hit(
-        &not,
-        std::slice::from_ref(&sphere),
-        DVec3::ZERO,
-        DVec3::Y,
-        -big,
-        big,
-    )
-    .unwrap();
-    assert!((t - 1.0).abs() < 1e-15 && close(n, -DVec3::Y));
+    let rays = [([0.0; 3], DVec3::Y, Hit(1.0, 1e-15, -DVec3::Y))];
+    check_hits("not sphere", &not, &[sphere], (-big, big), &rays);
 
     // Plane z < 0 (normal need not be unit): hit from above; parallel rays below the plane
     // start inside the solid, so they hit the clip box face.
@@ -716,47 +638,17 @@ fn first_hit_hand_cases() {
         point: DVec3::ZERO,
         normal: DVec3::new(0.0, 0.0, 7.0),
     };
-    let (t, n) = hit(
+    check_hits(
+        "plane",
         &leaf,
-        std::slice::from_ref(&plane),
-        DVec3::new(0.3, 0.3, 5.0),
-        down,
-        -big,
-        big,
-    )
-    .unwrap();
-    assert!((t - 5.0).abs() < 1e-15 && close(n, DVec3::Z));
-    let (t, n) = hit(
-        &leaf,
-        std::slice::from_ref(&plane),
-        DVec3::new(-5.0, 0.0, -1.0),
-        DVec3::X,
-        -big,
-        big,
-    )
-    .unwrap();
-    assert!((t - 3.0).abs() < 1e-15 && close(n, -DVec3::X));
-    assert!(
-        hit(
-            &leaf,
-            std::slice::from_ref(&plane),
-            DVec3::new(-5.0, 0.0, 1.0),
-            DVec3::X,
-            -big,
-            big
-        )
-        .is_none()
-    );
-    assert!(
-        hit(
-            &leaf,
-            &[plane],
-            DVec3::new(0.0, 0.0, 1.0),
-            DVec3::Z,
-            -big,
-            big
-        )
-        .is_none()
+        &[plane],
+        (-big, big),
+        &[
+            ([0.3, 0.3, 5.0], down, Hit(5.0, 1e-15, DVec3::Z)),
+            ([-5.0, 0.0, -1.0], DVec3::X, Hit(3.0, 1e-15, -DVec3::X)),
+            ([-5.0, 0.0, 1.0], DVec3::X, Miss),
+            ([0.0, 0.0, 1.0], DVec3::Z, Miss),
+        ],
     );
 
     // Capped cylinder along z: rays parallel to the axis hit a cap, rays parallel to the caps
@@ -767,67 +659,19 @@ fn first_hit_hand_cases() {
         radius: 1.0,
         height: Some(2.0),
     };
-    let (t, n) = hit(
+    check_hits(
+        "capped cylinder",
         &leaf,
-        std::slice::from_ref(&cyl),
-        DVec3::new(0.5, 0.0, 5.0),
-        down,
-        -big,
-        big,
-    )
-    .unwrap();
-    assert!((t - 4.0).abs() < 1e-15 && close(n, DVec3::Z));
-    let (t, n) = hit(
-        &leaf,
-        std::slice::from_ref(&cyl),
-        DVec3::new(0.5, 0.0, -5.0),
-        DVec3::Z,
-        -big,
-        big,
-    )
-    .unwrap();
-    assert!((t - 4.0).abs() < 1e-15 && close(n, -DVec3::Z));
-    let (t, n) = hit(
-        &leaf,
-        std::slice::from_ref(&cyl),
-        DVec3::new(5.0, 0.0, 0.5),
-        -DVec3::X,
-        -big,
-        big,
-    )
-    .unwrap();
-    assert!((t - 4.0).abs() < 1e-15 && close(n, DVec3::X));
-    let (t, _) = hit(
-        &leaf,
-        std::slice::from_ref(&cyl),
-        DVec3::new(5.0, 0.0, 1.0),
-        -DVec3::X,
-        -big,
-        big,
-    )
-    .unwrap();
-    assert!((t - 4.0).abs() < 1e-15);
-    assert!(
-        hit(
-            &leaf,
-            std::slice::from_ref(&cyl),
-            DVec3::new(5.0, 0.0, 1.0 + 1e-12),
-            -DVec3::X,
-            -big,
-            big
-        )
-        .is_none()
-    );
-    assert!(
-        hit(
-            &leaf,
-            std::slice::from_ref(&cyl),
-            DVec3::new(1.5, 0.0, 5.0),
-            down,
-            -big,
-            big
-        )
-        .is_none()
+        &[cyl],
+        (-big, big),
+        &[
+            ([0.5, 0.0, 5.0], down, Hit(4.0, 1e-15, DVec3::Z)),
+            ([0.5, 0.0, -5.0], DVec3::Z, Hit(4.0, 1e-15, -DVec3::Z)),
+            ([5.0, 0.0, 0.5], -DVec3::X, Hit(4.0, 1e-15, DVec3::X)),
+            ([5.0, 0.0, 1.0], -DVec3::X, HitAt(4.0, 1e-15)),
+            ([5.0, 0.0, 1.0 + 1e-12], -DVec3::X, Miss),
+            ([1.5, 0.0, 5.0], down, Miss),
+        ],
     );
     // Infinite cylinder along z, ray along the axis from inside the clip box: clip face below.
     let inf = Prim::Cylinder {
@@ -836,37 +680,19 @@ fn first_hit_hand_cases() {
         radius: 1.0,
         height: None,
     };
-    let (t, n) = hit(&leaf, &[inf], DVec3::new(0.2, 0.0, 5.0), down, -big, big).unwrap();
-    assert!((t - 3.0).abs() < 1e-15 && close(n, DVec3::Z));
+    let rays = [([0.2, 0.0, 5.0], down, Hit(3.0, 1e-15, DVec3::Z))];
+    check_hits("infinite cylinder", &leaf, &[inf], (-big, big), &rays);
 
-    // Torus around z, R = 2, r = 0.5.
-    let torus = Prim::Torus {
-        center: DVec3::ZERO,
-        axis: DVec3::Z,
-        major: 2.0,
-        minor: 0.5,
-    };
-    let tp = [torus.clone()];
-    let (t, n) = hit(
+    let torus = ring_torus();
+    check_hits(
+        "torus",
         &leaf,
-        &tp,
-        DVec3::new(2.0, 0.0, 5.0),
-        down,
-        -big * 2.0,
-        big * 2.0,
-    )
-    .unwrap();
-    assert!((t - 4.5).abs() < 1e-13 && close(n, DVec3::Z), "{t} {n}");
-    assert!(
-        hit(
-            &leaf,
-            &tp,
-            DVec3::new(0.0, 0.0, 5.0),
-            down,
-            -big * 2.0,
-            big * 2.0
-        )
-        .is_none()
+        std::slice::from_ref(&torus),
+        (-big * 2.0, big * 2.0),
+        &[
+            ([2.0, 0.0, 5.0], down, Hit(4.5, 1e-13, DVec3::Z)),
+            ([0.0, 0.0, 5.0], down, Miss),
+        ],
     );
     let spans = prim_spans(&torus, DVec3::new(-5.0, 0.0, 0.0), DVec3::X);
     assert_eq!(spans.len(), 2, "{spans:?}");
@@ -882,12 +708,7 @@ fn first_hit_hand_cases() {
 
 #[test]
 fn torus_tangent_and_near_tangent() {
-    let torus = Prim::Torus {
-        center: DVec3::ZERO,
-        axis: DVec3::Z,
-        major: 2.0,
-        minor: 0.5,
-    };
+    let torus = ring_torus();
     // Exactly tangent to the top of the tube at x = ±2: at most zero-length touches, never
     // a real span, never NaN.
     let spans = prim_spans(&torus, DVec3::new(-5.0, 0.0, 0.5), DVec3::X);
@@ -1006,14 +827,7 @@ fn first_hit_random_against_sampling() {
     let mut rng = Rng(seed(4242));
     let (mut hits, mut normals) = (0, 0);
     for _ in 0..1500 {
-        let np = 1 + rng.below(3);
-        let prims: Vec<Prim> = (0..np)
-            .map(|_| {
-                let k = rng.below(6);
-                rand_prim(&mut rng, 1.0, k)
-            })
-            .collect();
-        let csg = rand_csg(&mut rng, np, 2);
+        let (prims, csg) = rand_scene(&mut rng, 1, 2);
         let c = rng.vec(-0.5, 0.5);
         let h = rng.vec(0.5, 2.0);
         let (bmin, bmax) = (c - h, c + h);
@@ -1050,10 +864,7 @@ fn first_hit_random_against_sampling() {
                     let p = o + t * d;
                     assert!(dist(p).abs() < 1e-6, "hit not on surface; {ctx}");
                     // Normals where exactly one surface (prim or clip face) is active.
-                    let mut active = prims
-                        .iter()
-                        .filter(|q| prim_distance(q, p).abs() < 1e-3)
-                        .count();
+                    let mut active = active_prims(&prims, p);
                     active += (0..3)
                         .filter(|&k| (p[k] - bmin[k]).abs() < 1e-3 || (p[k] - bmax[k]).abs() < 1e-3)
                         .count();

@@ -185,20 +185,26 @@ pub fn prim_spans(prim: &Prim, origin: DVec3, dir: DVec3) -> Vec<Span> {
 }
 
 fn sphere_spans(center: DVec3, radius: f64, o: DVec3, d: DVec3) -> Vec<Span> {
-    let oc = o - center;
-    let dd = d.length_squared();
-    let tm = -oc.dot(d) / dd;
+    round_span(o - center, d, radius).into_iter().collect()
+}
+
+/// The span where `|p + t v| < radius`, with the normals pointing away from the centre: a ball
+/// (`p`, `v` in 3D), or a cylinder's tube (both projected onto its cross-section's plane).
+/// `v` must be nonzero.
+fn round_span(p: DVec3, v: DVec3, radius: f64) -> Option<Span> {
+    let vv = v.length_squared();
+    let tm = -p.dot(v) / vv;
     // Half-chord from the distance of closest approach rather than b² - c: no cancellation
     // when the origin is far away.
-    let closest = oc + tm * d;
+    let closest = p + tm * v;
     let h2 = radius * radius - closest.length_squared();
     if h2.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
-        return Vec::new();
+        return None;
     }
-    let s = (h2 / dd).sqrt();
+    let s = (h2 / vv).sqrt();
     let (t0, t1) = (tm - s, tm + s);
-    let normal = |t: f64| (oc + t * d).normalize_or_zero();
-    vec![Span::new(t0, t1, normal(t0), normal(t1))]
+    let normal = |t: f64| (p + t * v).normalize_or_zero();
+    Some(Span::new(t0, t1, normal(t0), normal(t1)))
 }
 
 /// Slab method; an axis with a zero direction component is either a whole-line slab or empty,
@@ -269,16 +275,10 @@ fn cylinder_spans(
         }
         Span::everything()
     } else {
-        let tm = -op.dot(dp) / dd;
-        let closest = op + tm * dp;
-        let h2 = radius * radius - closest.length_squared();
-        if h2.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
-            return Vec::new();
+        match round_span(op, dp, radius) {
+            Some(tube) => tube,
+            None => return Vec::new(),
         }
-        let s = (h2 / dd).sqrt();
-        let (t0, t1) = (tm - s, tm + s);
-        let normal = |t: f64| (op + t * dp).normalize_or_zero();
-        Span::new(t0, t1, normal(t0), normal(t1))
     };
     let Some(h) = height else {
         return vec![tube];
