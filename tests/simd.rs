@@ -1155,18 +1155,57 @@ fn packet_scenes(rng: &mut Rng) -> Vec<(String, Scene)> {
     out
 }
 
-/// A grid-space ray from world `origin` towards world `target`.
-fn grid_ray(scene: &Scene, origin: DVec3, dir: DVec3) -> GridRay {
-    Ray { origin, dir }.to_grid(&scene.grid.frame)
+/// One of the `packet_scenes`, built, as the hand-made packet tests see it.
+struct PacketScene<'a> {
+    name: &'a str,
+    scene: &'a Scene,
+    iso: &'a Isosurface,
+    scratch: &'a mut Scratch,
+    hits: usize,
 }
 
-#[test]
-fn packets_with_mixed_signs_and_invalid_lanes_match_single_rays() {
-    let mut rng = Rng::new(0x317);
+impl PacketScene<'_> {
+    /// A grid-space lane from world `origin` along world `dir`.
+    fn ray(&self, origin: DVec3, dir: DVec3) -> Option<GridRay> {
+        Some(Ray { origin, dir }.to_grid(&self.scene.grid.frame))
+    }
+
+    /// The packet of `rays` (see `packet`).
+    fn packet(&self, rays: &[Option<GridRay>; LANES]) -> RayPacket {
+        packet(self.iso, rays)
+    }
+
+    /// `check_packet` under the label `"{scene name} {label}"`; counts the lanes that hit.
+    fn check(&mut self, label: &str, p: &RayPacket, settings: &SampleSettings) {
+        let label = format!("{} {label}", self.name);
+        self.hits += check_packet(&label, self.iso, p, settings, self.scratch);
+    }
+}
+
+/// Runs `body` on each of the `packet_scenes` drawn from `seed`, with that generator; more
+/// than `min_hits` lanes must hit over all scenes, or the packets missed what they aim at.
+fn for_packet_scenes(seed: u64, min_hits: usize, mut body: impl FnMut(&mut Rng, &mut PacketScene)) {
+    let mut rng = Rng::new(seed);
     let mut scratch = Scratch::default();
     let mut hits = 0;
     for (name, scene) in packet_scenes(&mut rng) {
         let iso = build(&scene);
+        let mut on = PacketScene {
+            name: &name,
+            scene: &scene,
+            iso: &iso,
+            scratch: &mut scratch,
+            hits: 0,
+        };
+        body(&mut rng, &mut on);
+        hits += on.hits;
+    }
+    assert!(hits > min_hits, "{hits} hits");
+}
+
+#[test]
+fn packets_with_mixed_signs_and_invalid_lanes_match_single_rays() {
+    for_packet_scenes(0x317, 1000, |rng, on| {
         let centre = DVec3::splat(32.0);
         for k in 0..60 {
             let s = settings_for(k);
@@ -1174,19 +1213,13 @@ fn packets_with_mixed_signs_and_invalid_lanes_match_single_rays() {
             let rays: [Option<GridRay>; LANES] = std::array::from_fn(|_| {
                 let origin = centre + rng.unit() * rng.range(0.0, 80.0);
                 let target = centre + rng.unit() * rng.range(0.0, 20.0);
-                Some(grid_ray(&scene, origin, (target - origin).normalize()))
+                on.ray(origin, (target - origin).normalize())
             });
-            let mut p = packet(&iso, &rays);
-            hits += check_packet(&format!("{name} mixed {k}"), &iso, &p, &s, &mut scratch);
+            let mut p = on.packet(&rays);
+            on.check(&format!("mixed {k}"), &p, &s);
             // Some lanes switched off, their rays left in place.
             p.valid &= rng.u64() as u32;
-            hits += check_packet(
-                &format!("{name} mixed {k} masked"),
-                &iso,
-                &p,
-                &s,
-                &mut scratch,
-            );
+            on.check(&format!("mixed {k} masked"), &p, &s);
 
             // Coherent rays from one eye, one lane pointing the other way but invalid: its
             // sign must not split the packet, and its result must stay None.
@@ -1194,40 +1227,23 @@ fn packets_with_mixed_signs_and_invalid_lanes_match_single_rays() {
             let aim = centre + rng.unit() * 10.0;
             let mut rays: [Option<GridRay>; LANES] = std::array::from_fn(|_| {
                 let target = aim + rng.unit() * 3.0;
-                Some(grid_ray(&scene, eye, (target - eye).normalize()))
+                on.ray(eye, (target - eye).normalize())
             });
             let odd = rng.below(LANES);
-            rays[odd] = Some(grid_ray(&scene, eye, (eye - aim).normalize()));
-            let mut p = packet(&iso, &rays);
+            rays[odd] = on.ray(eye, (eye - aim).normalize());
+            let mut p = on.packet(&rays);
             p.valid &= !(1 << odd);
-            hits += check_packet(
-                &format!("{name} coherent {k} invalid lane {odd}"),
-                &iso,
-                &p,
-                &s,
-                &mut scratch,
-            );
-            // No valid lane at all.
+            on.check(&format!("coherent {k} invalid lane {odd}"), &p, &s);
+            // No valid lane at all (no hits to count).
             p.valid = 0;
-            check_packet(
-                &format!("{name} coherent {k} none valid"),
-                &iso,
-                &p,
-                &s,
-                &mut scratch,
-            );
+            on.check(&format!("coherent {k} none valid"), &p, &s);
         }
-    }
-    assert!(hits > 1000, "{hits} hits");
+    });
 }
 
 #[test]
 fn packets_along_the_axes_match_single_rays() {
-    let mut rng = Rng::new(0xa815);
-    let mut scratch = Scratch::default();
-    let mut hits = 0;
-    for (name, scene) in packet_scenes(&mut rng) {
-        let iso = build(&scene);
+    for_packet_scenes(0xa815, 500, |rng, on| {
         for axis in 0..3 {
             for sign in [1.0, -1.0] {
                 for k in 0..12 {
@@ -1247,30 +1263,19 @@ fn packets_along_the_axes_match_single_rays() {
                         o[axis] = if sign > 0.0 { -5.0 } else { 70.0 };
                         let mut d = DVec3::ZERO;
                         d[axis] = sign;
-                        Some(grid_ray(&scene, o, d))
+                        on.ray(o, d)
                     });
-                    let p = packet(&iso, &rays);
-                    hits += check_packet(
-                        &format!("{name} along axis {axis} sign {sign} packet {k}"),
-                        &iso,
-                        &p,
-                        &s,
-                        &mut scratch,
-                    );
+                    let label = format!("along axis {axis} sign {sign} packet {k}");
+                    on.check(&label, &on.packet(&rays), &s);
                 }
             }
         }
-    }
-    assert!(hits > 500, "{hits} hits");
+    });
 }
 
 #[test]
 fn packets_with_zero_and_negative_zero_components_match_single_rays() {
-    let mut rng = Rng::new(0x2e60);
-    let mut scratch = Scratch::default();
-    let mut hits = 0;
-    for (name, scene) in packet_scenes(&mut rng) {
-        let iso = build(&scene);
+    for_packet_scenes(0x2e60, 300, |rng, on| {
         for k in 0..48 {
             let s = settings_for(k);
             // One shared sign pattern; components zeroed as +0 or -0 (each counts with its
@@ -1289,30 +1294,18 @@ fn packets_with_zero_and_negative_zero_components_match_single_rays() {
                     rng.range(1.0, 62.0),
                     rng.range(1.0, 62.0),
                 );
-                Some(grid_ray(&scene, target - d * 80.0, d))
+                on.ray(target - d * 80.0, d)
             });
-            let p = packet(&iso, &rays);
-            hits += check_packet(
-                &format!("{name} zero components {k}"),
-                &iso,
-                &p,
-                &s,
-                &mut scratch,
-            );
+            on.check(&format!("zero components {k}"), &on.packet(&rays), &s);
         }
-    }
-    assert!(hits > 300, "{hits} hits");
+    });
 }
 
 /// Packets whose rays start exactly on the plane `axis = 32` (the root split of the 64³
 /// scenes), each lane with a nonzero component on that axis: from outside the grid (they enter
 /// later, at `t0 > 0`) or, with `inside`, from points inside the grid (`t0 = 0` on the plane).
 fn check_starting_on_split_planes(seed: u64, inside: bool) {
-    let mut rng = Rng::new(seed);
-    let mut scratch = Scratch::default();
-    let mut hits = 0;
-    for (name, scene) in packet_scenes(&mut rng) {
-        let iso = build(&scene);
+    for_packet_scenes(seed, 300, |rng, on| {
         for axis in 0..3 {
             for k in 0..16 {
                 let s = settings_for(k);
@@ -1331,20 +1324,13 @@ fn check_starting_on_split_planes(seed: u64, inside: bool) {
                         DVec3::splat(32.0) - back * 40.0
                     };
                     o[axis] = 32.0;
-                    Some(grid_ray(&scene, o, d))
+                    on.ray(o, d)
                 });
-                let p = packet(&iso, &rays);
-                hits += check_packet(
-                    &format!("{name} starting on plane {axis} = 32 (inside {inside}), packet {k}"),
-                    &iso,
-                    &p,
-                    &s,
-                    &mut scratch,
-                );
+                let label = format!("starting on plane {axis} = 32 (inside {inside}), packet {k}");
+                on.check(&label, &on.packet(&rays), &s);
             }
         }
-    }
-    assert!(hits > 300, "{hits} hits");
+    });
 }
 
 #[test]
@@ -1364,11 +1350,7 @@ fn packets_starting_on_split_planes_inside_the_grid_match_single_rays() {
 /// Packets lying in the plane `axis = 32`: that component is exactly `zero` (`+0.0` or
 /// `-0.0`), so they never cross it and run along the shared faces of the cells on both sides.
 fn check_lying_in_split_planes(seed: u64, zero: f32) {
-    let mut rng = Rng::new(seed);
-    let mut scratch = Scratch::default();
-    let mut hits = 0;
-    for (name, scene) in packet_scenes(&mut rng) {
-        let iso = build(&scene);
+    for_packet_scenes(seed, 100, |rng, on| {
         for axis in 0..3 {
             for k in 0..16 {
                 let s = settings_for(k);
@@ -1384,20 +1366,13 @@ fn check_lying_in_split_planes(seed: u64, zero: f32) {
                         rng.range(8.0, 56.0),
                     );
                     target[axis] = 32.0;
-                    Some(grid_ray(&scene, target - d * 80.0, d))
+                    on.ray(target - d * 80.0, d)
                 });
-                let p = packet(&iso, &rays);
-                hits += check_packet(
-                    &format!("{name} in plane {axis} = 32 ({zero:?} component), packet {k}"),
-                    &iso,
-                    &p,
-                    &s,
-                    &mut scratch,
-                );
+                let label = format!("in plane {axis} = 32 ({zero:?} component), packet {k}");
+                on.check(&label, &on.packet(&rays), &s);
             }
         }
-    }
-    assert!(hits > 100, "{hits} hits");
+    });
 }
 
 #[test]
