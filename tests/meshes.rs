@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use glam::{DVec3, UVec3};
 use isocast::field::{Field, Source};
 use isocast::scene::{LoadLimits, Scene};
-use support::{isocast, tmp};
+use support::{data_file, isocast, one_field_scene, scene_is_refused, tmp};
 
 const CENTRE: DVec3 = DVec3::new(1.0, -2.0, 3.0);
 const RADIUS: f64 = 10.0;
@@ -149,6 +149,13 @@ fn write_off(path: &Path, v: &[DVec3], f: &[[u32; 3]]) {
     std::fs::write(path, s).unwrap();
 }
 
+/// The icosphere of `level` written to `s.off` in `dir`.
+fn icosphere_off(dir: &Path, level: u32) -> (Vec<DVec3>, Vec<[u32; 3]>) {
+    let (v, f) = icosphere(level);
+    write_off(&dir.join("s.off"), &v, &f);
+    (v, f)
+}
+
 fn ply_header(format: &str, v: usize, f: usize) -> String {
     format!(
         "ply\nformat {format} 1.0\ncomment a test\nelement vertex {v}\nproperty double x\nproperty double y\nproperty double z\nproperty uchar red\nelement face {f}\nproperty list uchar int vertex_indices\nend_header\n"
@@ -166,35 +173,32 @@ fn ply_ascii(v: &[DVec3], f: &[[u32; 3]]) -> Vec<u8> {
     s.into_bytes()
 }
 
-fn ply_binary(v: &[DVec3], f: &[[u32; 3]]) -> Vec<u8> {
-    let mut b = ply_header("binary_little_endian", v.len(), f.len()).into_bytes();
+/// Binary PLY, little-endian or, with `big_endian`, big-endian.
+fn ply_binary(v: &[DVec3], f: &[[u32; 3]], big_endian: bool) -> Vec<u8> {
+    let format = if big_endian {
+        "binary_big_endian"
+    } else {
+        "binary_little_endian"
+    };
+    let mut b = ply_header(format, v.len(), f.len()).into_bytes();
+    // Each value's little-endian bytes, reversed in a big-endian file.
+    let mut put = |le: &[u8]| {
+        let at = b.len();
+        b.extend_from_slice(le);
+        if big_endian {
+            b[at..].reverse();
+        }
+    };
     for p in v {
         for c in p.to_array() {
-            b.extend_from_slice(&c.to_le_bytes());
+            put(&c.to_le_bytes());
         }
-        b.push(7);
+        put(&[7]);
     }
     for t in f {
-        b.push(3);
+        put(&[3]);
         for i in t {
-            b.extend_from_slice(&(*i as i32).to_le_bytes());
-        }
-    }
-    b
-}
-
-fn ply_big_endian(v: &[DVec3], f: &[[u32; 3]]) -> Vec<u8> {
-    let mut b = ply_header("binary_big_endian", v.len(), f.len()).into_bytes();
-    for p in v {
-        for c in p.to_array() {
-            b.extend_from_slice(&c.to_be_bytes());
-        }
-        b.push(7);
-    }
-    for t in f {
-        b.push(3);
-        for i in t {
-            b.extend_from_slice(&(*i as i32).to_be_bytes());
+            put(&(*i as i32).to_le_bytes());
         }
     }
     b
@@ -267,6 +271,16 @@ fn load(dir: &Path, toml: &str) -> Scene {
         .unwrap_or_else(|e| panic!("the scene loads: {e}"))
 }
 
+/// A fresh directory `name` with the level-3 icosphere in `s.off`, and the scene of it as the
+/// mesh field `ball` at `resolution`.
+fn icosphere_scene(name: &str, resolution: u32) -> (PathBuf, Scene) {
+    let d = tmp(name);
+    icosphere_off(&d, 3);
+    let toml = format!("[fields]\nball = {{ mesh = \"s.off\", resolution = {resolution} }}\n");
+    let scene = load(&d, &toml);
+    (d, scene)
+}
+
 fn mesh_field(scene: &Scene) -> &Field {
     let f = &scene.fields[0];
     assert!(matches!(f.source, Source::Mesh(_)), "a mesh field");
@@ -312,23 +326,26 @@ fn check_against(scene: &Scene, exact: impl Fn(DVec3) -> f64, tol: f64, what: &s
 #[test]
 fn an_icosphere_in_every_format_is_the_sphere_distance() {
     let d = tmp("icosphere");
-    let (v, f) = icosphere(4);
-    write_off(&d.join("s.off"), &v, &f);
-    std::fs::write(d.join("s.ply"), ply_ascii(&v, &f)).unwrap();
-    std::fs::write(d.join("b.ply"), ply_binary(&v, &f)).unwrap();
-    std::fs::write(d.join("be.ply"), ply_big_endian(&v, &f)).unwrap();
-    std::fs::write(d.join("s.ply.gz"), gzip(&ply_ascii(&v, &f))).unwrap();
-    std::fs::write(d.join("s.obj"), obj(&v, &f, false)).unwrap();
-    std::fs::write(d.join("s.stl"), stl_ascii(&v, &f)).unwrap();
-    std::fs::write(d.join("b.stl"), stl_binary(&v, &f)).unwrap();
+    let (v, f) = icosphere_off(&d, 4);
+    // The same sphere in every other format and encoding the loaders read.
+    let others = [
+        ("s.ply", ply_ascii(&v, &f)),
+        ("b.ply", ply_binary(&v, &f, false)),
+        ("be.ply", ply_binary(&v, &f, true)),
+        ("s.ply.gz", gzip(&ply_ascii(&v, &f))),
+        ("s.obj", obj(&v, &f, false).into_bytes()),
+        ("s.stl", stl_ascii(&v, &f).into_bytes()),
+        ("b.stl", stl_binary(&v, &f)),
+    ];
+    for (file, bytes) in &others {
+        std::fs::write(d.join(file), bytes).unwrap();
+    }
     // The flat triangles lie inside the sphere by at most R (1 − cos(half the angle of an
     // edge)); nodes are exact distances to them, up to f32.
     let tol = 0.02 * RADIUS / 10.0 + 1e-4;
     let sphere = |p: DVec3| (p - CENTRE).length() - RADIUS;
     let mut grids = vec![];
-    for file in [
-        "s.off", "s.ply", "b.ply", "s.ply.gz", "s.obj", "s.stl", "b.stl",
-    ] {
+    for file in ["s.off"].into_iter().chain(others.iter().map(|o| o.0)) {
         let scene = load(
             &d,
             &format!("[fields]\nball = {{ mesh = \"{file}\", resolution = 48 }}\n"),
@@ -397,13 +414,7 @@ fn a_cube_mesh_is_the_box_distance_and_a_small_hole_keeps_its_inside() {
 
 #[test]
 fn cells_skip_sampling_only_where_every_node_has_the_constant() {
-    let d = tmp("bound");
-    let (v, f) = icosphere(3);
-    write_off(&d.join("s.off"), &v, &f);
-    let scene = load(
-        &d,
-        "[fields]\nball = { mesh = \"s.off\", resolution = 64 }\n",
-    );
+    let (_, scene) = icosphere_scene("bound", 64);
     let g = &scene.grid;
     let field = mesh_field(&scene);
     let n = g.cells_per_axis();
@@ -438,8 +449,7 @@ fn cells_skip_sampling_only_where_every_node_has_the_constant() {
 #[test]
 fn a_mesh_on_a_scene_grid_renders_like_the_sphere() {
     let d = tmp("render");
-    let (v, f) = icosphere(4);
-    write_off(&d.join("s.off"), &v, &f);
+    icosphere_off(&d, 4);
     let grid = "[grid]\ndims = [40, 40, 40]\norigin = [-11, -13, -8]\nspacing = 0.6\n";
     std::fs::write(
         d.join("mesh.toml"),
@@ -484,13 +494,7 @@ fn a_mesh_on_a_scene_grid_renders_like_the_sphere() {
 
 #[test]
 fn voxelize_writes_the_field_as_nrrd() {
-    let d = tmp("voxelize");
-    let (v, f) = icosphere(3);
-    write_off(&d.join("s.off"), &v, &f);
-    let scene = load(
-        &d,
-        "[fields]\nball = { mesh = \"s.off\", resolution = 40 }\n",
-    );
+    let (d, scene) = icosphere_scene("voxelize", 40);
     let g = &scene.grid;
     let field = mesh_field(&scene);
     for encoding in ["raw", "gzip"] {
@@ -602,7 +606,11 @@ fn broken_mesh_files_exit_2_naming_the_file() {
             "memory budget",
         ),
         ("notoff.off", b"PFF\n3 1 0\n".to_vec(), "OFF header"),
-        ("short.ply", ply_binary(&v, &f)[..600].to_vec(), "PLY"),
+        (
+            "short.ply",
+            ply_binary(&v, &f, false)[..600].to_vec(),
+            "PLY",
+        ),
         (
             "huge.ply",
             ply_header("binary_little_endian", 1 << 40, 1).into_bytes(),
@@ -641,12 +649,7 @@ fn broken_mesh_files_exit_2_naming_the_file() {
     ];
     for (name, bytes, want) in &cases {
         std::fs::write(d.join(name), bytes).unwrap();
-        let scene = format!("{name}.toml");
-        std::fs::write(
-            d.join(&scene),
-            format!("[fields]\nm = {{ mesh = \"{name}\" }}\n"),
-        )
-        .unwrap();
+        let scene = one_field_scene(&d, "mesh", name);
         let o = isocast(&["info", &scene], &d);
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{name}: {err}");
@@ -662,10 +665,8 @@ fn broken_mesh_files_exit_2_naming_the_file() {
         assert!(String::from_utf8_lossy(&o.stderr).contains(name));
     }
     std::fs::create_dir_all(d.join("dir.off")).unwrap();
-    std::fs::write(d.join("dir.toml"), "[fields]\nm = { mesh = \"dir.off\" }\n").unwrap();
-    let o = isocast(&["info", "dir.toml"], &d);
-    assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("directory"));
+    let text = "[fields]\nm = { mesh = \"dir.off\" }\n";
+    scene_is_refused(&d, "info", "dir.toml", text, "directory");
     let o = isocast(&["voxelize", "good.off", "--out", "dir.off"], &d);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("dir.off: is a directory"));
@@ -699,36 +700,12 @@ fn broken_mesh_files_exit_2_naming_the_file() {
         ("m = { mesh = \"missing.off\" }", "missing.off"),
         ("m = { file = \"good.off\", band = 2 }", "only mesh fields"),
     ] {
-        std::fs::write(d.join("keys.toml"), format!("[fields]\n{toml}\n")).unwrap();
-        let o = isocast(&["info", "keys.toml"], &d);
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(2), "{toml}: {err}");
-        assert!(err.contains(want), "{toml}: expected \"{want}\" in: {err}");
+        let text = format!("[fields]\n{toml}\n");
+        scene_is_refused(&d, "info", "keys.toml", &text, want);
     }
-    std::fs::write(
-        d.join("grid.toml"),
-        "[grid]\ndims = [20, 20, 20]\n[fields]\nm = { mesh = \"good.off\", resolution = 64 }\n",
-    )
-    .unwrap();
-    let o = isocast(&["info", "grid.toml"], &d);
-    assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("fields.m.resolution"));
-}
-
-fn data_file(name: &str) -> Option<PathBuf> {
-    let data = std::env::var("ISOCAST_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|_| PathBuf::from("../shared/data"));
-    let p = data.join(name);
-    if p.exists() {
-        Some(p.canonicalize().unwrap())
-    } else {
-        eprintln!(
-            "skipped: {} is not there (set ISOCAST_DATA to the data directory)",
-            p.display()
-        );
-        None
-    }
+    let text =
+        "[grid]\ndims = [20, 20, 20]\n[fields]\nm = { mesh = \"good.off\", resolution = 64 }\n";
+    scene_is_refused(&d, "info", "grid.toml", text, "fields.m.resolution");
 }
 
 /// Renders a real mesh and checks that it is seen, that no node on the grid's faces is

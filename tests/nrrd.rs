@@ -6,12 +6,11 @@
 mod support;
 
 use std::io::Write;
-use std::path::{Path, PathBuf};
 
 use glam::{DVec3, UVec3};
 use isocast::field::Volume;
 use isocast::field::nrrd::{Encoding, read_nrrd, write_nrrd, write_nrrd_with};
-use support::{isocast, tmp};
+use support::{data_file, depth_bits, isocast, one_field_scene, scene_is_refused, tmp};
 
 const DIMS: [u32; 3] = [24, 22, 20];
 const SPACING: [f64; 3] = [1.0, 1.25, 0.8];
@@ -47,34 +46,6 @@ const PRIMITIVE: &str = "[grid]\ndims = [24, 22, 20]\norigin = [5, -2, 1]\nspaci
 const CAMERA: &[&str] = &[
     "--width", "40", "--height", "30", "--eye", "55,38,36", "--target", "17,9,11",
 ];
-
-fn scene_for(dir: &Path, file: &str) -> String {
-    let scene = format!("{file}.toml");
-    std::fs::write(
-        dir.join(&scene),
-        format!("[fields]\nv = {{ file = \"{file}\" }}\n"),
-    )
-    .unwrap();
-    scene
-}
-
-fn depth_of(dir: &Path, scene: &str) -> Vec<u32> {
-    let o = isocast(
-        &[
-            &["render", scene, "--depth", "d.pfm", "--out", "x.png"][..],
-            CAMERA,
-        ]
-        .concat(),
-        dir,
-    );
-    assert!(
-        o.status.success(),
-        "{scene}: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    let (_, _, _, d) = isocast::image::read_pfm(&dir.join("d.pfm")).unwrap();
-    d.iter().map(|x| x.to_bits()).collect()
-}
 
 fn gzip(bytes: &[u8]) -> Vec<u8> {
     let mut z = flate2::write::GzEncoder::new(vec![], flate2::Compression::fast());
@@ -120,7 +91,7 @@ fn every_layout_renders_what_the_primitive_renders() {
     let d = tmp("nrrd-layouts");
     let vol = sphere();
     std::fs::write(d.join("prim.toml"), PRIMITIVE).unwrap();
-    let want = depth_of(&d, "prim.toml");
+    let want = depth_bits(&d, "prim.toml", CAMERA);
     assert!(
         want.iter().any(|&b| f32::from_bits(b).is_finite()),
         "the sphere is seen"
@@ -195,8 +166,8 @@ fn every_layout_renders_what_the_primitive_renders() {
         .into_iter()
         .chain(files.iter().map(|(n, _)| *n));
     for name in names {
-        let scene = scene_for(&d, name);
-        assert_eq!(depth_of(&d, &scene), want, "{name}");
+        let scene = one_field_scene(&d, "file", name);
+        assert_eq!(depth_bits(&d, &scene, CAMERA), want, "{name}");
     }
 }
 
@@ -385,7 +356,7 @@ fn broken_nrrd_files_exit_2_naming_the_file() {
     ];
     for (name, bytes, word) in &cases {
         std::fs::write(d.join(name), bytes).unwrap();
-        let scene = scene_for(&d, name);
+        let scene = one_field_scene(&d, "file", name);
         let start = std::time::Instant::now();
         let o = isocast(&["info", &scene], &d);
         let err = String::from_utf8_lossy(&o.stderr);
@@ -399,7 +370,7 @@ fn broken_nrrd_files_exit_2_naming_the_file() {
         assert!(start.elapsed().as_secs() < 5, "{name} is refused quickly");
     }
     std::fs::create_dir_all(d.join("dir.nrrd")).unwrap();
-    let scene = scene_for(&d, "dir.nrrd");
+    let scene = one_field_scene(&d, "file", "dir.nrrd");
     let o = isocast(&["info", &scene], &d);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2));
@@ -411,19 +382,13 @@ fn broken_nrrd_files_exit_2_naming_the_file() {
     // A file within the budget is refused when --max-memory says it is not.
     let vol = sphere();
     write_nrrd(&d.join("ball.nrrd"), &vol).unwrap();
-    let scene = scene_for(&d, "ball.nrrd");
+    let scene = one_field_scene(&d, "file", "ball.nrrd");
     let o = isocast(&["info", &scene, "--max-memory", "0"], &d);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("memory budget"));
     // Layout keys belong to raw files only.
-    std::fs::write(
-        d.join("keys.toml"),
-        "[fields]\nv = { file = \"ball.nrrd\", type = \"u8\" }\n",
-    )
-    .unwrap();
-    let o = isocast(&["info", "keys.toml"], &d);
-    assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("fields.v.type"));
+    let text = "[fields]\nv = { file = \"ball.nrrd\", type = \"u8\" }\n";
+    scene_is_refused(&d, "info", "keys.toml", text, "fields.v.type");
 }
 
 fn attached_no_endian(fields: &str, data: &[u8]) -> Vec<u8> {
@@ -441,19 +406,10 @@ fn attached_typed(ty: &str, fields: &str, data: &[u8]) -> Vec<u8> {
 
 #[test]
 fn the_skull_as_nrrd_renders_as_the_inr_does() {
-    let data = std::env::var("ISOCAST_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|_| PathBuf::from("../shared/data"));
-    let skull = data.join("skull.inr");
-    if !skull.exists() {
-        eprintln!(
-            "skipped: {} is not there (set ISOCAST_DATA to the data directory)",
-            skull.display()
-        );
+    let Some(skull) = data_file("skull.inr") else {
         return;
-    }
+    };
     let d = tmp("nrrd-skull");
-    let skull = skull.canonicalize().unwrap();
     let vol = Volume::read_inr(&skull, 1 << 30).unwrap();
     write_nrrd_with(&d.join("skull.nrrd"), &vol, Encoding::Gzip).unwrap();
     let render = |file: &str| {
@@ -462,16 +418,7 @@ fn the_skull_as_nrrd_renders_as_the_inr_does() {
             format!("[fields]\nscan = {{ file = \"{file}\", iso = 2.9, inside = \"above\" }}\n"),
         )
         .unwrap();
-        let o = isocast(
-            &[
-                "render", "s.toml", "--width", "96", "--height", "96", "--depth", "s.pfm", "--out",
-                "s.png",
-            ],
-            &d,
-        );
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        let (_, _, _, depth) = isocast::image::read_pfm(&d.join("s.pfm")).unwrap();
-        depth.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
+        depth_bits(&d, "s.toml", &["--width", "96", "--height", "96"])
     };
     let from_inr = render(&skull.display().to_string());
     let from_nrrd = render("skull.nrrd");

@@ -14,7 +14,7 @@ use isocast::csg::Class;
 use isocast::field::{Source, Vdb};
 use isocast::ray::Camera;
 use isocast::scene::{CameraSpec, LoadLimits, Scene};
-use support::{broken_files_are_refused, isocast, tmp};
+use support::{broken_files_are_refused, data_file, isocast, tmp};
 
 fn data(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -402,17 +402,9 @@ fn corrupt_vdb_bytes_never_panic_the_reader() {
 /// the same surface as the mesh voxelised by isocast (a `mesh` field at the same resolution).
 #[test]
 fn the_bunny_from_openvdb_renders_the_mesh_surface_and_matches_isocasts_own() {
-    let dir = std::env::var("ISOCAST_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|_| Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"));
-    let off = dir.join("bunny.off");
-    if !off.exists() {
-        eprintln!(
-            "skipped: {} is not there (set ISOCAST_DATA to the data directory)",
-            off.display()
-        );
+    let Some(off) = data_file("bunny.off") else {
         return;
-    }
+    };
     let python = "/usr/bin/python3";
     let has_openvdb = std::process::Command::new(python)
         .args(["-c", "import pyopenvdb"])

@@ -4,9 +4,9 @@
 
 mod support;
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-use support::{broken_files_are_refused, isocast, tmp};
+use support::{broken_files_are_refused, data_file, depth_bits, isocast, scene_is_refused, tmp};
 
 /// The distance to a sphere of radius 9 around (12, 11, 10) on a 24 × 22 × 20 grid with
 /// spacing (1, 1.25, 0.8), in f32 as the primitive path samples it.
@@ -38,35 +38,23 @@ const CAMERA: &[&str] = &[
     "--width", "40", "--height", "30", "--eye", "50,40,35", "--target", "12,11,10",
 ];
 
-fn depth_of(dir: &Path, scene: &str) -> Vec<u32> {
-    let o = isocast(
-        &[
-            &["render", scene, "--depth", "d.pfm", "--out", "x.png"][..],
-            CAMERA,
-        ]
-        .concat(),
-        dir,
-    );
-    assert!(
-        o.status.success(),
-        "{scene}: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    let (_, _, _, d) = isocast::image::read_pfm(&dir.join("d.pfm")).unwrap();
-    d.iter().map(|x| x.to_bits()).collect()
+/// The sphere as a little-endian INR file `ball.inr` and as the primitive `prim.toml`.
+fn write_ball(d: &Path) {
+    let mut inr = inr_header("");
+    inr.extend(sphere_samples().iter().flat_map(|v| v.to_le_bytes()));
+    std::fs::write(d.join("ball.inr"), &inr).unwrap();
+    std::fs::write(d.join("prim.toml"), PRIMITIVE).unwrap();
 }
 
 #[test]
 fn volumes_render_what_the_primitive_renders() {
     let d = tmp("same");
-    let samples = sphere_samples();
-    let le: Vec<u8> = samples.iter().flat_map(|v| v.to_le_bytes()).collect();
-    let be: Vec<u8> = samples.iter().flat_map(|v| v.to_be_bytes()).collect();
-    let mut inr = inr_header("");
-    inr.extend_from_slice(&le);
-    std::fs::write(d.join("ball.inr"), &inr).unwrap();
+    write_ball(&d);
+    let be: Vec<u8> = sphere_samples()
+        .iter()
+        .flat_map(|v| v.to_be_bytes())
+        .collect();
     std::fs::write(d.join("ball.raw"), &be).unwrap();
-    std::fs::write(d.join("prim.toml"), PRIMITIVE).unwrap();
     std::fs::write(
         d.join("inr.toml"),
         "[fields]\nball = { file = \"ball.inr\" }\n",
@@ -77,13 +65,17 @@ fn volumes_render_what_the_primitive_renders() {
         "[fields]\nball = { file = \"ball.raw\", dims = [24, 22, 20], type = \"f32\", endian = \"big\", spacing = [1, 1.25, 0.8] }\n",
     )
     .unwrap();
-    let want = depth_of(&d, "prim.toml");
+    let want = depth_bits(&d, "prim.toml", CAMERA);
     assert!(
         want.iter().any(|&b| f32::from_bits(b).is_finite()),
         "the sphere is seen"
     );
-    assert_eq!(depth_of(&d, "inr.toml"), want, "INR volume");
-    assert_eq!(depth_of(&d, "raw.toml"), want, "big-endian raw volume");
+    assert_eq!(depth_bits(&d, "inr.toml", CAMERA), want, "INR volume");
+    assert_eq!(
+        depth_bits(&d, "raw.toml", CAMERA),
+        want,
+        "big-endian raw volume"
+    );
     // `inside = "above"` with iso flips the field: the complement seen from outside is the box
     // with a spherical hole, so the first hits move to the grid box's faces.
     std::fs::write(
@@ -91,7 +83,7 @@ fn volumes_render_what_the_primitive_renders() {
         "[fields]\nball = { file = \"ball.inr\", inside = \"above\" }\n",
     )
     .unwrap();
-    assert_ne!(depth_of(&d, "flip.toml"), want);
+    assert_ne!(depth_bits(&d, "flip.toml", CAMERA), want);
 }
 
 #[test]
@@ -140,19 +132,10 @@ fn broken_volume_files_exit_2_with_a_message() {
 
 #[test]
 fn the_skull_ct_scan_renders() {
-    let data = std::env::var("ISOCAST_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|_| PathBuf::from("../shared/data"));
-    let skull = data.join("skull.inr");
-    if !skull.exists() {
-        eprintln!(
-            "skipped: {} is not there (set ISOCAST_DATA to the data directory)",
-            skull.display()
-        );
+    let Some(skull) = data_file("skull.inr") else {
         return;
-    }
+    };
     let d = tmp("skull");
-    let skull = skull.canonicalize().unwrap();
     std::fs::write(
         d.join("skull.toml"),
         format!(
@@ -192,24 +175,19 @@ fn the_skull_ct_scan_renders() {
 #[test]
 fn a_file_keeps_its_geometry_under_a_grid_table() {
     let d = tmp("geometry");
-    let mut inr = inr_header("");
-    inr.extend(sphere_samples().iter().flat_map(|v| v.to_le_bytes()));
-    std::fs::write(d.join("ball.inr"), &inr).unwrap();
-    std::fs::write(d.join("prim.toml"), PRIMITIVE).unwrap();
+    write_ball(&d);
     std::fs::write(
         d.join("cell.toml"),
         "[grid]\ndims = [24, 22, 20]\ncell = 4\n[fields]\nball = { file = \"ball.inr\" }\n",
     )
     .unwrap();
-    assert_eq!(depth_of(&d, "cell.toml"), depth_of(&d, "prim.toml"));
-    std::fs::write(
-        d.join("clash.toml"),
-        "[grid]\ndims = [24, 22, 20]\nspacing = 2\n[fields]\nball = { file = \"ball.inr\" }\n",
-    )
-    .unwrap();
-    let o = isocast(&["render", "clash.toml"], &d);
-    assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("spacing"));
+    assert_eq!(
+        depth_bits(&d, "cell.toml", CAMERA),
+        depth_bits(&d, "prim.toml", CAMERA)
+    );
+    let text =
+        "[grid]\ndims = [24, 22, 20]\nspacing = 2\n[fields]\nball = { file = \"ball.inr\" }\n";
+    scene_is_refused(&d, "render", "clash.toml", text, "spacing");
 }
 
 /// Hostile inputs to the scene parser and the raw and INR readers: each exits 2 quickly with

@@ -336,18 +336,49 @@ pub fn tmp(name: &str) -> std::path::PathBuf {
     d
 }
 
+/// Writes the scene `{file}.toml` in `dir`, whose one field `v` is `{ key = "file" }` (`key`:
+/// `file` or `mesh`); returns the scene's name.
+pub fn one_field_scene(dir: &Path, key: &str, file: &str) -> String {
+    let scene = format!("{file}.toml");
+    let text = format!("[fields]\nv = {{ {key} = \"{file}\" }}\n");
+    std::fs::write(dir.join(&scene), text).unwrap();
+    scene
+}
+
+/// Writes `text` as the scene `name` in `dir` and runs `command` (`info`, `render`) on it: it
+/// must exit 2 with a message that says `word`.
+pub fn scene_is_refused(dir: &Path, command: &str, name: &str, text: &str, word: &str) {
+    std::fs::write(dir.join(name), text).unwrap();
+    let o = isocast(&[command, name], dir);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{name} ({text}): {err}");
+    assert!(
+        err.contains(word),
+        "{name} ({text}): expected \"{word}\" in: {err}"
+    );
+}
+
+/// Renders `scene` in `dir` with the command-line camera options `camera`; returns the bits of
+/// its depth map.
+pub fn depth_bits(dir: &Path, scene: &str, camera: &[&str]) -> Vec<u32> {
+    let args = ["render", scene, "--depth", "d.pfm", "--out", "x.png"];
+    let o = isocast(&[&args[..], camera].concat(), dir);
+    assert!(
+        o.status.success(),
+        "{scene}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let (_, _, _, d) = isocast::image::read_pfm(&dir.join("d.pfm")).unwrap();
+    d.iter().map(|x| x.to_bits()).collect()
+}
+
 /// Each `(file name, bytes, word)` as the one `file` field of a scene: `render` must exit 2
 /// within seconds, without a panic, with a message naming the file and saying `word`. Then a
 /// directory named like a `.{ext}` file in place of one.
 pub fn broken_files_are_refused(d: &Path, cases: &[(&str, Vec<u8>, &str)], ext: &str) {
     for (name, bytes, word) in cases {
         std::fs::write(d.join(name), bytes).unwrap();
-        let scene = format!("{name}.toml");
-        std::fs::write(
-            d.join(&scene),
-            format!("[fields]\nv = {{ file = \"{name}\" }}\n"),
-        )
-        .unwrap();
+        let scene = one_field_scene(d, "file", name);
         let start = std::time::Instant::now();
         let o = isocast(&["render", &scene, "--width", "8", "--height", "8"], d);
         let err = String::from_utf8_lossy(&o.stderr);
@@ -361,14 +392,8 @@ pub fn broken_files_are_refused(d: &Path, cases: &[(&str, Vec<u8>, &str)], ext: 
     }
     let dir = format!("dir.{ext}");
     std::fs::create_dir_all(d.join(&dir)).unwrap();
-    std::fs::write(
-        d.join("dir.toml"),
-        format!("[fields]\nv = {{ file = \"{dir}\" }}\n"),
-    )
-    .unwrap();
-    let o = isocast(&["render", "dir.toml"], d);
-    assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("directory"));
+    let text = format!("[fields]\nv = {{ file = \"{dir}\" }}\n");
+    scene_is_refused(d, "render", "dir.toml", &text, "directory");
 }
 
 /// The real data's directory: `ISOCAST_DATA`, default `../shared/data` from the crate root.
@@ -376,6 +401,12 @@ pub fn data_dir() -> PathBuf {
     std::env::var("ISOCAST_DATA")
         .map(PathBuf::from)
         .unwrap_or_else(|_| PathBuf::from("../shared/data"))
+}
+
+/// The data directory's `file` as a canonical path, or `None` (the calling test skips) when it
+/// is not there.
+pub fn data_file(file: &str) -> Option<PathBuf> {
+    has_data(file).then(|| data_dir().join(file).canonicalize().unwrap())
 }
 
 /// Whether the data directory holds `file`; if not, prints why the calling test skips.
