@@ -50,106 +50,63 @@ fn look(eye: [f64; 3], target: [f64; 3], fov: f64) -> CameraSpec {
     }
 }
 
+/// A sphere of `radius` around `center` on a `dims`³ grid.
+fn ball(dims: u32, center: [f64; 3], radius: f64) -> Scene {
+    let [x, y, z] = center;
+    parse(&format!(
+        "[grid]\ndims = [{dims}, {dims}, {dims}]\n[fields]\n\
+         ball = {{ sphere = {{ center = [{x}, {y}, {z}], radius = {radius} }} }}\n"
+    ))
+}
+
+/// The CSG expression `csg` over `fields` (the lines of the `[fields]` table) on a 32³ grid.
+fn csg_on_32(csg: &str, fields: &str) -> Scene {
+    parse(&format!(
+        "csg = \"{csg}\"\n[grid]\ndims = [32, 32, 32]\n[fields]\n{fields}"
+    ))
+}
+
 /// The failure cases: a scene and a camera each.
 fn failure_cases() -> Vec<(&'static str, Scene, CameraSpec)> {
     let sphere = builtin("sphere");
-    let one_cell = parse(
-        r#"
-[grid]
-dims = [5, 5, 5]
-[fields]
-ball = { sphere = { center = [2.1, 1.9, 2.2], radius = 1.3 } }
-"#,
-    );
-    let empty = parse(
-        r#"
-[grid]
-dims = [32, 32, 32]
-[fields]
-ball = { sphere = { center = [80, 80, 80], radius = 5 } }
-"#,
-    );
+    let one_cell = ball(5, [2.1, 1.9, 2.2], 1.3);
+    let empty = ball(32, [80.0, 80.0, 80.0], 5.0);
     // Faces exactly on grid planes: node values are exactly 0 there.
-    let on_nodes = parse(
+    let on_nodes = csg_on_32(
+        "block - wall",
         r#"
-csg = "block - wall"
-[grid]
-dims = [32, 32, 32]
-[fields]
 block = { box = { min = [8, 8, 8], max = [24, 24, 24] } }
 wall = { plane = { point = [16, 0, 0], normal = [-1, 0, 0] } }
 "#,
     );
     // Two thin rods whose sampled fields dip below zero for a stretch shorter than a voxel:
     // rays across them cross the surface twice inside one voxel.
-    let rods = parse(
+    let rods = csg_on_32(
+        "a | b",
         r#"
-csg = "a | b"
-[grid]
-dims = [32, 32, 32]
-[fields]
 a = { cylinder = { center = [16.0, 16.0, 16], axis = [0, 0, 1], radius = 0.62 } }
 b = { cylinder = { center = [10.5, 21.0, 16], axis = [0, 0, 1], radius = 0.75 } }
 "#,
     );
-    vec![
-        (
-            "thin-sheet",
-            builtin("thin-sheet"),
-            look([80.0, 70.0, 120.0], [32.0, 32.0, 32.0], 40.0),
-        ),
+    let along_z = builtin("sphere-minus-cylinders");
+    let eye_in_grid = builtin("box-minus-sphere");
+    // One case a line: name, scene, camera (eye, target, vertical field of view).
+    #[rustfmt::skip]
+    let cases = vec![
+        ("thin-sheet", builtin("thin-sheet"), look([80.0, 70.0, 120.0], [32.0, 32.0, 32.0], 40.0)),
         // The limb of the sphere, close up: rays graze the surface.
-        (
-            "grazing",
-            sphere.clone(),
-            look([32.0, 52.2, 140.0], [32.0, 52.2, 32.0], 3.0),
-        ),
-        (
-            "rods",
-            rods,
-            look([16.0, 16.0, 80.0], [16.0, 16.0, 16.0], 30.0),
-        ),
-        (
-            "thin-plate",
-            thin_plate(),
-            look([70.0, 20.0, 22.0], [18.0, 16.0, 16.0], 30.0),
-        ),
-        (
-            "along-x",
-            sphere.clone(),
-            look([-60.0, 32.0, 32.0], [32.0, 32.0, 32.0], 40.0),
-        ),
-        (
-            "along-z",
-            builtin("sphere-minus-cylinders"),
-            look([32.0, 32.0, -70.0], [32.0, 32.0, 32.0], 40.0),
-        ),
-        (
-            "eye-in-grid",
-            builtin("box-minus-sphere"),
-            look([6.0, 7.0, 5.0], [32.0, 32.0, 32.0], 60.0),
-        ),
-        (
-            "eye-in-solid",
-            sphere.clone(),
-            look([30.0, 33.0, 31.0], [0.0, 32.0, 32.0], 60.0),
-        ),
-        (
-            "on-nodes",
-            on_nodes,
-            look([-20.0, 40.0, 60.0], [16.0, 16.0, 16.0], 40.0),
-        ),
-        (
-            "one-cell",
-            one_cell,
-            look([9.0, 7.0, 11.0], [2.0, 2.0, 2.0], 40.0),
-        ),
-        (
-            "no-cells",
-            empty,
-            look([16.0, 16.0, 80.0], [16.0, 16.0, 16.0], 60.0),
-        ),
-    ]
+        ("grazing", sphere.clone(), look([32.0, 52.2, 140.0], [32.0, 52.2, 32.0], 3.0)),
+        ("rods", rods, look([16.0, 16.0, 80.0], [16.0, 16.0, 16.0], 30.0)),
+        ("thin-plate", thin_plate(), look([70.0, 20.0, 22.0], [18.0, 16.0, 16.0], 30.0)),
+        ("along-x", sphere.clone(), look([-60.0, 32.0, 32.0], [32.0, 32.0, 32.0], 40.0)),
+        ("along-z", along_z, look([32.0, 32.0, -70.0], [32.0, 32.0, 32.0], 40.0)),
+        ("eye-in-grid", eye_in_grid, look([6.0, 7.0, 5.0], [32.0, 32.0, 32.0], 60.0)),
+        ("eye-in-solid", sphere, look([30.0, 33.0, 31.0], [0.0, 32.0, 32.0], 60.0)),
+        ("on-nodes", on_nodes, look([-20.0, 40.0, 60.0], [16.0, 16.0, 16.0], 40.0)),
+        ("one-cell", one_cell, look([9.0, 7.0, 11.0], [2.0, 2.0, 2.0], 40.0)),
+        ("no-cells", empty, look([16.0, 16.0, 80.0], [16.0, 16.0, 16.0], 60.0)),
+    ];
+    cases
 }
 
 /// A plate 0.2 voxel thick around the node plane x = 18, mid-cell: the sampled field is negative only

@@ -3,12 +3,25 @@
 
 mod support;
 
+use std::path::Path;
 use std::process::Output;
 
 use support::{isocast, tmp};
 
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// Runs the binary in `dir` with `args` split at white space; it must succeed.
+fn run_ok(dir: &Path, args: &str) -> Output {
+    let o = isocast(&args.split_whitespace().collect::<Vec<_>>(), dir);
+    assert!(o.status.success(), "{args}: {}", stderr(&o));
+    o
+}
+
+/// What a successful run prints.
+fn stdout_of(dir: &Path, args: &str) -> String {
+    String::from_utf8(run_ok(dir, args).stdout).unwrap()
 }
 
 /// Status 2, a message that mentions each of `words`, and no panic.
@@ -32,28 +45,11 @@ fn refused(o: &Output, words: &[&str]) {
 #[test]
 fn render_writes_the_three_files_and_stats() {
     let d = tmp("render");
-    let o = isocast(
-        &[
-            "render",
-            "box-minus-sphere",
-            "--width",
-            "48",
-            "--height",
-            "32",
-            "--out",
-            "a.png",
-            "--depth",
-            "d.pfm",
-            "--normals",
-            "n.pfm",
-            "--stats",
-            "--threads",
-            "1",
-        ],
+    let line = stdout_of(
         &d,
+        "render box-minus-sphere --width 48 --height 32 --out a.png --depth d.pfm \
+         --normals n.pfm --stats --threads 1",
     );
-    assert!(o.status.success(), "{}", stderr(&o));
-    let line = String::from_utf8(o.stdout).unwrap();
     assert_eq!(line.lines().count(), 1, "one JSON line: {line}");
     let v: serde_json::Value = serde_json::from_str(line.trim()).unwrap();
     for key in [
@@ -119,26 +115,11 @@ fn render_writes_the_three_files_and_stats() {
 #[test]
 fn render_writes_each_packets_time_over_its_pixels() {
     let d = tmp("time-map");
-    let o = isocast(
-        &[
-            "render",
-            "box-minus-sphere",
-            "--width",
-            "48",
-            "--height",
-            "32",
-            "--fov",
-            "20",
-            "--depth",
-            "d.pfm",
-            "--time-map",
-            "t.pfm",
-            "--threads",
-            "1",
-        ],
+    run_ok(
         &d,
+        "render box-minus-sphere --width 48 --height 32 --fov 20 --depth d.pfm \
+         --time-map t.pfm --threads 1",
     );
-    assert!(o.status.success(), "{}", stderr(&o));
     let (_, _, _, depth) = isocast::image::read_pfm(&d.join("d.pfm")).unwrap();
     let (w, h, c, time) = isocast::image::read_pfm(&d.join("t.pfm")).unwrap();
     assert_eq!((w, h, c), (48, 32, 1));
@@ -177,8 +158,7 @@ fn render_writes_each_packets_time_over_its_pixels() {
 #[test]
 fn render_without_a_scene_draws_the_default_to_isocast_png() {
     let d = tmp("default");
-    let o = isocast(&["render", "--width", "32", "--height", "24"], &d);
-    assert!(o.status.success(), "{}", stderr(&o));
+    run_ok(&d, "render --width 32 --height 24");
     assert!(d.join("isocast.png").exists());
 }
 
@@ -190,48 +170,13 @@ fn every_render_option_is_accepted() {
         "[grid]\ndims = [32, 32, 32]\n[fields]\nball = { sphere = { center = [16, 16, 16], radius = 9 } }\n",
     )
     .unwrap();
-    let o = isocast(
-        &[
-            "render",
-            "one.toml",
-            "--width",
-            "40",
-            "--height",
-            "30",
-            "--eye",
-            "60,50,70",
-            "--target",
-            "16,16,16",
-            "--up",
-            "0,1,0",
-            "--fov",
-            "35",
-            "--iso",
-            "-2",
-            "--cell",
-            "3",
-            "--traversal",
-            "linear",
-            "--leaf-cells",
-            "2",
-            "--samples",
-            "6",
-            "--refine",
-            "bisect",
-            "--normal-method",
-            "central",
-            "--threads",
-            "2",
-            "--shadows",
-            "--shade",
-            "depth",
-            "--stats",
-        ],
+    let out = stdout_of(
         &d,
+        "render one.toml --width 40 --height 30 --eye 60,50,70 --target 16,16,16 --up 0,1,0 \
+         --fov 35 --iso -2 --cell 3 --traversal linear --leaf-cells 2 --samples 6 \
+         --refine bisect --normal-method central --threads 2 --shadows --shade depth --stats",
     );
-    assert!(o.status.success(), "{}", stderr(&o));
-    let v: serde_json::Value =
-        serde_json::from_str(String::from_utf8(o.stdout).unwrap().trim()).unwrap();
+    let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
     // The old name `linear` is the structure `linear` walked one ray at a time; leaves mean
     // nothing to it.
     assert_eq!(v["traversal"], "single");
@@ -242,22 +187,17 @@ fn every_render_option_is_accepted() {
     assert_eq!(v["leaf_cells"], 0);
     assert_eq!(v["tree_nodes"], 0);
     for r in ["none", "secant"] {
-        let o = isocast(
-            &[
-                "render", "one.toml", "--width", "8", "--height", "8", "--refine", r,
-            ],
+        run_ok(
             &d,
+            &format!("render one.toml --width 8 --height 8 --refine {r}"),
         );
-        assert!(o.status.success(), "{}", stderr(&o));
     }
 }
 
 #[test]
 fn listing_commands_work() {
     let d = tmp("lists");
-    let o = isocast(&["scenes"], &d);
-    assert!(o.status.success());
-    let s = String::from_utf8(o.stdout).unwrap();
+    let s = stdout_of(&d, "scenes");
     for name in [
         "sphere",
         "box-minus-sphere",
@@ -271,9 +211,7 @@ fn listing_commands_work() {
             "scenes lists {name}"
         );
     }
-    let o = isocast(&["variants"], &d);
-    assert!(o.status.success());
-    let s = String::from_utf8(o.stdout).unwrap();
+    let s = stdout_of(&d, "variants");
     // One line per choice: KIND NAME DESCRIPTION.
     let pairs: Vec<(&str, &str)> = s
         .lines()
@@ -316,16 +254,12 @@ fn listing_commands_work() {
     ] {
         assert!(s.contains(want), "variants lists {want}");
     }
-    let o = isocast(&["info", "drilled-blocks"], &d);
-    assert!(o.status.success());
-    let s = String::from_utf8(o.stdout).unwrap();
+    let s = stdout_of(&d, "info drilled-blocks");
     assert!(
         s.contains("cells") && s.contains("accel        kd:") && s.contains("memory"),
         "{s}"
     );
-    let o = isocast(&["info", "drilled-blocks", "--accel", "linear"], &d);
-    assert!(o.status.success());
-    let s = String::from_utf8(o.stdout).unwrap();
+    let s = stdout_of(&d, "info drilled-blocks --accel linear");
     assert!(s.contains("--leaf-cells means nothing"), "{s}");
 }
 
@@ -516,29 +450,13 @@ fn bad_input_exits_2_with_a_message() {
 fn accuracy_writes_the_table_the_chart_and_the_rows() {
     let d = tmp("accuracy");
     for chart in ["chart.png", "chart.svg"] {
-        let o = isocast(
-            &[
-                "accuracy",
-                "thin-sheet",
-                "--refine",
-                "secant,exact",
-                "--samples",
-                "4,10",
-                "--width",
-                "24",
-                "--height",
-                "16",
-                "--repeat",
-                "1",
-                "--out",
-                chart,
-                "--csv",
-                "rows.csv",
-            ],
+        let table = stdout_of(
             &d,
+            &format!(
+                "accuracy thin-sheet --refine secant,exact --samples 4,10 --width 24 \
+                 --height 16 --repeat 1 --out {chart} --csv rows.csv"
+            ),
         );
-        assert!(o.status.success(), "{}", stderr(&o));
-        let table = String::from_utf8(o.stdout).unwrap();
         assert!(table.contains("exact gradient") && table.contains("secant 4 gradient"));
         let meta = std::fs::metadata(d.join(chart)).expect("the chart is written");
         assert!(meta.len() > 1000, "{chart} is {} bytes", meta.len());
@@ -556,30 +474,11 @@ fn accuracy_writes_the_table_the_chart_and_the_rows() {
 #[test]
 fn bench_sweeps_every_combination_and_writes_the_rows() {
     let d = tmp("bench");
-    let o = isocast(
-        &[
-            "bench",
-            "sphere",
-            "box-minus-sphere",
-            "--traversal",
-            "kd,packet",
-            "--threads",
-            "1,2",
-            "--width",
-            "32",
-            "--height",
-            "24",
-            "--repeat",
-            "3",
-            "--csv",
-            "rows.csv",
-            "--json",
-            "rows.json",
-        ],
+    let table = stdout_of(
         &d,
+        "bench sphere box-minus-sphere --traversal kd,packet --threads 1,2 --width 32 \
+         --height 24 --repeat 3 --csv rows.csv --json rows.json",
     );
-    assert!(o.status.success(), "{}", stderr(&o));
-    let table = String::from_utf8(o.stdout).unwrap();
     assert!(table.starts_with("machine: "), "{table}");
     // Two scenes × two variants × two thread counts: eight rows under the header.
     let rows: Vec<&str> = table
@@ -675,28 +574,11 @@ fn bench_sweeps_every_combination_and_writes_the_rows() {
 #[test]
 fn bench_sweeps_structures() {
     let d = tmp("bench-accel");
-    let o = isocast(
-        &[
-            "bench",
-            "box-minus-sphere",
-            "--accel",
-            "kd,linear",
-            "--traversal",
-            "single,packet",
-            "--threads",
-            "1",
-            "--width",
-            "24",
-            "--height",
-            "16",
-            "--repeat",
-            "1",
-            "--csv",
-            "rows.csv",
-        ],
+    run_ok(
         &d,
+        "bench box-minus-sphere --accel kd,linear --traversal single,packet --threads 1 \
+         --width 24 --height 16 --repeat 1 --csv rows.csv",
     );
-    assert!(o.status.success(), "{}", stderr(&o));
     let mut csv = csv::Reader::from_path(d.join("rows.csv")).expect("the CSV is written");
     let header = csv.headers().unwrap().clone();
     let col = |name: &str| header.iter().position(|h| h == name).unwrap();

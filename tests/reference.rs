@@ -6,7 +6,20 @@
 
 mod support;
 
+use glam::DVec3;
+use isocast::ray::Camera;
+use isocast::scene::{CameraSpec, Scene};
 use support::*;
+
+/// The built-in scenes held to the bounds (`thin-sheet`, thinner than a voxel, is pinned on its
+/// own below).
+const SCENES: [&str; 5] = [
+    "sphere",
+    "box-minus-sphere",
+    "drilled-blocks",
+    "sphere-minus-cylinders",
+    "diagonal",
+];
 
 fn check(label: &str, c: &Comparison) {
     eprintln!("{label}: {c:?}");
@@ -40,13 +53,7 @@ fn check(label: &str, c: &Comparison) {
 #[test]
 fn builtin_scenes_match_exact_intersections() {
     let mut rng = Rng::new(7);
-    for name in [
-        "sphere",
-        "box-minus-sphere",
-        "drilled-blocks",
-        "sphere-minus-cylinders",
-        "diagonal",
-    ] {
+    for name in SCENES {
         let scene = builtin(name);
         let iso = build(&scene);
         let opts = options(40, 30, "single");
@@ -115,12 +122,23 @@ fn thin_sheet_is_partly_missed_by_fixed_sampling() {
     );
 }
 
+/// A 33×33 camera looking along `dir` at the centre of the 64³ grid.
+fn axis_camera(scene: &Scene, dir: DVec3, up: DVec3) -> Camera {
+    // 117.3 rather than a round distance: at 120 a whole row of rays meets the box's edges
+    // exactly, where hit or miss is a tie of the closed solid's boundary.
+    let spec = CameraSpec {
+        eye: DVec3::splat(32.0) - dir * 117.3,
+        target: DVec3::splat(32.0),
+        up,
+        fov_y: 40.0,
+    };
+    camera_for(scene, Some(&spec), 33, 33)
+}
+
 /// Cameras looking exactly along the axes through the grid centre: many rays run along grid
 /// and split planes, and the middle one has two zero direction components.
 #[test]
 fn axis_aligned_views_match_exact_intersections() {
-    use glam::DVec3;
-    use isocast::scene::CameraSpec;
     for name in [
         "sphere",
         "box-minus-sphere",
@@ -135,15 +153,7 @@ fn axis_aligned_views_match_exact_intersections() {
             (DVec3::Z, DVec3::Y),
             (DVec3::NEG_X, DVec3::Y),
         ] {
-            // 117.3 rather than a round distance: at 120 a whole row of rays meets the box's
-            // edges exactly, where hit or miss is a tie of the closed solid's boundary.
-            let spec = CameraSpec {
-                eye: DVec3::splat(32.0) - dir * 117.3,
-                target: DVec3::splat(32.0),
-                up,
-                fov_y: 40.0,
-            };
-            let cam = camera_for(&scene, Some(&spec), 33, 33);
+            let cam = axis_camera(&scene, dir, up);
             for v in ["single", "packet", "hybrid"] {
                 let c = compare(
                     &scene,
@@ -173,13 +183,7 @@ fn float64_reference_matches_exact_intersections() {
         counters: Default::default(),
     };
     let mut rng = Rng::new(31);
-    for name in [
-        "sphere",
-        "box-minus-sphere",
-        "drilled-blocks",
-        "sphere-minus-cylinders",
-        "diagonal",
-    ] {
+    for name in SCENES {
         let scene = builtin(name);
         let cam = camera_for(&scene, None, 40, 30);
         let frame = as_frame(isocast::reference::render(&scene, &cam));

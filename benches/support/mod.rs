@@ -57,13 +57,12 @@ pub fn primary_packets(iso: &Isosurface, camera: &Camera) -> Vec<RayPacket> {
                 }
                 let g = camera.ray(x, y).to_grid(&grid.frame);
                 rays[l] = g;
-                if let Some((enter, exit, _)) = clip_box(g.origin, g.dir, Vec3::ZERO, max) {
-                    let start = enter.max(0.0);
-                    if start <= exit {
-                        t0[l] = start;
-                        t1[l] = exit;
-                        valid |= 1 << l;
-                    }
+                let range = clip_box(g.origin, g.dir, Vec3::ZERO, max)
+                    .map(|(enter, exit, _)| (enter.max(0.0), exit))
+                    .filter(|(start, exit)| start <= exit);
+                if let Some((start, exit)) = range {
+                    (t0[l], t1[l]) = (start, exit);
+                    valid |= 1 << l;
                 }
             }
             let p = RayPacket::with_ranges(&rays, t0, t1, valid);
