@@ -1123,22 +1123,12 @@ fn packets_match_single_rays_on_random_scenes() {
         let scene = parse(&random_scene_toml(&mut rng));
         let iso = build_with(&scene, [1, 2, 4, 8][k % 4]);
         let s = settings_for(k);
-        let spec = random_camera(&mut rng, &scene);
-        hits += check_frame(
-            &format!("random scene {k} {spec:?}"),
-            &iso,
-            &scene,
-            Some(&spec),
-            &s,
-        );
-        let spec = inside_camera(&mut rng);
-        hits += check_frame(
-            &format!("random scene {k} inside {spec:?}"),
-            &iso,
-            &scene,
-            Some(&spec),
-            &s,
-        );
+        // A camera outside the grid, then one inside it.
+        let outside = random_camera(&mut rng, &scene);
+        for (at, spec) in [("", outside), ("inside ", inside_camera(&mut rng))] {
+            let label = format!("random scene {k} {at}{spec:?}");
+            hits += check_frame(&label, &iso, &scene, Some(&spec), &s);
+        }
     }
     assert!(hits > 5_000, "{hits} hits");
 }
