@@ -371,6 +371,19 @@ fn bad_input_exits_2_with_a_message() {
         "bad_spacing.toml",
         "[grid]\ndims = [8, 8, 8]\nspacing = [1, 0, 1]\n[fields]\na = { sphere = { center = [4, 4, 4], radius = 2 } }\n",
     );
+    // Values of the wrong type or word: the message names the key, as the scene spells it.
+    w(
+        "wrong_type.toml",
+        "[grid]\ndims = [8, 8, 8]\n[fields]\na = { sphere = { center = [4, 4, 4], radius = \"two\" } }\n",
+    );
+    w(
+        "bad_inside.toml",
+        "[grid]\ndims = [8, 8, 8]\n[fields]\na = { sphere = { center = [4, 4, 4], radius = 2 }, inside = \"sideways\" }\n",
+    );
+    w(
+        "bad_light.toml",
+        "[grid]\ndims = [8, 8, 8]\n[fields]\na = { sphere = { center = [4, 4, 4], radius = 2 } }\n[[light]]\nposition = [1, 2, 3]\n[[light]]\nposition = \"up\"\n",
+    );
     std::fs::create_dir_all(d.join("adir.toml")).unwrap();
 
     let cases: &[(&[&str], &[&str])] = &[
@@ -381,7 +394,7 @@ fn bad_input_exits_2_with_a_message() {
         ),
         (
             &["render", "unknown_key.toml"],
-            &["unknown_key.toml", "colour"],
+            &["unknown_key.toml", "grid.colour"],
         ),
         (&["render", "bad_csg.toml"], &["bad_csg.toml", ":1", "nope"]),
         (&["render", "no_grid.toml"], &["no_grid.toml", "grid"]),
@@ -403,7 +416,28 @@ fn bad_input_exits_2_with_a_message() {
         ),
         (&["render", "short_raw.toml"], &["short_raw.toml", "bytes"]),
         (&["render", "huge_raw.toml"], &["huge_raw.toml", "memory"]),
-        (&["render", "bad_type.toml"], &["bad_type.toml", "f16"]),
+        (
+            &["render", "bad_type.toml"],
+            &["bad_type.toml", "fields.v.type", "f16"],
+        ),
+        (
+            &["render", "wrong_type.toml"],
+            &["wrong_type.toml", ":4", "fields.a.sphere.radius", "\"two\""],
+        ),
+        (
+            &["render", "bad_inside.toml"],
+            &[
+                "bad_inside.toml",
+                ":4",
+                "fields.a.inside",
+                "sideways",
+                "above",
+            ],
+        ),
+        (
+            &["render", "bad_light.toml"],
+            &["bad_light.toml", ":8", "light.position"],
+        ),
         (&["render", "zero_dims.toml"], &["zero_dims.toml", "dims"]),
         (
             &["render", "bad_spacing.toml"],

@@ -19,7 +19,9 @@ pub struct Volume {
     pub data: Vec<f32>,
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// A raw file's sample type, as a scene names it (`u8`, `u16`, `i16`, `f32`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum SampleType {
     U8,
     U16,
@@ -28,16 +30,6 @@ pub enum SampleType {
 }
 
 impl SampleType {
-    pub fn parse(s: &str) -> Option<Self> {
-        Some(match s {
-            "u8" => SampleType::U8,
-            "u16" => SampleType::U16,
-            "i16" => SampleType::I16,
-            "f32" => SampleType::F32,
-            _ => return None,
-        })
-    }
-
     pub fn bytes(self) -> u64 {
         match self {
             SampleType::U8 => 1,
