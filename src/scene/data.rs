@@ -1,6 +1,6 @@
 //! The data scenes: named scenes over the published scans and meshes (`scripts/fetch-data.sh`
-//! fetches them), written in the scene format like the built-ins, with cameras, lights and
-//! materials chosen for each. Their file paths are relative to the data directory, which is
+//! fetches them), written in the scene format like the built-ins (`data/NAME.toml`, compiled
+//! in, each opening with its description), with cameras, lights and materials chosen for each. Their file paths are relative to the data directory, which is
 //! found by `locate`: `ISOCAST_DATA` if it is set (and then only there), else `data/` under the
 //! current directory, else `data/` in the source tree the binary was built from (so `cargo run`
 //! finds the data from any directory). A missing file is an error that says which file, where
@@ -16,6 +16,17 @@ pub struct DataScene {
     /// The file the scene reads, relative to the data directory.
     pub file: &'static str,
     pub toml: &'static str,
+}
+
+impl DataScene {
+    const fn new(name: &'static str, file: &'static str, toml: &'static str) -> DataScene {
+        DataScene {
+            name,
+            about: super::builtin::description(toml),
+            file,
+            toml,
+        }
+    }
 }
 
 pub fn find(name: &str) -> Option<&'static DataScene> {
@@ -69,108 +80,16 @@ fn missing(scene: &DataScene, dirs: &[PathBuf]) -> Error {
 }
 
 pub static DATA_SCENES: &[DataScene] = &[
-    DataScene {
-        name: "dragon",
-        about: "the Stanford dragon (res2, 202,520 triangles) as a signed distance at 128 (Dragon128s)",
-        file: "dragon_res2.ply.gz",
-        toml: r#"
-[fields]
-dragon = { mesh = "dragon_res2.ply.gz", resolution = 128 }
-[camera]
-eye = [0.18, 0.271, 0.265]
-target = [-0.0058, 0.118, -0.0046]
-up = [0, 1, 0]
-fov_y = 40
-[[light]]
-position = [-0.2, 0.6, 0.5]
-color = [1, 1, 1]
-[[light]]
-position = [0.6, 0.1, -0.1]
-color = [0.3, 0.32, 0.35]
-[material]
-color = [0.3, 0.62, 0.4]
-ambient = 0.15
-diffuse = 0.8
-specular = 0.4
-shininess = 40
-"#,
-    },
-    DataScene {
-        name: "bunny",
-        about: "the Stanford bunny, closed version (75,408 triangles), as a signed distance at 128",
-        file: "bunny.off",
-        toml: r#"
-[fields]
-bunny = { mesh = "bunny.off", resolution = 128 }
-[camera]
-eye = [1.08, 0.78, 1.56]
-target = [0.0, -0.02, 0.0]
-up = [0, 1, 0]
-fov_y = 40
-[[light]]
-position = [-1.2, 3.0, 2.2]
-color = [1, 1, 1]
-[[light]]
-position = [3.0, 0.2, -0.5]
-color = [0.3, 0.3, 0.32]
-[material]
-color = [0.85, 0.74, 0.6]
-ambient = 0.15
-diffuse = 0.8
-specular = 0.25
-shininess = 24
-"#,
-    },
-    DataScene {
-        name: "skull",
-        about: "a CT scan of a human skull (64³, bone above 2.9), seen from the front left",
-        file: "skull.inr",
-        toml: r#"
-[fields]
-scan = { file = "skull.inr", iso = 2.9, inside = "above" }
-[camera]
-eye = [420, -440, 200]
-target = [124, 124, 105]
-up = [0, 0, 1]
-fov_y = 34
-[[light]]
-position = [-200, -700, 700]
-color = [1, 1, 1]
-[[light]]
-position = [900, -100, 100]
-color = [0.3, 0.3, 0.3]
-[material]
-color = [0.92, 0.88, 0.78]
-ambient = 0.15
-diffuse = 0.8
-specular = 0.2
-shininess = 16
-"#,
-    },
-    DataScene {
-        name: "engine",
-        about: "an industrial CT scan of an engine block (256 x 256 x 110, metal above 80)",
-        file: "engine.256x256x110.u8",
-        toml: r#"
-[fields]
-scan = { file = "engine.256x256x110.u8", dims = [256, 256, 110], type = "u8", iso = 80, inside = "above" }
-[camera]
-eye = [-230, -300, 380]
-target = [127, 127, 50]
-up = [0, 0, 1]
-fov_y = 37
-[[light]]
-position = [-600, 0, 900]
-color = [1, 1, 1]
-[[light]]
-position = [300, -900, 100]
-color = [0.35, 0.35, 0.38]
-[material]
-color = [0.72, 0.74, 0.78]
-ambient = 0.12
-diffuse = 0.75
-specular = 0.5
-shininess = 48
-"#,
-    },
+    DataScene::new(
+        "dragon",
+        "dragon_res2.ply.gz",
+        include_str!("data/dragon.toml"),
+    ),
+    DataScene::new("bunny", "bunny.off", include_str!("data/bunny.toml")),
+    DataScene::new("skull", "skull.inr", include_str!("data/skull.toml")),
+    DataScene::new(
+        "engine",
+        "engine.256x256x110.u8",
+        include_str!("data/engine.toml"),
+    ),
 ];

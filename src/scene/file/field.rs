@@ -7,6 +7,8 @@
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 
+use glam::DVec3;
+
 use super::doc::{Endian, FieldDoc, Inside, LAYOUT_KEYS, PrimitiveDoc, SOURCE_KEYS, SourceDoc};
 use super::{Ctx, dims, finite, positive, spacing, unit};
 use crate::error::{Error, Result};
@@ -30,6 +32,20 @@ impl At<'_> {
 
     fn err(&self, msg: impl Into<String>) -> Error {
         self.cx.err(self.span.clone(), msg)
+    }
+
+    /// The point `v` at key `k`, which must be finite.
+    fn point(&self, k: &str, v: [f64; 3]) -> Result<DVec3> {
+        finite(self.cx, &self.span, &self.key(k), &v)?;
+        Ok(DVec3::from_array(v))
+    }
+
+    fn positive(&self, k: &str, v: f64) -> Result<f64> {
+        positive(self.cx, &self.span, &self.key(k), v)
+    }
+
+    fn unit(&self, k: &str, v: [f64; 3]) -> Result<DVec3> {
+        unit(self.cx, &self.span, &self.key(k), v)
     }
 
     /// Refuses the first of the layout keys `names` the field sets, saying `why`.
@@ -159,56 +175,38 @@ pub fn read(
 }
 
 fn primitive(at: &At, p: PrimitiveDoc) -> Result<Primitive> {
-    let (cx, span) = (at.cx, &at.span);
-    let key = |k: &str| at.key(k);
     Ok(match p {
-        PrimitiveDoc::Sphere(s) => {
-            finite(cx, span, &key("sphere.center"), &s.center)?;
-            Primitive::Sphere {
-                center: glam::DVec3::from_array(s.center),
-                radius: positive(cx, span, &key("sphere.radius"), s.radius)?,
-            }
-        }
+        PrimitiveDoc::Sphere(s) => Primitive::Sphere {
+            center: at.point("sphere.center", s.center)?,
+            radius: at.positive("sphere.radius", s.radius)?,
+        },
         PrimitiveDoc::Box(b) => {
-            finite(cx, span, &key("box.min"), &b.min)?;
-            finite(cx, span, &key("box.max"), &b.max)?;
-            if (0..3).any(|i| b.min[i] >= b.max[i]) {
-                let msg = format!("{}: min must be below max on every axis", key("box"));
+            let (min, max) = (at.point("box.min", b.min)?, at.point("box.max", b.max)?);
+            if min.cmpge(max).any() {
+                let msg = format!("{}: min must be below max on every axis", at.key("box"));
                 return Err(at.err(msg));
             }
-            Primitive::Box {
-                min: glam::DVec3::from_array(b.min),
-                max: glam::DVec3::from_array(b.max),
-            }
+            Primitive::Box { min, max }
         }
-        PrimitiveDoc::Cylinder(c) => {
-            finite(cx, span, &key("cylinder.center"), &c.center)?;
-            Primitive::Cylinder {
-                center: glam::DVec3::from_array(c.center),
-                axis: unit(cx, span, &key("cylinder.axis"), c.axis)?,
-                radius: positive(cx, span, &key("cylinder.radius"), c.radius)?,
-                height: match c.height {
-                    None => None,
-                    Some(h) => Some(positive(cx, span, &key("cylinder.height"), h)?),
-                },
-            }
-        }
-        PrimitiveDoc::Plane(p) => {
-            finite(cx, span, &key("plane.point"), &p.point)?;
-            Primitive::Plane {
-                point: glam::DVec3::from_array(p.point),
-                normal: unit(cx, span, &key("plane.normal"), p.normal)?,
-            }
-        }
-        PrimitiveDoc::Torus(t) => {
-            finite(cx, span, &key("torus.center"), &t.center)?;
-            Primitive::Torus {
-                center: glam::DVec3::from_array(t.center),
-                axis: unit(cx, span, &key("torus.axis"), t.axis)?,
-                major: positive(cx, span, &key("torus.major"), t.major)?,
-                minor: positive(cx, span, &key("torus.minor"), t.minor)?,
-            }
-        }
+        PrimitiveDoc::Cylinder(c) => Primitive::Cylinder {
+            center: at.point("cylinder.center", c.center)?,
+            axis: at.unit("cylinder.axis", c.axis)?,
+            radius: at.positive("cylinder.radius", c.radius)?,
+            height: c
+                .height
+                .map(|h| at.positive("cylinder.height", h))
+                .transpose()?,
+        },
+        PrimitiveDoc::Plane(p) => Primitive::Plane {
+            point: at.point("plane.point", p.point)?,
+            normal: at.unit("plane.normal", p.normal)?,
+        },
+        PrimitiveDoc::Torus(t) => Primitive::Torus {
+            center: at.point("torus.center", t.center)?,
+            axis: at.unit("torus.axis", t.axis)?,
+            major: at.positive("torus.major", t.major)?,
+            minor: at.positive("torus.minor", t.minor)?,
+        },
     })
 }
 
@@ -250,7 +248,7 @@ fn read_mesh(at: &At, path: &Path, limits: &LoadLimits) -> Result<PendingMesh> {
 /// The grid fitted around every mesh of a scene that has no other grid: the union of their
 /// boxes, the finest resolution and the widest band any of them asks for.
 pub fn fitted_grid(cx: &Ctx, meshes: &[&PendingMesh]) -> Result<Grid> {
-    let (mut lo, mut hi) = (glam::DVec3::INFINITY, glam::DVec3::NEG_INFINITY);
+    let (mut lo, mut hi) = (DVec3::INFINITY, DVec3::NEG_INFINITY);
     for m in meshes {
         let (a, b) = m.mesh.bounds();
         lo = lo.min(a);
