@@ -61,7 +61,11 @@ fn le_f32(v: &[f32]) -> Vec<u8> {
 fn write_then_read_gives_the_volume_back() {
     let d = tmp("nrrd-roundtrip");
     let vol = sphere();
-    for (name, enc) in [("raw.nrrd", Encoding::Raw), ("gz.nrrd", Encoding::Gzip)] {
+    for (name, enc) in [
+        ("raw.nrrd", Encoding::Raw),
+        ("gz.nrrd", Encoding::Gzip),
+        ("bz2.nrrd", Encoding::Bzip2),
+    ] {
         let path = d.join(name);
         write_nrrd_with(&path, &vol, enc).unwrap();
         let back = read_nrrd(&path, 1 << 30).unwrap();
@@ -78,7 +82,11 @@ fn write_then_read_gives_the_volume_back() {
     }
     let raw = std::fs::metadata(d.join("raw.nrrd")).unwrap().len();
     let gz = std::fs::metadata(d.join("gz.nrrd")).unwrap().len();
-    assert!(raw > 4 * vol.data.len() as u64 && gz < raw, "{raw} {gz}");
+    let bz = std::fs::metadata(d.join("bz2.nrrd")).unwrap().len();
+    assert!(
+        raw > 4 * vol.data.len() as u64 && gz < raw && bz < raw,
+        "{raw} {gz} {bz}"
+    );
     // A volume whose samples do not match its dims is not written.
     let mut short = vol.clone();
     short.data.pop();
@@ -158,6 +166,25 @@ fn every_layout_renders_what_the_primitive_renders() {
         "pattern.nhdr",
         format!("NRRD0004\ntype: float\ndimension: 3\nsizes: 24 22 20\n{geometry}endian: little\nencoding: gzip\ndata file: slice%03d.gz 0 19 1 2\n").into_bytes(),
     ));
+
+    // The frame LPS-style writers use: the first index axis runs along −y, the second along
+    // +x. Reordered on load, every node lands where it was, so the picture is the same.
+    let (nx, ny, nz) = (DIMS[0], DIMS[1], DIMS[2]);
+    let mut turned = vec![];
+    for k in 0..nz {
+        for i in 0..nx {
+            for a in 0..ny {
+                turned.push(vol.value(i, ny - 1 - a, k));
+            }
+        }
+    }
+    let mut h = format!(
+        "NRRD0004\ntype: float\ndimension: 3\nsizes: {ny} {nx} {nz}\nspace: left-posterior-superior\nspace directions: (0,-1.25,0) (1,0,0) (0,0,0.8)\nspace origin: (5,{},1)\nendian: little\nencoding: raw\n\n",
+        -2.0 + 1.25 * (ny - 1) as f64
+    )
+    .into_bytes();
+    h.extend(le_f32(&turned));
+    files.push(("flipped-permuted.nrrd", h));
 
     for (name, bytes) in &files {
         std::fs::write(d.join(name), bytes).unwrap();
@@ -254,6 +281,12 @@ fn broken_nrrd_files_exit_2_naming_the_file() {
         }
         z.finish().unwrap()
     };
+    // 8 MiB of zeros as bzip2.
+    let bz_bomb = {
+        let mut z = bzip2::write::BzEncoder::new(vec![], bzip2::Compression::best());
+        z.write_all(&vec![0u8; 8 << 20]).unwrap();
+        z.finish().unwrap()
+    };
     std::fs::create_dir_all(d.join("folder")).unwrap();
     let cases: Vec<(&str, Vec<u8>, &str)> = vec![
         ("empty.nrrd", vec![], "empty"),
@@ -274,7 +307,9 @@ fn broken_nrrd_files_exit_2_naming_the_file() {
             attached_typed("long double", raw, &good),
             "type",
         ),
-        ("bzip.nrrd", attached("sizes: 2 2 2\nencoding: bzip2\n", &good), "not read"),
+        ("ascii.nrrd", attached("sizes: 2 2 2\nencoding: ascii\n", &good), "not read"),
+        ("bzcorrupt.nrrd", attached("sizes: 2 2 2\nencoding: bzip2\n", &good), "bzip2"),
+        ("bzbomb.nrrd", attached("sizes: 2 2 2\nencoding: bzip2\n", &bz_bomb), "more than"),
         ("zstd.nrrd", attached("sizes: 2 2 2\nencoding: zstd\n", &good), "unknown encoding"),
         ("twice.nrrd", attached("dimension: 2\n", &good), "twice"),
         (
@@ -319,20 +354,20 @@ fn broken_nrrd_files_exit_2_naming_the_file() {
                 &format!("{raw}space directions: (0.7,0.7,0) (-0.7,0.7,0) (0,0,1)\n"),
                 &good,
             ),
-            "axis-aligned",
+            "rotated",
         ),
         (
-            "flipped.nrrd",
+            "twice-x.nrrd",
             attached(
-                &format!("{raw}space directions: (-1,0,0) (0,1,0) (0,0,1)\n"),
+                &format!("{raw}space directions: (-1,0,0) (2,0,0) (0,0,1)\n"),
                 &good,
             ),
-            "axis-aligned",
+            "same world axis",
         ),
         (
             "zerodir.nrrd",
             attached(&format!("{raw}space directions: (0,0,0) (0,1,0) (0,0,1)\n"), &good),
-            "axis-aligned",
+            "index axis 0",
         ),
         ("nan.nrrd", attached(raw, &nan), "finite"),
         ("inf.nrrd", attached(raw, &inf), "finite"),
@@ -340,10 +375,16 @@ fn broken_nrrd_files_exit_2_naming_the_file() {
         ("gzcorrupt.nrrd", attached(gz, b"this is not gzip at all"), "gzip"),
         ("gzcrc.nrrd", attached(gz, &bad_crc), "gzip"),
         ("bomb.nrrd", attached(gz, &bomb), "more than"),
+        // Byte skip -1 with compression: the data is the stream's last bytes.
         (
-            "skipgz.nrrd",
-            attached(&format!("{gz}byte skip: -1\n"), &stream),
-            "only for raw",
+            "skipgzshort.nrrd",
+            attached(&format!("{gz}byte skip: -1\n"), &gzip(&good[..20])),
+            "truncated",
+        ),
+        (
+            "skipgzbomb.nrrd",
+            attached(&format!("{gz}byte skip: -1\n"), &bomb),
+            "more than",
         ),
         ("unknown.nrrd", attached(&format!("{raw}spacing: 1 1 1\n"), &good), "unknown field"),
         ("nodata.nhdr", header(&format!("{raw}data file: missing.raw\n")).into_bytes(), "missing.raw"),
@@ -431,4 +472,55 @@ fn the_skull_as_nrrd_renders_as_the_inr_does() {
         "the skull is seen"
     );
     assert_eq!(from_nrrd, from_inr);
+}
+
+/// pynrrd's own test files: a binary ball (0 outside, 1 inside) in every layout pynrrd reads,
+/// bzip2 and gzip data behind `byte skip: -1` included, renders the same depth map bit for bit;
+/// the two files pynrrd refuses are refused.
+#[test]
+fn pynrrds_test_files_read_as_pynrrd_reads_them() {
+    let Some(plain) = data_file("pynrrd/BallBinary30x30x30.nrrd") else {
+        return;
+    };
+    let dir = plain.parent().unwrap();
+    let d = tmp("nrrd-pynrrd");
+    let scene = |file: &str| {
+        let name = format!("{file}.toml");
+        let path = dir.join(file);
+        let text = format!(
+            "[fields]\nball = {{ file = \"{}\", iso = 0.5, inside = \"above\" }}\n",
+            path.display()
+        );
+        std::fs::write(d.join(&name), text).unwrap();
+        name
+    };
+    let want = depth_bits(&d, &scene("BallBinary30x30x30.nrrd"), &[]);
+    let seen = want
+        .iter()
+        .filter(|&&b| f32::from_bits(b).is_finite())
+        .count();
+    assert!(seen > want.len() / 20, "the ball is seen ({seen} pixels)");
+    for file in [
+        "BallBinary30x30x30_gz.nrrd",
+        "BallBinary30x30x30_bz2.nrrd",
+        "BallBinary30x30x30_gz_byteskip_minus_one.nrrd",
+        "BallBinary30x30x30_gz_lineskip.nrrd",
+        "BallBinary30x30x30.nhdr",
+        "BallBinary30x30x30_byteskip_minus_one.nhdr",
+        "BallBinary30x30x30_byteskip_minus_one_nifti.nhdr",
+    ] {
+        assert_eq!(depth_bits(&d, &scene(file), &[]), want, "{file}");
+    }
+    for (file, word) in [
+        ("BallBinary30x30x30_byteskip_minus_five.nhdr", "byte skip"),
+        ("BallBinary30x30x30_nifti.nhdr", "gzip"),
+    ] {
+        let o = isocast(
+            &["render", &scene(file), "--width", "8", "--height", "8"],
+            &d,
+        );
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{file}: {err}");
+        assert!(err.contains(file) && err.contains(word), "{file}: {err}");
+    }
 }

@@ -12,6 +12,7 @@
 pub mod frame;
 pub mod mesh;
 pub mod nrrd;
+pub mod orient;
 pub mod primitive;
 pub mod vdb;
 pub mod volume;

@@ -3,10 +3,12 @@
 //!
 //! What is read: the text header (magic `NRRD0001` to `NRRD0005`, `field: value` lines, `#`
 //! comments, `key:=value` lines skipped), 3D data (or 4D with a leading axis of size 1), the
-//! eight integer and float types up to 32 bits and `double` (converted to f32), `raw` and
-//! `gzip` encodings, either endianness, `line skip` and `byte skip` (`-1`: raw data at the end
-//! of the file), `data file` as one file, `LIST` or a printf pattern (relative to the header),
-//! and the geometry from `spacings` or from axis-aligned `space directions` and `space origin`.
+//! eight integer and float types up to 32 bits and `double` (converted to f32), `raw`, `gzip`
+//! and `bzip2` encodings, either endianness, `line skip` and `byte skip` (`-1`: the data is the
+//! last bytes of the file, or of the decompressed stream), `data file` as one file, `LIST` or a printf pattern (relative to the header),
+//! and the geometry from `spacings` or from `space directions` and `space origin` whose axes
+//! run along the world axes in any order and either way (reordered on load by `orient`; a
+//! rotated frame is refused).
 //!
 //! Invariants: the sample count and the memory it needs are checked against the budget before
 //! anything is allocated; the samples are decoded in fixed-size chunks straight into the
@@ -18,12 +20,15 @@ use std::fs::File;
 use std::io::{BufRead, BufReader, BufWriter, Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
+use bzip2::read::BzDecoder;
+use bzip2::write::BzEncoder;
 use flate2::Compression;
 use flate2::read::GzDecoder;
 use flate2::write::GzEncoder;
 use glam::DVec3;
 
 use super::Volume;
+use super::orient::{self, FileFrame, reorient};
 use super::volume::check_dims;
 use crate::error::{Error, Result};
 
@@ -39,6 +44,7 @@ const CHUNK: usize = 1 << 16;
 pub enum Encoding {
     Raw,
     Gzip,
+    Bzip2,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -316,12 +322,7 @@ pub fn read_nrrd(path: &Path, max_bytes: u64) -> Result<Volume> {
             "sample {at} is not a finite number as f32 (NaN and infinite samples are refused)"
         )));
     }
-    Ok(Volume {
-        dims,
-        spacing: h.spacing,
-        origin: h.origin,
-        data: out.data,
-    })
+    reorient(dims, out.data, &h.frame).map_err(bad)
 }
 
 /// What the header says, checked.
@@ -331,8 +332,8 @@ struct Header {
     sample: Sample,
     big_endian: bool,
     encoding: Encoding,
-    spacing: DVec3,
-    origin: DVec3,
+    /// Where the file puts its nodes (reordered to isocast's frame once read).
+    frame: FileFrame,
     line_skip: u64,
     /// `-1`: the data is the last bytes of the file (raw only).
     byte_skip: i64,
@@ -412,11 +413,12 @@ impl Header {
         let encoding = match v.to_ascii_lowercase().as_str() {
             "raw" => Encoding::Raw,
             "gzip" | "gz" => Encoding::Gzip,
-            "ascii" | "text" | "txt" | "hex" | "bzip2" | "bz2" => {
+            "bzip2" | "bz2" => Encoding::Bzip2,
+            "ascii" | "text" | "txt" | "hex" => {
                 return Err(bad(
                     l,
                     "encoding",
-                    format!("'{v}' is not read (raw and gzip are)"),
+                    format!("'{v}' is not read (raw, gzip and bzip2 are)"),
                 ));
             }
             _ => {
@@ -462,23 +464,13 @@ impl Header {
         };
         let byte_skip = match get("byte skip") {
             None => 0,
-            Some((l, v)) => {
-                let b = v.parse::<i64>().ok().filter(|&b| b >= -1).ok_or_else(|| {
-                    bad(
-                        l,
-                        "byte skip",
-                        format!("'{}' is not a whole number >= -1", clip(v)),
-                    )
-                })?;
-                if b == -1 && encoding != Encoding::Raw {
-                    return Err(bad(
-                        l,
-                        "byte skip",
-                        "-1 (data at the end of the file) is only for raw encoding".into(),
-                    ));
-                }
-                b
-            }
+            Some((l, v)) => v.parse::<i64>().ok().filter(|&b| b >= -1).ok_or_else(|| {
+                bad(
+                    l,
+                    "byte skip",
+                    format!("'{}' is not a whole number >= -1", clip(v)),
+                )
+            })?,
         };
 
         if let Some((l, v)) = get("space dimension")
@@ -500,7 +492,7 @@ impl Header {
             ));
         }
 
-        let mut spacing = DVec3::ONE;
+        let mut axes = [DVec3::X, DVec3::Y, DVec3::Z];
         match (get("spacings"), get("space directions")) {
             (Some((l, _)), Some(_)) => {
                 return Err(bad(
@@ -534,7 +526,7 @@ impl Header {
                             ),
                         ));
                     }
-                    spacing[a] = x;
+                    axes[a] *= x;
                 }
             }
             (None, Some((l, v))) => {
@@ -554,22 +546,15 @@ impl Header {
                             format!("spatial axis {} has none", first + a),
                         ));
                     };
-                    spacing[a] = axis_aligned(dir, a).ok_or_else(|| {
-                        bad(
-                            l,
-                            "space directions",
-                            format!(
-                                "axis {} is ({},{},{}); only axis-aligned frames with positive \
-                                 directions in x, y, z order are read, not a rotated, permuted \
-                                 or flipped one",
-                                first + a,
-                                dir.x,
-                                dir.y,
-                                dir.z
-                            ),
-                        )
-                    })?;
+                    axes[a] = dir;
                 }
+                // Flipped and permuted axes are reordered once the samples are read; a
+                // rotated frame is refused here, before any data is read.
+                let frame = FileFrame {
+                    origin: DVec3::ZERO,
+                    axes,
+                };
+                orient::check(&frame).map_err(|m| bad(l, "space directions", m))?;
             }
             (None, None) => {}
         }
@@ -594,8 +579,7 @@ impl Header {
             sample,
             big_endian,
             encoding,
-            spacing,
-            origin,
+            frame: FileFrame { origin, axes },
             line_skip,
             byte_skip,
         })
@@ -643,15 +627,6 @@ fn vectors(v: &str) -> std::result::Result<Vec<Option<DVec3>>, String> {
         }
     }
     Ok(out)
-}
-
-/// The spacing of world axis `a` when `dir` points along it (positively) and nowhere else.
-fn axis_aligned(dir: DVec3, a: usize) -> Option<f64> {
-    let along = dir[a];
-    // Writers print directions in decimal; a component this small next to the axis is noise.
-    let noise = along.abs() * 1e-9;
-    let off_axis = (0..3).filter(|&b| b != a).all(|b| dir[b].abs() <= noise);
-    (along > 0.0 && off_axis).then_some(along)
 }
 
 /// The data files named by `data file:`, relative to the header's folder.
@@ -947,42 +922,111 @@ fn read_part(
                 ))
             })
         }
-        Encoding::Gzip => {
-            let corrupt = |e: std::io::Error| {
-                if e.kind() == std::io::ErrorKind::UnexpectedEof {
-                    bad("the gzip stream is truncated".into())
-                } else {
-                    bad(format!("bad gzip data: {e}"))
-                }
-            };
-            let mut z = GzDecoder::new(file);
-            let skip = h.byte_skip as u64;
-            let passed =
-                std::io::copy(&mut (&mut z).take(skip), &mut std::io::sink()).map_err(corrupt)?;
-            if passed < skip {
+        Encoding::Gzip => compressed(GzDecoder::new(file), "gzip", h, want, out, &bad),
+        Encoding::Bzip2 => compressed(BzDecoder::new(file), "bzip2", h, want, out, &bad),
+    }
+}
+
+/// Decodes a compressed part into `out`: `byte skip` bytes of the decompressed stream are
+/// passed over (for `-1`, all but its last `want` bytes, as pynrrd and teem read it), then
+/// exactly `want` bytes of samples, and the stream must end there.
+fn compressed(
+    mut z: impl Read,
+    what: &str,
+    h: &Header,
+    want: u64,
+    out: &mut Samples,
+    bad: &dyn Fn(String) -> Error,
+) -> Result<()> {
+    let corrupt = |e: std::io::Error| {
+        if e.kind() == std::io::ErrorKind::UnexpectedEof {
+            bad(format!("the {what} stream is truncated"))
+        } else {
+            bad(format!("bad {what} data: {e}"))
+        }
+    };
+    let short = |got: u64| {
+        bad(format!(
+            "the {what} stream ends after {got} of the {want} bytes that sizes {:?} of {} need (truncated)",
+            h.sizes,
+            h.sample.name()
+        ))
+    };
+    if h.byte_skip == -1 {
+        // What comes before the data is a header of some other format: a bounded amount.
+        let most = want.max(MAX_HEADER);
+        let tail = last_bytes(&mut z, want, most).map_err(corrupt)?;
+        let tail = match tail {
+            Tail::Found(t) => t,
+            Tail::Short(got) => return Err(short(got)),
+            Tail::Long => {
                 return Err(bad(format!(
-                    "the gzip stream ends within the byte skip of {skip} (truncated)"
+                    "the {what} stream holds more than {most} bytes before the last {want} \
+                     (byte skip -1 takes the data from the stream's end)"
                 )));
             }
-            stream(&mut z, want, out).map_err(corrupt)?.map_err(|got| {
-                bad(format!(
-                    "the gzip stream ends after {got} of the {want} bytes that sizes {:?} of {} need (truncated)",
-                    h.sizes, h.sample.name()
-                ))
-            })?;
-            // One more read reaches the stream's end and its checksum, or finds surplus data
-            // (which is not kept: at most one byte is read).
-            let mut extra = [0u8; 1];
-            if fill(&mut z, &mut extra).map_err(corrupt)? > 0 {
-                return Err(bad(format!(
-                    "the gzip stream holds more than the {want} bytes that sizes {:?} of {} need",
-                    h.sizes,
-                    h.sample.name()
-                )));
-            }
-            Ok(())
+        };
+        return stream(&mut &tail[..], want, out)
+            .map_err(corrupt)?
+            .map_err(short);
+    }
+    let skip = h.byte_skip as u64;
+    let passed = std::io::copy(&mut (&mut z).take(skip), &mut std::io::sink()).map_err(corrupt)?;
+    if passed < skip {
+        return Err(bad(format!(
+            "the {what} stream ends within the byte skip of {skip} (truncated)"
+        )));
+    }
+    stream(&mut z, want, out).map_err(corrupt)?.map_err(short)?;
+    // One more read reaches the stream's end and its checksum, or finds surplus data (which
+    // is not kept: at most one byte is read).
+    let mut extra = [0u8; 1];
+    if fill(&mut z, &mut extra).map_err(corrupt)? > 0 {
+        return Err(bad(format!(
+            "the {what} stream holds more than the {want} bytes that sizes {:?} of {} need",
+            h.sizes,
+            h.sample.name()
+        )));
+    }
+    Ok(())
+}
+
+/// The last bytes of a stream, or why not.
+enum Tail {
+    Found(Vec<u8>),
+    /// The stream holds only this many bytes.
+    Short(u64),
+    /// More than the allowed bytes come before the last ones.
+    Long,
+}
+
+/// The last `n` bytes of `r`, reading at most `before` bytes ahead of them. A window of at
+/// most `2n` plus one chunk is held while the stream passes, so memory follows `n`, which the
+/// sizes give and the budget has checked.
+fn last_bytes(r: &mut impl Read, n: u64, before: u64) -> std::io::Result<Tail> {
+    let n = n as usize;
+    let mut window: Vec<u8> = Vec::new();
+    let mut chunk = vec![0u8; CHUNK];
+    let mut dropped = 0u64;
+    loop {
+        let got = fill(r, &mut chunk)?;
+        if got == 0 {
+            break;
+        }
+        window.extend_from_slice(&chunk[..got]);
+        if window.len() > 2 * n + CHUNK {
+            let cut = window.len() - n;
+            window.drain(..cut);
+            dropped += cut as u64;
+        }
+        if dropped + (window.len().saturating_sub(n)) as u64 > before {
+            return Ok(Tail::Long);
         }
     }
+    if window.len() < n {
+        return Ok(Tail::Short(window.len() as u64));
+    }
+    Ok(Tail::Found(window.split_off(window.len() - n)))
 }
 
 /// Decodes exactly `want` bytes from `r` into `out`; `Err(got)` when the stream ends early.
@@ -1066,6 +1110,7 @@ pub fn write_samples_with(
         match encoding {
             Encoding::Raw => "raw",
             Encoding::Gzip => "gzip",
+            Encoding::Bzip2 => "bzip2",
         }
     );
     let io = |e| Error::io(path, e);
@@ -1075,6 +1120,11 @@ pub fn write_samples_with(
         Encoding::Raw => samples(&mut w).map_err(io)?,
         Encoding::Gzip => {
             let mut z = GzEncoder::new(&mut w, Compression::default());
+            samples(&mut z).map_err(io)?;
+            z.finish().map_err(io)?;
+        }
+        Encoding::Bzip2 => {
+            let mut z = BzEncoder::new(&mut w, bzip2::Compression::default());
             samples(&mut z).map_err(io)?;
             z.finish().map_err(io)?;
         }
@@ -1109,7 +1159,7 @@ mod tests {
     }
 
     #[test]
-    fn vectors_and_axis_alignment() {
+    fn vectors_parse_and_refuse() {
         let v = vectors("none (1, 0,0)  (0,2.5,0)(0,0,1e-3)").unwrap();
         assert_eq!(v.len(), 4);
         assert_eq!(v[0], None);
@@ -1118,9 +1168,5 @@ mod tests {
         assert!(vectors("(1,0,0").is_err());
         assert!(vectors("(1,nan,0)").is_err());
         assert!(vectors("up").is_err());
-        assert_eq!(axis_aligned(DVec3::new(2.0, 1e-12, 0.0), 0), Some(2.0));
-        assert_eq!(axis_aligned(DVec3::new(2.0, 1e-6, 0.0), 0), None);
-        assert_eq!(axis_aligned(DVec3::new(0.0, -1.0, 0.0), 1), None);
-        assert_eq!(axis_aligned(DVec3::new(0.0, 0.0, 1.0), 0), None);
     }
 }
