@@ -474,7 +474,7 @@ fn the_skull_as_nrrd_renders_as_the_inr_does() {
     assert_eq!(from_nrrd, from_inr);
 }
 
-/// pynrrd's own test files: a binary ball (0 outside, 1 inside) in every layout pynrrd reads,
+/// pynrrd's own test files: a binary ball (0 outside, 257 inside) in every layout pynrrd reads,
 /// bzip2 and gzip data behind `byte skip: -1` included, renders the same depth map bit for bit;
 /// the two files pynrrd refuses are refused.
 #[test]

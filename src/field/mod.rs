@@ -11,6 +11,7 @@
 
 pub mod frame;
 pub mod mesh;
+pub mod nifti;
 pub mod nrrd;
 pub mod orient;
 pub mod primitive;

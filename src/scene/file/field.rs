@@ -14,7 +14,7 @@ use super::{Ctx, dims, finite, positive, spacing, unit};
 use crate::error::{Error, Result};
 use crate::field::mesh::{self, MeshField, MeshSdf, TriMesh};
 use crate::field::volume::RawLayout;
-use crate::field::{Field, Frame, Grid, MAX_DIM, Primitive, Source, Vdb, Volume, nrrd};
+use crate::field::{Field, Frame, Grid, MAX_DIM, Primitive, Source, Vdb, Volume, nifti, nrrd};
 use crate::scene::LoadLimits;
 
 /// One field's document, with what every error about it needs.
@@ -309,10 +309,18 @@ pub fn finish(
 fn read_file(at: &At, path: &Path, limits: &LoadLimits) -> Result<(Source, Grid)> {
     let (cx, span, fd) = (at.cx, &at.span, at.fd);
     let raw_keys = ["dims", "type", "endian", "offset", "spacing"];
-    let ext = path
-        .extension()
-        .and_then(|e| e.to_str())
+    let name = path
+        .file_name()
+        .and_then(|n| n.to_str())
         .map(str::to_ascii_lowercase);
+    // A compressed NIfTI file goes by its inner extension.
+    let ext = match &name {
+        Some(n) if n.ends_with(".nii.gz") => Some("nii".to_string()),
+        _ => path
+            .extension()
+            .and_then(|e| e.to_str())
+            .map(str::to_ascii_lowercase),
+    };
     if ext.as_deref() == Some("vdb") {
         let why = "a .vdb file carries its own layout and transform; remove this key";
         at.refuse(&raw_keys, why)?;
@@ -325,6 +333,7 @@ fn read_file(at: &At, path: &Path, limits: &LoadLimits) -> Result<(Source, Grid)
     let reader: Option<fn(&Path, u64) -> Result<Volume>> = match ext.as_deref() {
         Some("inr") => Some(Volume::read_inr),
         Some("nrrd" | "nhdr") => Some(nrrd::read_nrrd),
+        Some("nii") => Some(nifti::read_nifti),
         _ => None,
     };
     let vol = if let (Some(read), Some(ext)) = (reader, &ext) {

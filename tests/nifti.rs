@@ -1,0 +1,418 @@
+//! NIfTI-1 volumes: every frame a scanner writes (sform, qform, voxel sizes alone; flipped and
+//! permuted axes) puts each node where the primitive puts it, so the renders agree bit for bit;
+//! scaling is applied; pynrrd's NIfTI ball is its NRRD ball in its own frame; hostile files are
+//! refused with status 2 and one line.
+
+mod support;
+
+use std::io::Write;
+
+use glam::{DVec3, UVec3};
+use isocast::field::nifti::read_nifti;
+use isocast::field::nrrd::read_nrrd;
+use support::{broken_files_are_refused, data_file, depth_bits, one_field_scene, tmp};
+
+const DIMS: [u32; 3] = [24, 22, 20];
+// Exact in f32, as NIfTI stores the frame.
+const SPACING: [f64; 3] = [1.0, 1.25, 0.75];
+const ORIGIN: [f64; 3] = [5.0, -2.0, 1.0];
+const CENTRE: [f64; 3] = [17.0, 9.0, 11.0];
+const PRIMITIVE: &str = "[grid]\ndims = [24, 22, 20]\norigin = [5, -2, 1]\nspacing = [1, 1.25, 0.75]\n[fields]\nball = { sphere = { center = [17, 9, 11], radius = 9 } }\n";
+const CAMERA: &[&str] = &[
+    "--width", "40", "--height", "30", "--eye", "55,38,36", "--target", "17,9,11",
+];
+
+/// The sphere's distance at node (i, j, k) of the primitive's grid.
+fn sphere_at(i: u32, j: u32, k: u32) -> f32 {
+    let p = DVec3::from_array(ORIGIN)
+        + DVec3::new(i as f64, j as f64, k as f64) * DVec3::from_array(SPACING);
+    ((p - DVec3::from_array(CENTRE)).length() - 9.0) as f32
+}
+
+/// How a test file lays the sphere out: its dims, the grid node its index (a, b, c) holds, and
+/// its frame.
+struct Layout {
+    dims: [u32; 3],
+    node: fn([u32; 3]) -> [u32; 3],
+    frame: Frame,
+}
+
+enum Frame {
+    /// `srow_x`, `srow_y`, `srow_z`.
+    Sform([[f32; 4]; 3]),
+    /// quatern b, c, d; qoffset; pixdim 1..3; qfac.
+    Qform([f32; 3], [f32; 3], [f32; 3], f32),
+    /// pixdim 1..3 alone.
+    Pixdim([f32; 3]),
+}
+
+/// A NIfTI-1 header (348 bytes, the extension flag, data at 352) in either byte order.
+fn header(
+    dims: [u32; 3],
+    datatype: i16,
+    bitpix: i16,
+    frame: &Frame,
+    scale: (f32, f32),
+    big: bool,
+) -> Vec<u8> {
+    let mut h = vec![0u8; 352];
+    let put = |h: &mut Vec<u8>, at: usize, b: &[u8]| h[at..at + b.len()].copy_from_slice(b);
+    let i32b = |v: i32| {
+        if big {
+            v.to_be_bytes()
+        } else {
+            v.to_le_bytes()
+        }
+    };
+    let i16b = |v: i16| {
+        if big {
+            v.to_be_bytes()
+        } else {
+            v.to_le_bytes()
+        }
+    };
+    let f32b = |v: f32| {
+        if big {
+            v.to_be_bytes()
+        } else {
+            v.to_le_bytes()
+        }
+    };
+    put(&mut h, 0, &i32b(348));
+    let dim = [
+        3,
+        dims[0] as i16,
+        dims[1] as i16,
+        dims[2] as i16,
+        1,
+        1,
+        1,
+        1,
+    ];
+    for (n, d) in dim.iter().enumerate() {
+        put(&mut h, 40 + 2 * n, &i16b(*d));
+    }
+    put(&mut h, 70, &i16b(datatype));
+    put(&mut h, 72, &i16b(bitpix));
+    let (pixdim, qfac) = match frame {
+        Frame::Sform(_) => ([1.0; 3], 1.0),
+        Frame::Qform(_, _, p, q) => (*p, *q),
+        Frame::Pixdim(p) => (*p, 1.0),
+    };
+    put(&mut h, 76, &f32b(qfac));
+    for (n, p) in pixdim.iter().enumerate() {
+        put(&mut h, 80 + 4 * n, &f32b(*p));
+    }
+    put(&mut h, 108, &f32b(352.0));
+    put(&mut h, 112, &f32b(scale.0));
+    put(&mut h, 116, &f32b(scale.1));
+    match frame {
+        Frame::Sform(rows) => {
+            put(&mut h, 254, &i16b(1));
+            for (r, row) in rows.iter().enumerate() {
+                for (c, v) in row.iter().enumerate() {
+                    put(&mut h, 280 + 16 * r + 4 * c, &f32b(*v));
+                }
+            }
+        }
+        Frame::Qform(q, o, _, _) => {
+            put(&mut h, 252, &i16b(1));
+            for (n, v) in q.iter().chain(o).enumerate() {
+                put(&mut h, 256 + 4 * n, &f32b(*v));
+            }
+        }
+        Frame::Pixdim(_) => {}
+    }
+    put(&mut h, 344, b"n+1\0");
+    h
+}
+
+/// The sphere as a float NIfTI file laid out as `l` says.
+fn sphere_file(l: &Layout, big: bool) -> Vec<u8> {
+    let mut f = header(l.dims, 16, 32, &l.frame, (0.0, 0.0), big);
+    for c in 0..l.dims[2] {
+        for b in 0..l.dims[1] {
+            for a in 0..l.dims[0] {
+                let [i, j, k] = (l.node)([a, b, c]);
+                let v = sphere_at(i, j, k);
+                f.extend(if big {
+                    v.to_be_bytes()
+                } else {
+                    v.to_le_bytes()
+                });
+            }
+        }
+    }
+    f
+}
+
+fn gzip(bytes: &[u8]) -> Vec<u8> {
+    let mut z = flate2::write::GzEncoder::new(vec![], flate2::Compression::fast());
+    z.write_all(bytes).unwrap();
+    z.finish().unwrap()
+}
+
+/// Each frame a writer may use puts every node where the primitive has it: the same depth map
+/// bit for bit, plain and gzip-compressed, in either byte order.
+#[test]
+fn every_frame_renders_what_the_primitive_renders() {
+    let d = tmp("nifti-frames");
+    std::fs::write(d.join("prim.toml"), PRIMITIVE).unwrap();
+    let want = depth_bits(&d, "prim.toml", CAMERA);
+    assert!(
+        want.iter().any(|&b| f32::from_bits(b).is_finite()),
+        "the sphere is seen"
+    );
+    let [nx, ny, nz] = DIMS;
+    let (o, s) = (ORIGIN.map(|x| x as f32), SPACING.map(|x| x as f32));
+    let last = |n: u32| (n - 1) as f32;
+    let layouts = [
+        // The scanner's sform, axis-aligned.
+        (
+            "sform.nii",
+            Layout {
+                dims: DIMS,
+                node: |n| n,
+                frame: Frame::Sform([
+                    [s[0], 0.0, 0.0, o[0]],
+                    [0.0, s[1], 0.0, o[1]],
+                    [0.0, 0.0, s[2], o[2]],
+                ]),
+            },
+        ),
+        // RAS against LPS: x and y run backwards (a qform turned 180° about z).
+        (
+            "qform-flipped.nii",
+            Layout {
+                dims: DIMS,
+                node: |[a, b, c]| [DIMS[0] - 1 - a, DIMS[1] - 1 - b, c],
+                frame: Frame::Qform(
+                    [0.0, 0.0, 1.0],
+                    [o[0] + s[0] * last(nx), o[1] + s[1] * last(ny), o[2]],
+                    s,
+                    1.0,
+                ),
+            },
+        ),
+        // qfac −1 flips the third axis.
+        (
+            "qfac.nii",
+            Layout {
+                dims: DIMS,
+                node: |[a, b, c]| [a, b, DIMS[2] - 1 - c],
+                frame: Frame::Qform(
+                    [0.0, 0.0, 0.0],
+                    [o[0], o[1], o[2] + s[2] * last(nz)],
+                    s,
+                    -1.0,
+                ),
+            },
+        ),
+        // A sagittal series: the first index axis runs along y, the second along −x.
+        (
+            "sform-permuted.nii",
+            Layout {
+                dims: [ny, nx, nz],
+                node: |[a, b, c]| [DIMS[0] - 1 - b, a, c],
+                frame: Frame::Sform([
+                    [0.0, -s[0], 0.0, o[0] + s[0] * last(nx)],
+                    [s[1], 0.0, 0.0, o[1]],
+                    [0.0, 0.0, s[2], o[2]],
+                ]),
+            },
+        ),
+    ];
+    let mut names = vec![];
+    for (name, l) in &layouts {
+        let f = sphere_file(l, false);
+        std::fs::write(d.join(name), &f).unwrap();
+        std::fs::write(d.join(format!("{name}.gz")), gzip(&f)).unwrap();
+        let big = name.replace(".nii", "-be.nii");
+        std::fs::write(d.join(&big), sphere_file(l, true)).unwrap();
+        names.extend([name.to_string(), format!("{name}.gz"), big]);
+    }
+    for name in &names {
+        let scene = one_field_scene(&d, "file", name);
+        assert_eq!(depth_bits(&d, &scene, CAMERA), want, "{name}");
+    }
+    // Voxel sizes alone (no sform or qform): the grid starts at the world origin.
+    let l = Layout {
+        dims: DIMS,
+        node: |n| n,
+        frame: Frame::Pixdim(s),
+    };
+    std::fs::write(d.join("pixdim.nii"), sphere_file(&l, false)).unwrap();
+    let vol = read_nifti(&d.join("pixdim.nii"), 1 << 30).unwrap();
+    assert_eq!(
+        (vol.origin, vol.spacing),
+        (DVec3::ZERO, DVec3::from_array(SPACING))
+    );
+    assert_eq!(vol.dims, UVec3::from_array(DIMS));
+}
+
+/// `scl_slope` and `scl_inter` apply to every integer type; a zero slope means none.
+#[test]
+fn samples_are_scaled_as_the_header_says() {
+    let d = tmp("nifti-scale");
+    let frame = Frame::Pixdim([1.0; 3]);
+    let values: [i64; 8] = [0, 1, 2, 3, 7, 50, 100, 127];
+    for (datatype, bitpix, bytes) in [
+        (2i16, 8i16, 1usize),
+        (256, 8, 1),
+        (4, 16, 2),
+        (512, 16, 2),
+        (8, 32, 4),
+        (768, 32, 4),
+    ] {
+        for (slope, inter) in [(0.0f32, 0.0f32), (2.0, -3.0), (0.5, 10.0)] {
+            let mut f = header([2, 2, 2], datatype, bitpix, &frame, (slope, inter), false);
+            for v in values {
+                f.extend(&v.to_le_bytes()[..bytes]);
+            }
+            let name = format!("t{datatype}-{slope}.nii");
+            std::fs::write(d.join(&name), &f).unwrap();
+            let vol = read_nifti(&d.join(&name), 1 << 30).unwrap();
+            let want: Vec<f32> = values
+                .iter()
+                .map(|&v| {
+                    if slope == 0.0 {
+                        v as f32
+                    } else {
+                        v as f32 * slope + inter
+                    }
+                })
+                .collect();
+            assert_eq!(
+                vol.data, want,
+                "datatype {datatype}, slope {slope}, inter {inter}"
+            );
+        }
+    }
+}
+
+/// pynrrd's test ball as NIfTI (RAS: its x and y axes run backwards) is the same samples as its
+/// NRRD ball (identity frame), each at its own world position.
+#[test]
+fn pynrrds_nifti_ball_is_its_nrrd_ball_in_its_own_frame() {
+    let (Some(nii), Some(nrrd)) = (
+        data_file("pynrrd/BallBinary30x30x30.nii.gz"),
+        data_file("pynrrd/BallBinary30x30x30.nrrd"),
+    ) else {
+        return;
+    };
+    let a = read_nifti(&nii, 1 << 30).unwrap();
+    let b = read_nrrd(&nrrd, 1 << 30).unwrap();
+    assert_eq!(a.dims, b.dims);
+    assert_eq!(a.spacing, DVec3::ONE);
+    // Node 29 along the file's reversed x and y is at world −29: the grid starts there.
+    assert_eq!(a.origin, DVec3::new(-29.0, -29.0, 0.0));
+    assert_eq!(b.origin, DVec3::ZERO);
+    let n = a.dims.x;
+    for k in 0..n {
+        for j in 0..n {
+            for i in 0..n {
+                assert_eq!(
+                    a.value(i, j, k),
+                    b.value(n - 1 - i, n - 1 - j, k),
+                    "node ({i}, {j}, {k})"
+                );
+            }
+        }
+    }
+    // Both files store the inside as 257 (the bytes 1, 1), the outside as 0.
+    assert!(a.data.iter().all(|&v| v == 0.0 || v == 257.0), "two values");
+    assert!(a.data.contains(&0.0) && a.data.contains(&257.0), "both sides");
+}
+
+#[test]
+fn broken_nifti_files_exit_2_naming_the_file() {
+    let d = tmp("nifti-broken");
+    let frame = Frame::Pixdim([1.0; 3]);
+    let good = |dims: [u32; 3]| {
+        let mut f = header(dims, 16, 32, &frame, (0.0, 0.0), false);
+        f.extend(std::iter::repeat_n(
+            0u8,
+            4 * (dims[0] * dims[1] * dims[2]) as usize,
+        ));
+        f
+    };
+    let with = |patches: &[(usize, &[u8])]| {
+        let mut f = good([2, 2, 2]);
+        for (at, bytes) in patches {
+            f[*at..at + bytes.len()].copy_from_slice(bytes);
+        }
+        f
+    };
+    let i16le = |v: i16| v.to_le_bytes();
+    let mut nan = good([2, 2, 2]);
+    nan[352 + 8..352 + 12].copy_from_slice(&f32::NAN.to_le_bytes());
+    let rotated = {
+        let r = Frame::Sform([
+            [0.7, -0.7, 0.0, 0.0],
+            [0.7, 0.7, 0.0, 0.0],
+            [0.0, 0.0, 1.0, 0.0],
+        ]);
+        let mut f = header([2, 2, 2], 16, 32, &r, (0.0, 0.0), false);
+        f.extend([0u8; 32]);
+        f
+    };
+    // The gzip checksum is wrong: found only by reading the stream to its end.
+    let mut bad_gz = gzip(&good([2, 2, 2]));
+    let at = bad_gz.len() - 8;
+    bad_gz[at] ^= 0xff;
+    let cases: Vec<(&str, Vec<u8>, &str)> = vec![
+        ("empty.nii", vec![], "shorter than a NIfTI header"),
+        ("short.nii", good([2, 2, 2])[..200].to_vec(), "header"),
+        (
+            "notnifti.nii",
+            b"P5\n2 2\n255\n".repeat(40),
+            "not a NIfTI file",
+        ),
+        ("nifti2.nii", with(&[(0, &540i32.to_le_bytes())]), "NIfTI-2"),
+        ("pair.nii", with(&[(344, b"ni1\0")]), ".hdr/.img"),
+        ("magic.nii", with(&[(344, b"xyz\0")]), "NIfTI-1"),
+        ("dims2d.nii", with(&[(40, &i16le(2))]), "3D volume"),
+        (
+            "volumes.nii",
+            with(&[(40, &i16le(4)), (48, &i16le(2))]),
+            "3D volume",
+        ),
+        ("flat.nii", with(&[(42, &i16le(1))]), "2 to"),
+        (
+            "huge.nii",
+            with(&[
+                (42, &i16le(30000)),
+                (44, &i16le(30000)),
+                (46, &i16le(30000)),
+            ]),
+            "memory",
+        ),
+        ("complex.nii", with(&[(70, &i16le(32))]), "Complex64"),
+        ("rgb.nii", with(&[(70, &i16le(128))]), "Rgb24"),
+        ("bitpix.nii", with(&[(72, &i16le(16))]), "bitpix"),
+        (
+            "offset.nii",
+            with(&[(108, &100f32.to_le_bytes())]),
+            "vox_offset",
+        ),
+        (
+            "extensions.nii",
+            with(&[(108, &1e9f32.to_le_bytes())]),
+            "extensions",
+        ),
+        (
+            "truncated.nii",
+            good([2, 2, 2])[..352 + 20].to_vec(),
+            "truncated",
+        ),
+        ("badgz.nii.gz", bad_gz, "gzip"),
+        ("nan.nii", nan, "finite"),
+        (
+            "inframe.nii",
+            with(&[(80, &f32::NAN.to_le_bytes())]),
+            "non-finite",
+        ),
+        ("rotated.nii", rotated, "rotated"),
+    ];
+    broken_files_are_refused(&d, &cases, "nii");
+}
