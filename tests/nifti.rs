@@ -244,7 +244,7 @@ fn every_frame_renders_what_the_primitive_renders() {
     std::fs::write(d.join("pixdim.nii"), sphere_file(&l, false)).unwrap();
     let vol = read_nifti(&d.join("pixdim.nii"), 1 << 30).unwrap();
     assert_eq!(
-        (vol.origin, vol.spacing),
+        (vol.frame.origin, vol.frame.spacing),
         (DVec3::ZERO, DVec3::from_array(SPACING))
     );
     assert_eq!(vol.dims, UVec3::from_array(DIMS));
@@ -303,10 +303,11 @@ fn pynrrds_nifti_ball_is_its_nrrd_ball_in_its_own_frame() {
     let a = read_nifti(&nii, 1 << 30).unwrap();
     let b = read_nrrd(&nrrd, 1 << 30).unwrap();
     assert_eq!(a.dims, b.dims);
-    assert_eq!(a.spacing, DVec3::ONE);
+    assert_eq!(a.frame.spacing, DVec3::ONE);
+    assert!(a.frame.is_axis_aligned());
     // Node 29 along the file's reversed x and y is at world −29: the grid starts there.
-    assert_eq!(a.origin, DVec3::new(-29.0, -29.0, 0.0));
-    assert_eq!(b.origin, DVec3::ZERO);
+    assert_eq!(a.frame.origin, DVec3::new(-29.0, -29.0, 0.0));
+    assert_eq!(b.frame.origin, DVec3::ZERO);
     let n = a.dims.x;
     for k in 0..n {
         for j in 0..n {
@@ -321,7 +322,10 @@ fn pynrrds_nifti_ball_is_its_nrrd_ball_in_its_own_frame() {
     }
     // Both files store the inside as 257 (the bytes 1, 1), the outside as 0.
     assert!(a.data.iter().all(|&v| v == 0.0 || v == 257.0), "two values");
-    assert!(a.data.contains(&0.0) && a.data.contains(&257.0), "both sides");
+    assert!(
+        a.data.contains(&0.0) && a.data.contains(&257.0),
+        "both sides"
+    );
 }
 
 #[test]
@@ -346,10 +350,10 @@ fn broken_nifti_files_exit_2_naming_the_file() {
     let i16le = |v: i16| v.to_le_bytes();
     let mut nan = good([2, 2, 2]);
     nan[352 + 8..352 + 12].copy_from_slice(&f32::NAN.to_le_bytes());
-    let rotated = {
+    let flat = {
         let r = Frame::Sform([
-            [0.7, -0.7, 0.0, 0.0],
-            [0.7, 0.7, 0.0, 0.0],
+            [1.0, 2.0, 0.0, 0.0],
+            [1.0, 2.0, 0.0, 0.0],
             [0.0, 0.0, 1.0, 0.0],
         ]);
         let mut f = header([2, 2, 2], 16, 32, &r, (0.0, 0.0), false);
@@ -412,7 +416,115 @@ fn broken_nifti_files_exit_2_naming_the_file() {
             with(&[(80, &f32::NAN.to_le_bytes())]),
             "non-finite",
         ),
-        ("rotated.nii", rotated, "rotated"),
+        ("flatframe.nii", flat, "span no volume"),
     ];
     broken_files_are_refused(&d, &cases, "nii");
+}
+
+/// An oblique series: the grid turned 30° about (1, 1, 1), by its sform and by its qform. The
+/// sphere it samples renders where the primitive's grid puts it: the depths differ by the
+/// interpolation on two different grids only (about 0.06 voxels on this sphere), as they do
+/// for an axis-aligned grid shifted by half a voxel, and the same pixels are hit but at the
+/// outline.
+#[test]
+fn an_oblique_frame_renders_where_the_surface_is() {
+    let d = tmp("nifti-oblique");
+    // A grid that holds the whole sphere (PRIMITIVE's cuts it at its top).
+    let prim = "[grid]\ndims = [32, 32, 32]\norigin = [1, -7, -5]\n[fields]\nball = { sphere = { center = [17, 9, 11], radius = 9 } }\n";
+    std::fs::write(d.join("prim.toml"), prim).unwrap();
+    let want = depth_bits(&d, "prim.toml", CAMERA);
+    let half = std::f64::consts::PI / 12.0; // half of 30°
+    let axis = DVec3::ONE.normalize();
+    let q = axis * half.sin();
+    let rot = glam::DMat3::from_axis_angle(axis, 2.0 * half);
+    let n = 30u32;
+    let c = DVec3::from_array(CENTRE);
+    // The grid's centre is off the sphere's, so that a wrong rotation moves the sphere.
+    let off = DVec3::new(3.0, -2.0, 1.0);
+    let shift = |r: glam::DMat3| c + off - r * DVec3::splat((n - 1) as f64 / 2.0);
+    // Node (i, j, k) at `origin + R (i, j, k)`, and the sphere's distance there.
+    let file = |frame: &Frame, r: glam::DMat3| {
+        let mut f = header([n; 3], 16, 32, frame, (0.0, 0.0), false);
+        let o = shift(r);
+        for k in 0..n {
+            for j in 0..n {
+                for i in 0..n {
+                    let p = o + r * DVec3::new(i as f64, j as f64, k as f64);
+                    f.extend((((p - c).length() - 9.0) as f32).to_le_bytes());
+                }
+            }
+        }
+        f
+    };
+    // The rotation as NIfTI stores it, in f32: the frame read back is that one.
+    let r32 = glam::DMat3::from_cols_array(&rot.to_cols_array().map(|v| v as f32 as f64));
+    let o = shift(r32).as_vec3();
+    let row = |a: usize| {
+        let m = r32.transpose();
+        [
+            m.col(a).x as f32,
+            m.col(a).y as f32,
+            m.col(a).z as f32,
+            o[a],
+        ]
+    };
+    let sform = Frame::Sform([row(0), row(1), row(2)]);
+    std::fs::write(d.join("sform.nii"), file(&sform, r32)).unwrap();
+    // The qform's rotation is made from its quaternion: sample on that one.
+    let (b, cq, dq) = (q.x as f32, q.y as f32, q.z as f32);
+    let rq = {
+        let (b, c, d) = (b as f64, cq as f64, dq as f64);
+        let a = (1.0 - (b * b + c * c + d * d)).max(0.0).sqrt();
+        glam::DMat3::from_quat(glam::DQuat::from_xyzw(b, c, d, a))
+    };
+    let oq = shift(rq).as_vec3();
+    let qform = Frame::Qform([b, cq, dq], [oq.x, oq.y, oq.z], [1.0; 3], 1.0);
+    std::fs::write(d.join("qform.nii"), file(&qform, rq)).unwrap();
+    // The same sphere on an axis-aligned grid half a voxel off the primitive's: the error bound.
+    let aligned = Frame::Sform([
+        [1.0, 0.0, 0.0, 4.5],
+        [0.0, 1.0, 0.0, -2.5],
+        [0.0, 0.0, 1.0, 0.5],
+    ]);
+    let mut f = header([n; 3], 16, 32, &aligned, (0.0, 0.0), false);
+    for k in 0..n {
+        for j in 0..n {
+            for i in 0..n {
+                let p = DVec3::new(4.5 + i as f64, -2.5 + j as f64, 0.5 + k as f64);
+                f.extend((((p - c).length() - 9.0) as f32).to_le_bytes());
+            }
+        }
+    }
+    std::fs::write(d.join("shifted.nii"), f).unwrap();
+
+    let compare = |name: &str| {
+        let scene = one_field_scene(&d, "file", name);
+        let got = depth_bits(&d, &scene, CAMERA);
+        let (mut worst, mut outline, mut both) = (0f32, 0, 0);
+        for (g, w) in got.iter().zip(&want) {
+            let (g, w) = (f32::from_bits(*g), f32::from_bits(*w));
+            match (g.is_finite(), w.is_finite()) {
+                (true, true) => {
+                    both += 1;
+                    worst = worst.max((g - w).abs());
+                }
+                (false, false) => {}
+                _ => outline += 1,
+            }
+        }
+        (worst, outline, both)
+    };
+    let (bound, bound_outline, _) = compare("shifted.nii");
+    for name in ["sform.nii", "qform.nii"] {
+        let (worst, outline, both) = compare(name);
+        assert!(both > 100, "{name}: the sphere is seen ({both} pixels)");
+        assert!(
+            worst <= 0.15 && worst <= 2.0 * bound.max(0.005),
+            "{name}: depth within {worst} of the primitive's (an axis-aligned grid: {bound})"
+        );
+        assert!(
+            outline <= bound_outline + 8,
+            "{name}: {outline} pixels hit by one only (an axis-aligned grid: {bound_outline})"
+        );
+    }
 }

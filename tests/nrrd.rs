@@ -8,8 +8,8 @@ mod support;
 use std::io::Write;
 
 use glam::{DVec3, UVec3};
-use isocast::field::Volume;
 use isocast::field::nrrd::{Encoding, read_nrrd, write_nrrd, write_nrrd_with};
+use isocast::field::{Frame, Volume};
 use support::{data_file, depth_bits, isocast, one_field_scene, scene_is_refused, tmp};
 
 const DIMS: [u32; 3] = [24, 22, 20];
@@ -36,8 +36,7 @@ fn sphere() -> Volume {
     }
     Volume {
         dims: UVec3::from_array(DIMS),
-        spacing: s,
-        origin: o,
+        frame: Frame::new(o, s),
         data,
     }
 }
@@ -70,8 +69,7 @@ fn write_then_read_gives_the_volume_back() {
         write_nrrd_with(&path, &vol, enc).unwrap();
         let back = read_nrrd(&path, 1 << 30).unwrap();
         assert_eq!(back.dims, vol.dims, "{name}");
-        assert_eq!(back.spacing, vol.spacing, "{name}");
-        assert_eq!(back.origin, vol.origin, "{name}");
+        assert_eq!(back.frame, vol.frame, "{name}");
         assert!(
             back.data
                 .iter()
@@ -232,8 +230,7 @@ fn every_sample_type_decodes() {
             let vol = read_nrrd(&path, 1 << 20).unwrap();
             let got: Vec<i64> = vol.data.iter().map(|&x| x as i64).collect();
             assert_eq!(&got[..], &want[..], "{ty} big={big} signed={is_signed}");
-            assert_eq!(vol.spacing, DVec3::ONE);
-            assert_eq!(vol.origin, DVec3::ZERO);
+            assert_eq!(vol.frame, Frame::new(DVec3::ZERO, DVec3::ONE));
         }
     }
     // `spacings` give the spacing when there are no space directions.
@@ -243,7 +240,7 @@ fn every_sample_type_decodes() {
     )
     .unwrap();
     let vol = read_nrrd(&d.join("s.nrrd"), 1 << 20).unwrap();
-    assert_eq!(vol.spacing, DVec3::new(0.5, 2.0, 3.0));
+    assert_eq!(vol.frame.spacing, DVec3::new(0.5, 2.0, 3.0));
     assert_eq!(vol.data, [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0]);
 }
 
@@ -349,25 +346,17 @@ fn broken_nrrd_files_exit_2_naming_the_file() {
             "spacings",
         ),
         (
-            "rotated.nrrd",
-            attached(
-                &format!("{raw}space directions: (0.7,0.7,0) (-0.7,0.7,0) (0,0,1)\n"),
-                &good,
-            ),
-            "rotated",
-        ),
-        (
             "twice-x.nrrd",
             attached(
                 &format!("{raw}space directions: (-1,0,0) (2,0,0) (0,0,1)\n"),
                 &good,
             ),
-            "same world axis",
+            "span no volume",
         ),
         (
             "zerodir.nrrd",
             attached(&format!("{raw}space directions: (0,0,0) (0,1,0) (0,0,1)\n"), &good),
-            "index axis 0",
+            "span no volume",
         ),
         ("nan.nrrd", attached(raw, &nan), "finite"),
         ("inf.nrrd", attached(raw, &inf), "finite"),

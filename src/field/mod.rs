@@ -54,13 +54,30 @@ impl Grid {
         (self.dims - UVec3::ONE).as_dvec3()
     }
 
-    /// The world box of the grid: the smallest and largest corner.
+    /// The world box of the grid: the smallest and largest coordinates of its corners (for
+    /// an axis-aligned frame, its first and last node).
     pub fn world_min(&self) -> DVec3 {
-        self.frame.point_to_world(DVec3::ZERO)
+        if self.frame.is_axis_aligned() {
+            return self.frame.point_to_world(DVec3::ZERO);
+        }
+        self.corners().fold(DVec3::INFINITY, DVec3::min)
     }
 
     pub fn world_max(&self) -> DVec3 {
-        self.frame.point_to_world(self.grid_max())
+        if self.frame.is_axis_aligned() {
+            return self.frame.point_to_world(self.grid_max());
+        }
+        self.corners().fold(DVec3::NEG_INFINITY, DVec3::max)
+    }
+
+    /// The world positions of the grid box's eight corners.
+    fn corners(&self) -> impl Iterator<Item = DVec3> + '_ {
+        let m = self.grid_max();
+        (0..8).map(move |c| {
+            let pick = |bit: u32, v: f64| if c & bit != 0 { v } else { 0.0 };
+            let g = DVec3::new(pick(1, m.x), pick(2, m.y), pick(4, m.z));
+            self.frame.point_to_world(g)
+        })
     }
 
     /// Cells per axis: the last cell along an axis may be thinner than `cell` voxels.
@@ -74,7 +91,7 @@ impl Grid {
 #[derive(Clone, Debug)]
 pub enum Source {
     Primitive(Primitive),
-    Volume(Volume),
+    Volume(Box<Volume>),
     Vdb(Vdb),
     Mesh(MeshField),
 }
@@ -118,7 +135,19 @@ impl Field {
                 let wlo = grid.frame.point_to_world(lo.as_dvec3());
                 let whi = grid.frame.point_to_world(hi.as_dvec3());
                 let centre = (wlo + whi) * 0.5;
-                let radius = (whi - wlo).length() * 0.5;
+                let mut radius = (whi - wlo).length() * 0.5;
+                if !grid.frame.is_axis_aligned() {
+                    // A sheared cell's other diagonals may be the longer ones.
+                    let (l, h) = (lo.as_dvec3(), hi.as_dvec3());
+                    for corner in [
+                        DVec3::new(h.x, l.y, l.z),
+                        DVec3::new(l.x, h.y, l.z),
+                        DVec3::new(l.x, l.y, h.z),
+                    ] {
+                        let far = grid.frame.point_to_world(corner);
+                        radius = radius.max((far - centre).length());
+                    }
+                }
                 let d = p.distance(centre) - self.iso;
                 let d = if self.inside_above { -d } else { d };
                 // A margin so that rounding of the f32 node values can never flip a sign the

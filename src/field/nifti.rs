@@ -4,12 +4,13 @@
 //! `scl_slope`/`scl_inter`, and turns the file's index-to-world frame into isocast's: the
 //! `sform` if its code is set, else the `qform` (quaternion, `qfac`, offsets), else the voxel
 //! sizes alone. A frame whose axes run along the world axes in any order and either way (RAS
-//! and LPS scans) is reordered on load by `orient`; a rotated (oblique) one is refused.
+//! and LPS scans) is reordered on load by `orient`; a rotated (oblique) one is kept.
 //!
 //! Read: 3D scalar data (or 4D with one volume), the integer types up to 32 bits, float and
 //! double. Refused with a message: NIfTI-2 and the two-file `.hdr`/`.img` form (not read yet),
 //! complex and colour data, several volumes, fewer than 2 nodes on an axis, a volume over
-//! the memory budget (checked on the header, before the data is read), non-finite samples.
+//! the memory budget (checked on the header, before the data is read), a degenerate frame,
+//! non-finite samples.
 //! The extensions between header and data are skipped unread.
 
 use std::fs::File;

@@ -7,8 +7,8 @@
 //! and `bzip2` encodings, either endianness, `line skip` and `byte skip` (`-1`: the data is the
 //! last bytes of the file, or of the decompressed stream), `data file` as one file, `LIST` or a printf pattern (relative to the header),
 //! and the geometry from `spacings` or from `space directions` and `space origin` whose axes
-//! run along the world axes in any order and either way (reordered on load by `orient`; a
-//! rotated frame is refused).
+//! run along the world axes in any order and either way (reordered on load by `orient`) or
+//! not (a rotated or sheared frame, kept as it is).
 //!
 //! Invariants: the sample count and the memory it needs are checked against the budget before
 //! anything is allocated; the samples are decoded in fixed-size chunks straight into the
@@ -27,9 +27,9 @@ use flate2::read::GzDecoder;
 use flate2::write::GzEncoder;
 use glam::DVec3;
 
-use super::Volume;
 use super::orient::{self, FileFrame, reorient};
 use super::volume::check_dims;
+use super::{Frame, Volume};
 use crate::error::{Error, Result};
 
 /// Longest header read; NRRD headers are a few hundred bytes, key/value lines included.
@@ -549,7 +549,7 @@ impl Header {
                     axes[a] = dir;
                 }
                 // Flipped and permuted axes are reordered once the samples are read; a
-                // rotated frame is refused here, before any data is read.
+                // degenerate frame is refused here, before any data is read.
                 let frame = FileFrame {
                     origin: DVec3::ZERO,
                     axes,
@@ -1069,22 +1069,26 @@ pub fn write_nrrd_with(path: &Path, vol: &Volume, encoding: Encoding) -> Result<
             vol.dims.to_array()
         )));
     }
-    let geometry = (vol.dims, vol.spacing, vol.origin);
-    write_samples_with(path, geometry, encoding, "isocast volume", &mut |w| {
-        write_samples(w, &vol.data)
-    })
+    write_samples_with(
+        path,
+        (vol.dims, &vol.frame),
+        encoding,
+        "isocast volume",
+        &mut |w| write_samples(w, &vol.data),
+    )
 }
 
-/// Writes an NRRD header for f32 samples on `(dims, spacing, origin)`, then lets `samples`
+/// Writes an NRRD header for f32 samples on `(dims, frame)`, then lets `samples`
 /// write the `dims` product of little-endian f32 values, x fastest, through the encoder, so a
 /// caller can stream a volume it never holds whole.
 pub fn write_samples_with(
     path: &Path,
-    (dims, s, o): (glam::UVec3, DVec3, DVec3),
+    (dims, frame): (glam::UVec3, &Frame),
     encoding: Encoding,
     comment: &str,
     samples: &mut dyn FnMut(&mut dyn Write) -> std::io::Result<()>,
 ) -> Result<()> {
+    let (s, o) = (frame.spacing, frame.origin);
     if !(s.is_finite() && s.min_element() > 0.0 && o.is_finite()) {
         return Err(Error::Usage(format!(
             "{}: spacing {:?} and origin {:?} must be finite, the spacing positive",
@@ -1093,17 +1097,19 @@ pub fn write_samples_with(
             o.to_array()
         )));
     }
+    let m = frame.matrix();
+    let dir = |v: DVec3| format!("({},{},{})", v.x, v.y, v.z);
     let header = format!(
         "NRRD0004\n# {comment}\ntype: float\ndimension: 3\nspace: 3D-right-handed\n\
-         sizes: {} {} {}\nspace directions: ({},0,0) (0,{},0) (0,0,{})\n\
+         sizes: {} {} {}\nspace directions: {} {} {}\n\
          space origin: ({},{},{})\nkinds: domain domain domain\nendian: little\n\
          encoding: {}\n\n",
         dims.x,
         dims.y,
         dims.z,
-        s.x,
-        s.y,
-        s.z,
+        dir(m.x_axis),
+        dir(m.y_axis),
+        dir(m.z_axis),
         o.x,
         o.y,
         o.z,

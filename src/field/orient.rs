@@ -1,16 +1,18 @@
-//! Scan frames that are axis-aligned up to order and sign. Medical formats store an index-to-
-//! world frame per file: NIfTI's RAS and DICOM's or NRRD's LPS put the first index axis along
-//! −x; a sagittal series puts it along y. Where every index axis runs along one world axis
-//! (either way), the samples are reordered once on load into isocast's frame (index axes along
-//! +x, +y, +z, positive spacing), so every node keeps its world position exactly and sampling
-//! stays trilinear in the file's own grid. A rotated or sheared frame is refused with a
-//! message that says which axis.
+//! A volume file's own frame, made isocast's. Medical formats store an index-to-world frame per
+//! file: NIfTI's RAS and DICOM's or NRRD's LPS put the first index axis along −x; a sagittal
+//! series puts it along y; an oblique MRI series is rotated. Where every index axis runs along
+//! one world axis (either way), the samples are reordered once on load so that the index axes
+//! run along +x, +y, +z: the frame is axis-aligned, with its exact and fastest arithmetic. Any
+//! other frame (rotated, sheared) keeps its matrix ([`Frame::affine`]): rays go into the file's
+//! index space through its inverse. Either way every node keeps its world position and
+//! sampling stays trilinear in the file's own grid. Only a degenerate frame (a zero or flat
+//! voxel) is refused.
 //!
 //! Invariant: the output is a permutation of the input samples; no sample is interpolated.
 
 use glam::{DVec3, UVec3};
 
-use super::Volume;
+use super::{Frame, Volume};
 
 /// A file's frame: the world position of node (0, 0, 0) and the world step of each index axis.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -43,36 +45,46 @@ fn along(step: DVec3) -> Option<(usize, f64)> {
     (len.is_finite() && len != 0.0 && off_axis).then_some((w, len))
 }
 
-/// Whether `frame` can be read: every index axis along its own world axis, with a non-zero
-/// step. Says which axis fails.
+/// Whether `frame` can be read; if not, says why.
 pub fn check(frame: &FileFrame) -> Result<(), String> {
-    plan(frame).map(|_| ())
+    if plan(frame).is_some() {
+        return Ok(());
+    }
+    affine(frame).map(|_| ())
 }
 
-/// For each index axis: the world axis it runs along and its signed step.
-fn plan(frame: &FileFrame) -> Result<[(usize, f64); 3], String> {
-    let mut world = [(0usize, 0f64); 3];
-    for (a, w) in world.iter_mut().enumerate() {
-        let s = frame.axes[a];
-        *w = along(s).ok_or_else(|| {
-            format!(
-                "index axis {a} steps by ({}, {}, {}) in the world, which is not along one \
-                 world axis; rotated and sheared frames are not read",
-                s.x, s.y, s.z
-            )
-        })?;
-    }
-    if world[0].0 == world[1].0 || world[0].0 == world[2].0 || world[1].0 == world[2].0 {
-        return Err("two index axes run along the same world axis".into());
-    }
-    Ok(world)
+/// The frame as an affine one, or why it cannot be.
+fn affine(frame: &FileFrame) -> Result<Frame, String> {
+    Frame::affine(frame.origin, frame.axes).ok_or_else(|| {
+        let [a, b, c] = frame.axes.map(|v| format!("({}, {}, {})", v.x, v.y, v.z));
+        format!(
+            "its index axes step by {a}, {b} and {c} in the world, which span no volume (a \
+             zero, flat or non-finite voxel)"
+        )
+    })
+}
+
+/// For each index axis: the world axis it runs along and its signed step, where each runs
+/// along its own.
+fn plan(frame: &FileFrame) -> Option<[(usize, f64); 3]> {
+    let world = frame.axes.map(along);
+    let [Some(x), Some(y), Some(z)] = world else {
+        return None;
+    };
+    (x.0 != y.0 && x.0 != z.0 && y.0 != z.0).then_some([x, y, z])
 }
 
 /// `data` (x fastest, `dims`) in isocast's frame, given the file's `frame`. Fails as [`check`]
 /// does.
 pub fn reorient(dims: UVec3, data: Vec<f32>, frame: &FileFrame) -> Result<Volume, String> {
     debug_assert_eq!(data.len(), (dims.x * dims.y * dims.z) as usize);
-    let world = plan(frame)?;
+    let Some(world) = plan(frame) else {
+        return Ok(Volume {
+            dims,
+            frame: affine(frame)?,
+            data,
+        });
+    };
     // The output's axis w is the file's axis `src[w]`.
     let mut src = [0usize; 3];
     for (a, &(w, _)) in world.iter().enumerate() {
@@ -96,8 +108,7 @@ pub fn reorient(dims: UVec3, data: Vec<f32>, frame: &FileFrame) -> Result<Volume
     if src == [0, 1, 2] && flip == [false; 3] {
         return Ok(Volume {
             dims: out_dims_u,
-            spacing,
-            origin,
+            frame: Frame::new(origin, spacing),
             data,
         });
     }
@@ -124,8 +135,7 @@ pub fn reorient(dims: UVec3, data: Vec<f32>, frame: &FileFrame) -> Result<Volume
     }
     Ok(Volume {
         dims: out_dims_u,
-        spacing,
-        origin,
+        frame: Frame::new(origin, spacing),
         data: out,
     })
 }
@@ -178,13 +188,14 @@ mod tests {
                 };
                 let data = world_values(dims, &frame);
                 let vol = reorient(dims, data.clone(), &frame).unwrap();
-                let aligned = FileFrame::aligned(vol.origin, vol.spacing);
+                assert!(vol.frame.is_axis_aligned());
+                let aligned = FileFrame::aligned(vol.frame.origin, vol.frame.spacing);
                 assert_eq!(
                     vol.data,
                     world_values(vol.dims, &aligned),
                     "perm {perm:?} signs {signs:#b}"
                 );
-                assert!(vol.spacing.min_element() > 0.0);
+                assert!(vol.frame.spacing.min_element() > 0.0);
                 let mut sorted = vol.data.clone();
                 let mut input = data;
                 sorted.sort_by(f32::total_cmp);
@@ -204,33 +215,45 @@ mod tests {
     }
 
     #[test]
-    fn rotated_sheared_and_degenerate_frames_are_refused() {
+    fn rotated_and_sheared_frames_keep_their_matrix_and_samples() {
+        let dims = UVec3::new(2, 3, 4);
+        let d = |x, y, z| DVec3::new(x, y, z);
+        for axes in [
+            [d(0.6, 0.8, 0.0), d(-0.8, 0.6, 0.0), d(0.0, 0.0, 1.5)],
+            [d(1.0, 0.0, 0.0), d(0.3, 1.0, 0.0), d(0.0, 0.0, 1.0)],
+        ] {
+            let frame = FileFrame {
+                origin: d(1.0, 2.0, 3.0),
+                axes,
+            };
+            let data: Vec<f32> = (0..24).map(|v| v as f32).collect();
+            let vol = reorient(dims, data.clone(), &frame).unwrap();
+            assert_eq!((vol.dims, &vol.data), (dims, &data), "{axes:?}");
+            assert!(!vol.frame.is_axis_aligned());
+            let node = d(1.0, 2.0, 3.0);
+            let world = frame.origin + axes[0] + axes[1] * 2.0 + axes[2] * 3.0;
+            assert!((vol.frame.point_to_world(node) - world).length() < 1e-12);
+            assert!((vol.frame.point_to_grid(world) - node).length() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn degenerate_frames_are_refused() {
         let dims = UVec3::new(2, 2, 2);
         let d = |x, y, z| DVec3::new(x, y, z);
-        for (axes, word) in [
-            (
-                [d(0.7, 0.7, 0.0), d(-0.7, 0.7, 0.0), d(0.0, 0.0, 1.0)],
-                "axis 0",
-            ),
-            (
-                [d(1.0, 0.0, 0.0), d(0.1, 1.0, 0.0), d(0.0, 0.0, 1.0)],
-                "axis 1",
-            ),
-            (
-                [d(1.0, 0.0, 0.0), d(0.0, 1.0, 0.0), d(0.0, 0.0, 0.0)],
-                "axis 2",
-            ),
-            (
-                [d(1.0, 0.0, 0.0), d(2.0, 0.0, 0.0), d(0.0, 0.0, 1.0)],
-                "same world axis",
-            ),
+        for axes in [
+            [d(1.0, 0.0, 0.0), d(0.0, 1.0, 0.0), d(0.0, 0.0, 0.0)],
+            [d(1.0, 0.0, 0.0), d(2.0, 0.0, 0.0), d(0.0, 0.0, 1.0)],
+            [d(1.0, 1.0, 0.0), d(1.0, -1.0, 0.0), d(2.0, 0.0, 0.0)],
+            [d(f64::NAN, 0.0, 0.0), d(0.0, 1.0, 0.0), d(0.0, 0.0, 1.0)],
         ] {
             let frame = FileFrame {
                 origin: DVec3::ZERO,
                 axes,
             };
             let e = reorient(dims, vec![0.0; 8], &frame).unwrap_err();
-            assert!(e.contains(word), "{axes:?}: {e}");
+            assert!(e.contains("span no volume"), "{axes:?}: {e}");
+            assert!(check(&frame).is_err());
         }
     }
 }

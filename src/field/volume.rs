@@ -8,14 +8,15 @@ use std::path::Path;
 
 use glam::{DVec3, UVec3};
 
-use super::MAX_DIM;
+use super::{Frame, MAX_DIM};
 use crate::error::{Error, Result};
 
 #[derive(Clone, Debug)]
 pub struct Volume {
     pub dims: UVec3,
-    pub spacing: DVec3,
-    pub origin: DVec3,
+    /// Where the nodes are in the world (the file's own frame; for a raw file, the scene's
+    /// spacing from the origin).
+    pub frame: Frame,
     pub data: Vec<f32>,
 }
 
@@ -99,8 +100,7 @@ impl Volume {
         }
         Ok(Volume {
             dims,
-            spacing: layout.spacing,
-            origin: DVec3::ZERO,
+            frame: Frame::new(DVec3::ZERO, layout.spacing),
             data,
         })
     }

@@ -7,6 +7,7 @@ use glam::Vec3;
 
 use super::{Camera, GridRay};
 use crate::field::Frame;
+use crate::field::frame::DirToGrid;
 use crate::simd::{F8, LANES, bits, eq, finite, ge, inverse, le, select, splat};
 
 /// Eight grid-space rays on lanes, with their inverse directions, the `t` range of each that
@@ -138,8 +139,8 @@ pub struct PrimaryRays {
     forward: Vec3,
     right: Vec3,
     up: Vec3,
-    /// Unit world directions times these are grid directions.
-    to_grid: Vec3,
+    /// Takes unit world directions to grid directions.
+    to_grid: DirToGrid,
     /// Per column: the image-plane x of SPEC 3; per row: y.
     xs: Vec<f32>,
     ys: Vec<f32>,
@@ -154,7 +155,7 @@ impl PrimaryRays {
             forward: camera.forward.as_vec3(),
             right: camera.right.as_vec3(),
             up: camera.up.as_vec3(),
-            to_grid: frame.dir_to_grid_factors(),
+            to_grid: frame.dir_to_grid_lanes(),
             xs: (0..camera.width)
                 .map(|c| ((2.0 * (c as f64 + 0.5) / w - 1.0) * camera.tan_half * aspect) as f32)
                 .collect(),
@@ -181,7 +182,7 @@ impl PrimaryRays {
         let len = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
         let world = d.map(|c| c / len);
         let origin = self.eye_grid.to_array().map(splat);
-        let dir = [0, 1, 2].map(|a| world[a] * splat(self.to_grid[a]));
+        let dir = self.to_grid.apply(world);
         (world, origin, dir)
     }
 }

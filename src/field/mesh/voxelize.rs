@@ -65,10 +65,13 @@ pub fn voxelize(
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_default()
     );
-    let geometry = (grid.dims, grid.frame.spacing, grid.frame.origin);
-    write_samples_with(out, geometry, encoding, &comment, &mut |w| {
-        write_slices(w, &grid, &sdf)
-    })?;
+    write_samples_with(
+        out,
+        (grid.dims, &grid.frame),
+        encoding,
+        &comment,
+        &mut |w| write_slices(w, &grid, &sdf),
+    )?;
     Ok(Voxelized {
         triangles: sdf.triangles,
         band_bricks: sdf.band_bricks,

@@ -14,7 +14,7 @@ use super::{Ctx, dims, finite, positive, spacing, unit};
 use crate::error::{Error, Result};
 use crate::field::mesh::{self, MeshField, MeshSdf, TriMesh};
 use crate::field::volume::RawLayout;
-use crate::field::{Field, Frame, Grid, MAX_DIM, Primitive, Source, Vdb, Volume, nifti, nrrd};
+use crate::field::{Field, Grid, MAX_DIM, Primitive, Source, Vdb, Volume, nifti, nrrd};
 use crate::scene::LoadLimits;
 
 /// One field's document, with what every error about it needs.
@@ -364,8 +364,8 @@ fn read_file(at: &At, path: &Path, limits: &LoadLimits) -> Result<(Source, Grid)
     };
     let grid = Grid {
         dims: vol.dims,
-        frame: Frame::new(vol.origin, vol.spacing),
+        frame: vol.frame,
         cell: 4,
     };
-    Ok((Source::Volume(vol), grid))
+    Ok((Source::Volume(Box::new(vol)), grid))
 }
