@@ -14,7 +14,7 @@ use super::{Ctx, dims, finite, positive, spacing, unit};
 use crate::error::{Error, Result};
 use crate::field::mesh::{self, MeshField, MeshSdf, TriMesh};
 use crate::field::volume::RawLayout;
-use crate::field::{Field, Grid, MAX_DIM, Primitive, Source, Vdb, Volume, nifti, nrrd};
+use crate::field::{Field, Grid, MAX_DIM, Primitive, Source, Vdb, Volume, metaimage, nifti, nrrd};
 use crate::scene::LoadLimits;
 
 /// One field's document, with what every error about it needs.
@@ -305,7 +305,7 @@ pub fn finish(
 }
 
 /// A volume file and the grid it defines: an OpenVDB level set, a file with a header of its
-/// own (INR, NRRD), or raw samples laid out as the field's keys say.
+/// own (INR, NRRD, MetaImage), or raw samples laid out as the field's keys say.
 fn read_file(at: &At, path: &Path, limits: &LoadLimits) -> Result<(Source, Grid)> {
     let (cx, span, fd) = (at.cx, &at.span, at.fd);
     let raw_keys = ["dims", "type", "endian", "offset", "spacing"];
@@ -334,6 +334,7 @@ fn read_file(at: &At, path: &Path, limits: &LoadLimits) -> Result<(Source, Grid)
         Some("inr") => Some(Volume::read_inr),
         Some("nrrd" | "nhdr") => Some(nrrd::read_nrrd),
         Some("nii") => Some(nifti::read_nifti),
+        Some("mha" | "mhd") => Some(metaimage::read_metaimage),
         _ => None,
     };
     let vol = if let (Some(read), Some(ext)) = (reader, &ext) {
@@ -345,7 +346,7 @@ fn read_file(at: &At, path: &Path, limits: &LoadLimits) -> Result<(Source, Grid)
     } else {
         let (Some(d), Some(sample)) = (fd.dims, fd.sample_type) else {
             return Err(at.err(format!(
-                "fields.{}: a raw file needs dims and type (u8, u16, i16, f32) in the field (.inr, .nrrd and .nhdr files carry their own)",
+                "fields.{}: a raw file needs dims and type (u8, u16, i16, f32) in the field (.inr, .nrrd, .nhdr, .mha and .mhd files carry their own)",
                 at.name
             )));
         };

@@ -1,0 +1,848 @@
+//! MetaImage volumes (ITK's MetaIO format: `.mha` with the data after the header in the same
+//! file, `.mhd` with the data in the file `ElementDataFile` names): the reader turns one into a
+//! [`Volume`] with the file's own geometry, the writer stores one as f32.
+//!
+//! What is read: `Key = Value` header lines (keys case-sensitive, as ITK writes them; keys the
+//! reader has no use for, such as `Comment`, `Modality` or `ITK_InputFilterName`, are passed
+//! over), `ObjectType = Image`, `NDims = 3` (or 4 with a last `DimSize` of 1), one channel, the
+//! element types `MET_CHAR` to `MET_ULONG_LONG`, `MET_FLOAT` and `MET_DOUBLE` (converted to
+//! f32), binary data in either byte order (`BinaryDataByteOrderMSB`, `ElementByteOrderMSB`),
+//! raw or zlib (or gzip) compressed (`CompressedData`, `CompressedDataSize` optional),
+//! `HeaderSize` (`-1`: the data is the last bytes of the file), `ElementDataFile = LOCAL` or
+//! one file relative to the header, and the geometry from `ElementSpacing` (else
+//! `ElementSize`), `Offset` (or `Position`, `Origin`) and `TransformMatrix` (or `Rotation`,
+//! `Orientation`): axes that run along the world axes in any order and either way are reordered
+//! on load by `orient`, a rotated or sheared frame is kept. The coordinates are taken as the world's as they are (ITK's are LPS;
+//! nothing is converted), as the NRRD reader does.
+//!
+//! What is refused: ASCII data (`BinaryData = False`), other dimensions, several channels,
+//! other element types, lists and patterns of slice files, degenerate frames, a key
+//! given twice (or two of its aliases that disagree), non-finite samples, and data longer or
+//! shorter than `DimSize` needs.
+//!
+//! Invariants: the sample count and the memory it needs are checked against the budget, and
+//! the frame is checked, before anything is allocated; the samples are decoded in fixed-size
+//! chunks straight into the output, so a zlib stream that inflates to more than `DimSize`
+//! says is refused after one extra chunk, never held; raw data must have exactly the bytes
+//! `DimSize` needs.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::{BufRead, BufReader, BufWriter, Read, Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
+
+use flate2::Compression;
+use flate2::read::{GzDecoder, ZlibDecoder};
+use flate2::write::ZlibEncoder;
+use glam::DVec3;
+
+use super::Volume;
+use super::orient::{self, FileFrame, reorient};
+use super::volume::check_dims;
+use crate::error::{Error, Result};
+
+/// Longest header read; MetaImage headers are a few hundred bytes.
+const MAX_HEADER: u64 = 1 << 20;
+/// Bytes decoded at a time; a multiple of every sample size.
+const CHUNK: usize = 1 << 16;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Sample {
+    I8,
+    U8,
+    I16,
+    U16,
+    I32,
+    U32,
+    I64,
+    U64,
+    F32,
+    F64,
+}
+
+/// The element types read, by their MetaIO names.
+const TYPES: &str = "MET_CHAR, MET_UCHAR, MET_SHORT, MET_USHORT, MET_INT, MET_UINT, MET_LONG, \
+                     MET_ULONG, MET_LONG_LONG, MET_ULONG_LONG, MET_FLOAT, MET_DOUBLE";
+
+impl Sample {
+    /// MetaIO's sizes (metaTypes.h): `MET_LONG` and `MET_ULONG` are 32-bit, `MET_LONG_LONG`
+    /// and `MET_ULONG_LONG` 64-bit, whatever the machine's `long` is.
+    fn parse(s: &str) -> Option<Sample> {
+        Some(match s {
+            "MET_CHAR" => Sample::I8,
+            "MET_UCHAR" => Sample::U8,
+            "MET_SHORT" => Sample::I16,
+            "MET_USHORT" => Sample::U16,
+            "MET_INT" | "MET_LONG" => Sample::I32,
+            "MET_UINT" | "MET_ULONG" => Sample::U32,
+            "MET_LONG_LONG" => Sample::I64,
+            "MET_ULONG_LONG" => Sample::U64,
+            "MET_FLOAT" => Sample::F32,
+            "MET_DOUBLE" => Sample::F64,
+            _ => return None,
+        })
+    }
+
+    fn name(self) -> &'static str {
+        match self {
+            Sample::I8 => "MET_CHAR",
+            Sample::U8 => "MET_UCHAR",
+            Sample::I16 => "MET_SHORT",
+            Sample::U16 => "MET_USHORT",
+            Sample::I32 => "MET_INT",
+            Sample::U32 => "MET_UINT",
+            Sample::I64 => "MET_LONG_LONG",
+            Sample::U64 => "MET_ULONG_LONG",
+            Sample::F32 => "MET_FLOAT",
+            Sample::F64 => "MET_DOUBLE",
+        }
+    }
+
+    fn bytes(self) -> usize {
+        match self {
+            Sample::I8 | Sample::U8 => 1,
+            Sample::I16 | Sample::U16 => 2,
+            Sample::I32 | Sample::U32 | Sample::F32 => 4,
+            Sample::I64 | Sample::U64 | Sample::F64 => 8,
+        }
+    }
+}
+
+/// A value quoted in a message, cut short so that a hostile header cannot flood the terminal.
+fn clip(s: &str) -> String {
+    let mut out: String = s.chars().take(60).collect();
+    if out.len() < s.len() {
+        out.push('…');
+    }
+    out
+}
+
+/// The header's lines: values by key with the line they are on, and where the data starts
+/// when it follows the header (the byte after the `ElementDataFile` line).
+struct Lines {
+    keys: BTreeMap<String, (usize, String)>,
+    data_at: u64,
+}
+
+/// Reads `Key = Value` lines up to and including `ElementDataFile`, which ends the header
+/// (MetaIO stops there too; for `LOCAL` the data follows that line).
+fn read_lines(path: &Path, file: File) -> Result<Lines> {
+    let bad = |msg: String| Error::Usage(format!("{}: {msg}", path.display()));
+    let mut r = BufReader::new(file.take(MAX_HEADER));
+    let mut pos = 0u64;
+    let mut buf = Vec::new();
+    let mut keys: BTreeMap<String, (usize, String)> = BTreeMap::new();
+    let mut n = 0;
+    loop {
+        n += 1;
+        buf.clear();
+        let got = r
+            .read_until(b'\n', &mut buf)
+            .map_err(|e| Error::io(path, e))?;
+        if got == 0 {
+            if n == 1 {
+                return Err(bad("is empty, expected a MetaImage header".into()));
+            }
+            if pos >= MAX_HEADER {
+                return Err(bad(format!(
+                    "the header does not end within {} KiB",
+                    MAX_HEADER >> 10
+                )));
+            }
+            return Err(bad(
+                "the header has no ElementDataFile line (the line that ends it)".into(),
+            ));
+        }
+        pos += got as u64;
+        let line = buf.strip_suffix(b"\n").unwrap_or(&buf);
+        let line = line.strip_suffix(b"\r").unwrap_or(line);
+        let Ok(line) = std::str::from_utf8(line) else {
+            return Err(bad(format!(
+                "line {n} is not text{}",
+                if n == 1 {
+                    " (not a MetaImage header)"
+                } else {
+                    ""
+                }
+            )));
+        };
+        if line.trim().is_empty() {
+            continue;
+        }
+        let Some((key, value)) = line.split_once('=') else {
+            return Err(bad(format!(
+                "line {n}: expected 'Key = Value', found '{}'{}",
+                clip(line),
+                if n == 1 {
+                    " (not a MetaImage header)"
+                } else {
+                    ""
+                }
+            )));
+        };
+        let (key, value) = (key.trim(), value.trim());
+        if key.is_empty() || key.contains(char::is_whitespace) {
+            return Err(bad(format!(
+                "line {n}: '{}' is not a key (expected 'Key = Value')",
+                clip(key)
+            )));
+        }
+        if let Some((first, _)) = keys.get(key) {
+            return Err(bad(format!(
+                "line {n}: {} is given twice (first on line {first})",
+                clip(key)
+            )));
+        }
+        keys.insert(key.to_string(), (n, value.to_string()));
+        if key == "ElementDataFile" {
+            return Ok(Lines { keys, data_at: pos });
+        }
+    }
+}
+
+/// Where the samples are.
+enum DataFile {
+    /// In the header's file, after the `ElementDataFile` line.
+    Local,
+    /// In this file, relative to the header's folder.
+    Detached(PathBuf),
+}
+
+/// What the header says, checked.
+struct Header {
+    dims: [u64; 3],
+    sample: Sample,
+    big_endian: bool,
+    compressed: bool,
+    /// The compressed stream's length when the header gives it.
+    compressed_size: Option<(usize, u64)>,
+    /// `HeaderSize` and its line: `-1` takes the data from the end of the file, `n > 0`
+    /// starts it at byte `n` of the data file.
+    header_size: Option<(usize, i64)>,
+    frame: FileFrame,
+    data: DataFile,
+}
+
+impl Header {
+    fn parse(path: &Path, lines: &Lines) -> Result<Header> {
+        let bad = |line: usize, key: &str, msg: String| {
+            Error::Usage(format!("{}: line {line}: {key}: {msg}", path.display()))
+        };
+        let get = |key: &str| lines.keys.get(key).map(|(l, v)| (*l, v.as_str()));
+        let need = |key: &str| {
+            get(key).ok_or_else(|| {
+                Error::Usage(format!("{}: the header has no {key} line", path.display()))
+            })
+        };
+        let boolean = |key: &str| -> Result<Option<(usize, bool)>> {
+            let Some((l, v)) = get(key) else {
+                return Ok(None);
+            };
+            match v.to_ascii_lowercase().as_str() {
+                "true" | "1" => Ok(Some((l, true))),
+                "false" | "0" => Ok(Some((l, false))),
+                _ => Err(bad(
+                    l,
+                    key,
+                    format!("expected True or False, found '{}'", clip(v)),
+                )),
+            }
+        };
+        let numbers = |l: usize, key: &str, v: &str, n: usize| -> Result<Vec<f64>> {
+            let x: Vec<f64> = v
+                .split_whitespace()
+                .map(|t| t.parse::<f64>().ok().filter(|x| x.is_finite()))
+                .collect::<Option<_>>()
+                .ok_or_else(|| bad(l, key, format!("'{}' are not finite numbers", clip(v))))?;
+            if x.len() != n {
+                return Err(bad(
+                    l,
+                    key,
+                    format!("{} numbers, but NDims needs {n}", x.len()),
+                ));
+            }
+            Ok(x)
+        };
+        // Keys MetaIO reads as one: any of them may be given, but two that disagree are refused.
+        let aliased = |names: &[&str], n: usize| -> Result<Option<(usize, Vec<f64>)>> {
+            let mut found: Option<(usize, &str, Vec<f64>)> = None;
+            for &name in names {
+                let Some((l, v)) = get(name) else { continue };
+                let x = numbers(l, name, v, n)?;
+                match &found {
+                    Some((fl, fname, fx)) if *fx != x => {
+                        return Err(bad(
+                            l,
+                            name,
+                            format!("differs from {fname} on line {fl}, which it stands for"),
+                        ));
+                    }
+                    Some(_) => {}
+                    None => found = Some((l, name, x)),
+                }
+            }
+            Ok(found.map(|(l, _, x)| (l, x)))
+        };
+
+        if let Some((l, v)) = get("ObjectType")
+            && v != "Image"
+        {
+            return Err(bad(
+                l,
+                "ObjectType",
+                format!("'{}': only images are read (ObjectType = Image)", clip(v)),
+            ));
+        }
+
+        let (l, v) = need("NDims")?;
+        let ndims: usize = match v.parse() {
+            Ok(d @ (3 | 4)) => d,
+            _ => {
+                return Err(bad(
+                    l,
+                    "NDims",
+                    format!(
+                        "'{}': only 3D volumes are read (NDims = 3, or 4 with a last DimSize of 1)",
+                        clip(v)
+                    ),
+                ));
+            }
+        };
+
+        let (l, v) = need("DimSize")?;
+        let sizes: Vec<u64> = v
+            .split_whitespace()
+            .map(|s| s.parse::<u64>().ok().filter(|&n| n >= 1))
+            .collect::<Option<_>>()
+            .ok_or_else(|| {
+                bad(
+                    l,
+                    "DimSize",
+                    format!("'{}' are not positive whole numbers", clip(v)),
+                )
+            })?;
+        if sizes.len() != ndims {
+            return Err(bad(
+                l,
+                "DimSize",
+                format!("{} numbers for NDims = {ndims}", sizes.len()),
+            ));
+        }
+        if ndims == 4 && sizes[3] != 1 {
+            return Err(bad(
+                l,
+                "DimSize",
+                format!("{sizes:?}: a 4D image is read only when its last axis has size 1"),
+            ));
+        }
+        let dims = [sizes[0], sizes[1], sizes[2]];
+
+        if let Some((l, v)) = get("ElementNumberOfChannels")
+            && v != "1"
+        {
+            return Err(bad(
+                l,
+                "ElementNumberOfChannels",
+                format!("'{}': only images of one channel are read", clip(v)),
+            ));
+        }
+
+        let (l, v) = need("ElementType")?;
+        let sample = Sample::parse(v).ok_or_else(|| {
+            bad(
+                l,
+                "ElementType",
+                format!("'{}' is not read ({TYPES} are)", clip(v)),
+            )
+        })?;
+
+        if let Some((l, false)) = boolean("BinaryData")? {
+            return Err(bad(
+                l,
+                "BinaryData",
+                "ASCII data is not read (BinaryData = True is)".into(),
+            ));
+        }
+
+        // ITK writes BinaryDataByteOrderMSB; ElementByteOrderMSB is the older name. Without
+        // either, MetaIO takes the writing machine's order, little-endian on every machine ITK
+        // commonly runs on.
+        let big_endian = match (
+            boolean("BinaryDataByteOrderMSB")?,
+            boolean("ElementByteOrderMSB")?,
+        ) {
+            (Some((_, a)), Some((l, b))) if a != b => {
+                return Err(bad(
+                    l,
+                    "ElementByteOrderMSB",
+                    "disagrees with BinaryDataByteOrderMSB".into(),
+                ));
+            }
+            (Some((_, a)), _) | (None, Some((_, a))) => a,
+            (None, None) => false,
+        };
+
+        let compressed = boolean("CompressedData")?.is_some_and(|(_, c)| c);
+        let compressed_size = match get("CompressedDataSize") {
+            Some((l, v)) if compressed => Some((
+                l,
+                v.parse::<u64>().ok().filter(|&n| n > 0).ok_or_else(|| {
+                    bad(
+                        l,
+                        "CompressedDataSize",
+                        format!("'{}' is not a positive whole number", clip(v)),
+                    )
+                })?,
+            )),
+            // MetaIO uses it only to read compressed data.
+            _ => None,
+        };
+
+        let header_size = match get("HeaderSize") {
+            None => None,
+            Some((l, v)) => {
+                let n = v.parse::<i64>().ok().filter(|&n| n >= -1).ok_or_else(|| {
+                    bad(
+                        l,
+                        "HeaderSize",
+                        format!("'{}' is not a whole number >= -1", clip(v)),
+                    )
+                })?;
+                if n == -1 && compressed {
+                    // The end of the file says nothing about where a compressed stream starts.
+                    return Err(bad(
+                        l,
+                        "HeaderSize",
+                        "-1 (data at the end of the file) is read only for uncompressed data"
+                            .into(),
+                    ));
+                }
+                Some((l, n))
+            }
+        };
+
+        let spacing = match aliased(&["ElementSpacing"], ndims)? {
+            Some(s) => Some((s, "ElementSpacing")),
+            None => aliased(&["ElementSize"], ndims)?.map(|s| (s, "ElementSize")),
+        };
+        let spacing = match spacing {
+            None => DVec3::ONE,
+            Some(((l, s), key)) => {
+                for (a, &x) in s.iter().take(3).enumerate() {
+                    if x <= 0.0 {
+                        return Err(bad(
+                            l,
+                            key,
+                            format!("axis {a} has spacing {x}; expected a positive number"),
+                        ));
+                    }
+                }
+                DVec3::new(s[0], s[1], s[2])
+            }
+        };
+
+        let origin = match aliased(&["Offset", "Position", "Origin"], ndims)? {
+            None => DVec3::ZERO,
+            Some((_, o)) => DVec3::new(o[0], o[1], o[2]),
+        };
+
+        // MetaIO stores the direction of index axis i as the i-th run of NDims numbers:
+        // ITK's MetaImageIO::ReadImageInformation passes TransformMatrix[i * NDims + j],
+        // j = 0..NDims, to SetDirection(i, ...), the direction of axis i. (ITK's Direction
+        // matrix has those directions as its columns, so the file holds it column by column.)
+        let names = ["TransformMatrix", "Rotation", "Orientation"];
+        let mut axes = [DVec3::X, DVec3::Y, DVec3::Z];
+        if let Some((l, m)) = aliased(&names, ndims * ndims)? {
+            for (a, axis) in axes.iter_mut().enumerate() {
+                let row = &m[a * ndims..(a + 1) * ndims];
+                if ndims == 4 && row[3] != 0.0 {
+                    return Err(bad(
+                        l,
+                        "TransformMatrix",
+                        format!(
+                            "index axis {a} steps along the fourth world axis; rotated frames are not read"
+                        ),
+                    ));
+                }
+                *axis = DVec3::new(row[0], row[1], row[2]);
+            }
+        }
+        for (a, axis) in axes.iter_mut().enumerate() {
+            *axis *= spacing[a];
+        }
+        let frame = FileFrame { origin, axes };
+        // Flipped and permuted axes are reordered once the samples are read; a degenerate
+        // frame is refused here, before any data is read.
+        if let Err(m) = orient::check(&frame) {
+            let (l, key) = names
+                .iter()
+                .find_map(|&k| get(k).map(|(l, _)| (l, k)))
+                .or_else(|| get("ElementSpacing").map(|(l, _)| (l, "ElementSpacing")))
+                .unwrap_or((0, "TransformMatrix"));
+            return Err(bad(l, key, m));
+        }
+
+        let (l, v) = need("ElementDataFile")?;
+        let data = match v {
+            "LOCAL" | "Local" | "local" => DataFile::Local,
+            "" => return Err(bad(l, "ElementDataFile", "names no file".into())),
+            _ if v.split_whitespace().next() == Some("LIST") => {
+                return Err(bad(
+                    l,
+                    "ElementDataFile",
+                    "LIST (one file per slice) is not read; LOCAL or one data file is".into(),
+                ));
+            }
+            _ if v.contains('%') => {
+                return Err(bad(
+                    l,
+                    "ElementDataFile",
+                    format!(
+                        "'{}': file name patterns (one file per slice) are not read; LOCAL or one data file is",
+                        clip(v)
+                    ),
+                ));
+            }
+            _ => DataFile::Detached(path.parent().unwrap_or(Path::new(".")).join(v)),
+        };
+
+        Ok(Header {
+            dims,
+            sample,
+            big_endian,
+            compressed,
+            compressed_size,
+            header_size,
+            frame,
+            data,
+        })
+    }
+}
+
+/// Reads a `.mha` or `.mhd` file. `max_bytes` bounds the f32 samples that may be allocated.
+pub fn read_metaimage(path: &Path, max_bytes: u64) -> Result<Volume> {
+    let bad = |msg: String| Error::Usage(format!("{}: {msg}", path.display()));
+    let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
+    if meta.is_dir() {
+        return Err(bad("is a directory, expected a MetaImage file".into()));
+    }
+    if !meta.is_file() {
+        return Err(bad("is not a regular file".into()));
+    }
+    let file = File::open(path).map_err(|e| Error::io(path, e))?;
+    let lines = read_lines(path, file)?;
+    let h = Header::parse(path, &lines)?;
+    let (dims, count) = check_dims(h.dims, max_bytes).map_err(bad)?;
+    let (part, start) = match &h.data {
+        DataFile::Local => (path.to_path_buf(), lines.data_at),
+        DataFile::Detached(f) => (f.clone(), 0),
+    };
+    let mut out = Samples {
+        sample: h.sample,
+        big_endian: h.big_endian,
+        count,
+        data: Vec::new(),
+    };
+    read_data(path, &part, start, &h, &mut out)?;
+    debug_assert_eq!(out.data.len(), count);
+    if let Some(at) = out.data.iter().position(|v| !v.is_finite()) {
+        return Err(bad(format!(
+            "sample {at} is not a finite number as f32 (NaN and infinite samples are refused)"
+        )));
+    }
+    reorient(dims, out.data, &h.frame).map_err(bad)
+}
+
+/// Reads the samples from `part`, whose data starts at byte `start` unless `HeaderSize` says
+/// otherwise.
+fn read_data(header: &Path, part: &Path, start: u64, h: &Header, out: &mut Samples) -> Result<()> {
+    let name = if part == header {
+        header.display().to_string()
+    } else {
+        format!("{}: data file {}", header.display(), part.display())
+    };
+    let bad = |msg: String| Error::Usage(format!("{name}: {msg}"));
+    let io = |e: std::io::Error| Error::Usage(format!("{name}: {e}"));
+    let meta = std::fs::metadata(part).map_err(io)?;
+    if meta.is_dir() {
+        return Err(bad("is a directory, expected a data file".into()));
+    }
+    if !meta.is_file() {
+        return Err(bad("is not a regular file".into()));
+    }
+    let len = meta.len();
+    let want = out.count as u64 * h.sample.bytes() as u64;
+    let need = || format!("DimSize {:?} of {}", h.dims, h.sample.name());
+    // MetaIO seeks to HeaderSize from the start of the data file, the header's own file
+    // included (for LOCAL data that skips the header too).
+    let begin = match h.header_size {
+        None | Some((_, 0)) => start,
+        Some((_, -1)) => {
+            if len < start || len - start < want {
+                return Err(bad(format!(
+                    "has {} bytes of data, fewer than the {want} that {} needs (truncated)",
+                    len.saturating_sub(start),
+                    need()
+                )));
+            }
+            len - want
+        }
+        Some((l, n)) => {
+            let n = n as u64;
+            if n < start {
+                return Err(Error::Usage(format!(
+                    "{}: line {l}: HeaderSize: {n} points within the header, which is {start} bytes long",
+                    header.display()
+                )));
+            }
+            n
+        }
+    };
+    let have = len.saturating_sub(begin);
+    let mut file = BufReader::new(File::open(part).map_err(io)?);
+    file.seek(SeekFrom::Start(begin.min(len))).map_err(io)?;
+    if !h.compressed {
+        if have < want {
+            return Err(bad(format!(
+                "has {have} bytes of data, fewer than the {want} that {} needs (truncated)",
+                need()
+            )));
+        }
+        if have > want {
+            return Err(bad(format!(
+                "has {have} bytes of data, but {} needs exactly {want}",
+                need()
+            )));
+        }
+        return stream(&mut file, want, out).map_err(io)?.map_err(|got| {
+            bad(format!(
+                "ends after {got} of {want} bytes of data (truncated)"
+            ))
+        });
+    }
+    let limit = match h.compressed_size {
+        Some((l, size)) if size > have => {
+            return Err(bad(format!(
+                "holds {have} bytes of data, fewer than CompressedDataSize = {size} on line {l} (truncated)"
+            )));
+        }
+        Some((_, size)) => size,
+        None => have,
+    };
+    let mut z = file.take(limit);
+    // MetaIO inflates with zlib's automatic header detection: a zlib or a gzip stream.
+    let gzip = z.fill_buf().map_err(io)?.starts_with(&[0x1f, 0x8b]);
+    if gzip {
+        inflate(GzDecoder::new(z), "gzip", h, want, out, &bad)
+    } else {
+        inflate(ZlibDecoder::new(z), "zlib", h, want, out, &bad)
+    }
+}
+
+/// Decodes exactly `want` bytes of a compressed stream into `out`; the stream must end there.
+fn inflate(
+    mut z: impl Read,
+    what: &str,
+    h: &Header,
+    want: u64,
+    out: &mut Samples,
+    bad: &dyn Fn(String) -> Error,
+) -> Result<()> {
+    let corrupt = |e: std::io::Error| {
+        if e.kind() == std::io::ErrorKind::UnexpectedEof {
+            bad(format!("the {what} stream is truncated"))
+        } else {
+            bad(format!("bad {what} data: {e}"))
+        }
+    };
+    stream(&mut z, want, out)
+        .map_err(corrupt)?
+        .map_err(|got| {
+            bad(format!(
+                "the {what} stream ends after {got} of the {want} bytes that DimSize {:?} needs (truncated)",
+                h.dims
+            ))
+        })?;
+    // One more read reaches the stream's end and its checksum, or finds surplus data (which
+    // is not kept: at most one byte is read).
+    let mut extra = [0u8; 1];
+    if fill(&mut z, &mut extra).map_err(corrupt)? > 0 {
+        return Err(bad(format!(
+            "the {what} stream holds more than the {want} bytes that DimSize {:?} needs",
+            h.dims
+        )));
+    }
+    Ok(())
+}
+
+/// The output being filled, and how to decode into it.
+struct Samples {
+    sample: Sample,
+    big_endian: bool,
+    /// Samples `DimSize` calls for, checked against the budget; reserved when the first bytes
+    /// arrive, so a file refused for its length allocates nothing.
+    count: usize,
+    data: Vec<f32>,
+}
+
+impl Samples {
+    /// Decodes whole samples; `bytes.len()` is a multiple of the sample size.
+    fn push(&mut self, bytes: &[u8]) {
+        if self.data.capacity() == 0 {
+            self.data.reserve_exact(self.count);
+        }
+        fn each<const N: usize>(
+            out: &mut Vec<f32>,
+            bytes: &[u8],
+            big: bool,
+            f: impl Fn([u8; N]) -> f32,
+        ) {
+            out.extend(bytes.chunks_exact(N).map(|c| {
+                let mut a: [u8; N] = c.try_into().expect("chunks_exact gives N bytes");
+                if big {
+                    a.reverse();
+                }
+                f(a)
+            }));
+        }
+        let (out, big) = (&mut self.data, self.big_endian);
+        match self.sample {
+            Sample::I8 => each(out, bytes, big, |a: [u8; 1]| i8::from_le_bytes(a) as f32),
+            Sample::U8 => each(out, bytes, big, |a: [u8; 1]| a[0] as f32),
+            Sample::I16 => each(out, bytes, big, |a| i16::from_le_bytes(a) as f32),
+            Sample::U16 => each(out, bytes, big, |a| u16::from_le_bytes(a) as f32),
+            Sample::I32 => each(out, bytes, big, |a| i32::from_le_bytes(a) as f32),
+            Sample::U32 => each(out, bytes, big, |a| u32::from_le_bytes(a) as f32),
+            Sample::I64 => each(out, bytes, big, |a| i64::from_le_bytes(a) as f32),
+            Sample::U64 => each(out, bytes, big, |a| u64::from_le_bytes(a) as f32),
+            Sample::F32 => each(out, bytes, big, f32::from_le_bytes),
+            Sample::F64 => each(out, bytes, big, |a| f64::from_le_bytes(a) as f32),
+        }
+    }
+}
+
+/// Reads as much as there is up to `buf.len()`: short only at the end of the stream.
+fn fill(r: &mut impl Read, buf: &mut [u8]) -> std::io::Result<usize> {
+    let mut got = 0;
+    while got < buf.len() {
+        match r.read(&mut buf[got..]) {
+            Ok(0) => break,
+            Ok(n) => got += n,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(got)
+}
+
+/// Decodes exactly `want` bytes from `r` into `out`; `Err(got)` when the stream ends early.
+fn stream(
+    r: &mut impl Read,
+    want: u64,
+    out: &mut Samples,
+) -> std::io::Result<std::result::Result<(), u64>> {
+    let mut buf = vec![0u8; CHUNK];
+    let mut got = 0u64;
+    while got < want {
+        let n = (want - got).min(CHUNK as u64) as usize;
+        let read = fill(r, &mut buf[..n])?;
+        // Whole samples only: `want` and `CHUNK` are multiples of the sample size, so a short
+        // read is the end of the stream.
+        let whole = read - read % out.sample.bytes();
+        out.push(&buf[..whole]);
+        got += read as u64;
+        if read < n {
+            return Ok(Err(got));
+        }
+    }
+    Ok(Ok(()))
+}
+
+/// The error of an I/O failure on `p`.
+fn io(p: &Path) -> impl Fn(std::io::Error) -> Error + '_ {
+    move |e| Error::io(p, e)
+}
+
+/// Writes `vol` as MetaImage f32 samples, little-endian, zlib-compressed if `compressed`:
+/// a `.mha` path holds header and data, a `.mhd` path gets its data beside it in a file of the
+/// same stem ending `.raw` (`.zraw` compressed), as ITK names them. The header is the one ITK
+/// writes, so ITK reads the file too (`CompressedDataSize` included, which it needs).
+pub fn write_metaimage(path: &Path, vol: &Volume, compressed: bool) -> Result<()> {
+    let bad = |msg: String| Error::Usage(format!("{}: {msg}", path.display()));
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
+    let detached = match ext.as_deref() {
+        Some("mha") => None,
+        Some("mhd") => Some(path.with_extension(if compressed { "zraw" } else { "raw" })),
+        _ => return Err(bad("expected a .mha or .mhd file name".into())),
+    };
+    let (d, s, o) = (vol.dims, vol.frame.spacing, vol.frame.origin);
+    if vol.data.len() as u64 != d.x as u64 * d.y as u64 * d.z as u64 {
+        return Err(bad(format!(
+            "the volume has {} samples for dims {:?}",
+            vol.data.len(),
+            d.to_array()
+        )));
+    }
+    if !(s.is_finite() && s.min_element() > 0.0 && o.is_finite()) {
+        return Err(bad(format!(
+            "spacing {:?} and origin {:?} must be finite, the spacing positive",
+            s.to_array(),
+            o.to_array()
+        )));
+    }
+    let raw: Vec<u8> = vol.data.iter().flat_map(|v| v.to_le_bytes()).collect();
+    let data = if compressed {
+        let mut z = ZlibEncoder::new(Vec::new(), Compression::default());
+        z.write_all(&raw).map_err(io(path))?;
+        z.finish().map_err(io(path))?
+    } else {
+        raw
+    };
+    let size = if compressed {
+        format!("CompressedDataSize = {}\n", data.len())
+    } else {
+        String::new()
+    };
+    let file_name = match &detached {
+        None => "LOCAL".to_string(),
+        Some(f) => f
+            .file_name()
+            .and_then(|n| n.to_str())
+            .ok_or_else(|| bad("the data file's name is not text".into()))?
+            .to_string(),
+    };
+    // Each index axis's unit direction, one after the other (as ITK's reader takes them).
+    let m = vol.frame.matrix();
+    let matrix = [m.x_axis / s.x, m.y_axis / s.y, m.z_axis / s.z]
+        .iter()
+        .flat_map(|a| a.to_array())
+        .map(|v| v.to_string())
+        .collect::<Vec<_>>()
+        .join(" ");
+    let header = format!(
+        "ObjectType = Image\nNDims = 3\nBinaryData = True\nBinaryDataByteOrderMSB = False\n\
+         CompressedData = {}\n{size}TransformMatrix = {matrix}\nOffset = {} {} {}\n\
+         CenterOfRotation = 0 0 0\nElementSpacing = {} {} {}\nDimSize = {} {} {}\n\
+         ElementType = MET_FLOAT\nElementDataFile = {file_name}\n",
+        if compressed { "True" } else { "False" },
+        o.x,
+        o.y,
+        o.z,
+        s.x,
+        s.y,
+        s.z,
+        d.x,
+        d.y,
+        d.z,
+    );
+    let mut w = BufWriter::new(File::create(path).map_err(io(path))?);
+    w.write_all(header.as_bytes()).map_err(io(path))?;
+    match &detached {
+        None => w.write_all(&data).map_err(io(path))?,
+        Some(f) => std::fs::write(f, &data).map_err(io(f))?,
+    }
+    w.flush().map_err(io(path))
+}
