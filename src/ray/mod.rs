@@ -1,7 +1,7 @@
 //! Rays, the camera that makes them (SPEC 3), and what rays find.
 //!
 //! Rays are made in world space in f64 and carried into grid space (node index space) for
-//! traversal by the grid's [`Frame`](crate::field::Frame), once per ray: a [`GridRay`] one at a
+//! traversal by the grid's [`Frame`], once per ray: a [`GridRay`] one at a
 //! time, a [`RayPacket`] eight at a time on lanes. The ray parameter `t` is unchanged by that
 //! map, so it stays the world distance from the eye. What a ray finds is a [`Hit`]; what a
 //! packet finds, lane by lane, is [`PacketHits`].

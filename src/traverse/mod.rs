@@ -2,7 +2,7 @@
 //! modes that the command line, the tests and the benchmarks all read.
 //!
 //! Every mode sees the same input: a packet of grid-space rays already clipped to the grid box
-//! (`[t0, t1]` per lane) and the same [`SampleSettings`]; it returns the lanes' first hits
+//! (`[t0, t1]` per lane) and the same [`SampleSettings`](crate::sample::SampleSettings); it returns the lanes' first hits
 //! ([`PacketHits`], which may carry the gradient at each hit as well). Modes differ only in how
 //! they ask the structure: one ray at a time, eight together, or eight that finish alone, and
 //! every pair of structure and mode agrees hit for hit with `linear` and `single`. A single

@@ -8,7 +8,7 @@
 //! exactly the box of the cells below it.
 
 //!
-//! Walks: [`single`] for one ray, [`packet`] for eight with one shared stack.
+//! Walks: `single.rs` for one ray, `packet.rs` for eight with one shared stack.
 
 pub mod build;
 pub mod node;
