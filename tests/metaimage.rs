@@ -8,61 +8,18 @@ mod support;
 
 use std::io::Write;
 
-use glam::{DVec3, UVec3};
+use glam::DVec3;
+use isocast::field::Frame;
 use isocast::field::metaimage::{read_metaimage, write_metaimage};
-use isocast::field::{Frame, Volume};
+use support::ball::{CAMERA, DIMS, PRIMITIVE, gzip, le_f32, sphere};
 use support::{
     broken_files_are_refused, depth_bits, isocast, one_field_scene, scene_is_refused, tmp,
 };
-
-const DIMS: [u32; 3] = [24, 22, 20];
-const SPACING: [f64; 3] = [1.0, 1.25, 0.8];
-const ORIGIN: [f64; 3] = [5.0, -2.0, 1.0];
-const CENTRE: [f64; 3] = [17.0, 9.0, 11.0];
-
-/// The distance to a sphere of radius 9 around `CENTRE`, sampled at the nodes of the grid with
-/// `ORIGIN` and `SPACING` exactly as the primitive path samples it.
-fn sphere() -> Volume {
-    let (o, s, c) = (
-        DVec3::from_array(ORIGIN),
-        DVec3::from_array(SPACING),
-        DVec3::from_array(CENTRE),
-    );
-    let mut data = vec![];
-    for k in 0..DIMS[2] {
-        for j in 0..DIMS[1] {
-            for i in 0..DIMS[0] {
-                let p = o + DVec3::new(i as f64, j as f64, k as f64) * s;
-                data.push(((p - c).length() - 9.0) as f32);
-            }
-        }
-    }
-    Volume {
-        dims: UVec3::from_array(DIMS),
-        frame: Frame::new(o, s),
-        data,
-    }
-}
-
-const PRIMITIVE: &str = "[grid]\ndims = [24, 22, 20]\norigin = [5, -2, 1]\nspacing = [1, 1.25, 0.8]\n[fields]\nball = { sphere = { center = [17, 9, 11], radius = 9 } }\n";
-const CAMERA: &[&str] = &[
-    "--width", "40", "--height", "30", "--eye", "55,38,36", "--target", "17,9,11",
-];
 
 fn zlib(bytes: &[u8]) -> Vec<u8> {
     let mut z = flate2::write::ZlibEncoder::new(vec![], flate2::Compression::fast());
     z.write_all(bytes).unwrap();
     z.finish().unwrap()
-}
-
-fn gzip(bytes: &[u8]) -> Vec<u8> {
-    let mut z = flate2::write::GzEncoder::new(vec![], flate2::Compression::fast());
-    z.write_all(bytes).unwrap();
-    z.finish().unwrap()
-}
-
-fn le_f32(v: &[f32]) -> Vec<u8> {
-    v.iter().flat_map(|x| x.to_le_bytes()).collect()
 }
 
 /// `header` followed by `data`.

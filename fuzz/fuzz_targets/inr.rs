@@ -6,11 +6,4 @@ use libfuzzer_sys::fuzz_target;
 
 mod scratch;
 
-fuzz_target!(|data: &[u8]| {
-    let path = scratch::file("inr");
-    std::fs::write(&path, data).expect("the scratch file is written");
-    if let Ok(v) = Volume::read_inr(&path, 16 << 20) {
-        assert_eq!(v.data.len(), v.dims.element_product() as usize);
-        assert!(v.data.iter().all(|x| x.is_finite()));
-    }
-});
+fuzz_target!(|data: &[u8]| scratch::read_volume("inr", data, Volume::read_inr));

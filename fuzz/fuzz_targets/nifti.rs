@@ -7,11 +7,4 @@ use libfuzzer_sys::fuzz_target;
 
 mod scratch;
 
-fuzz_target!(|data: &[u8]| {
-    let path = scratch::file("nii");
-    std::fs::write(&path, data).expect("the scratch file is written");
-    if let Ok(v) = read_nifti(&path, 16 << 20) {
-        assert_eq!(v.data.len(), v.dims.element_product() as usize);
-        assert!(v.data.iter().all(|x| x.is_finite()));
-    }
-});
+fuzz_target!(|data: &[u8]| scratch::read_volume("nii", data, read_nifti));

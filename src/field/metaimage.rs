@@ -37,74 +37,48 @@ use flate2::write::ZlibEncoder;
 use glam::DVec3;
 
 use super::Volume;
+use super::decode::{Sample, Samples, fill, stream};
 use super::orient::{self, FileFrame, reorient};
 use super::volume::check_dims;
 use crate::error::{Error, Result};
 
 /// Longest header read; MetaImage headers are a few hundred bytes.
 const MAX_HEADER: u64 = 1 << 20;
-/// Bytes decoded at a time; a multiple of every sample size.
-const CHUNK: usize = 1 << 16;
-
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Sample {
-    I8,
-    U8,
-    I16,
-    U16,
-    I32,
-    U32,
-    I64,
-    U64,
-    F32,
-    F64,
-}
 
 /// The element types read, by their MetaIO names.
 const TYPES: &str = "MET_CHAR, MET_UCHAR, MET_SHORT, MET_USHORT, MET_INT, MET_UINT, MET_LONG, \
                      MET_ULONG, MET_LONG_LONG, MET_ULONG_LONG, MET_FLOAT, MET_DOUBLE";
 
-impl Sample {
-    /// MetaIO's sizes (metaTypes.h): `MET_LONG` and `MET_ULONG` are 32-bit, `MET_LONG_LONG`
-    /// and `MET_ULONG_LONG` 64-bit, whatever the machine's `long` is.
-    fn parse(s: &str) -> Option<Sample> {
-        Some(match s {
-            "MET_CHAR" => Sample::I8,
-            "MET_UCHAR" => Sample::U8,
-            "MET_SHORT" => Sample::I16,
-            "MET_USHORT" => Sample::U16,
-            "MET_INT" | "MET_LONG" => Sample::I32,
-            "MET_UINT" | "MET_ULONG" => Sample::U32,
-            "MET_LONG_LONG" => Sample::I64,
-            "MET_ULONG_LONG" => Sample::U64,
-            "MET_FLOAT" => Sample::F32,
-            "MET_DOUBLE" => Sample::F64,
-            _ => return None,
-        })
-    }
+/// MetaIO's sizes (metaTypes.h): `MET_LONG` and `MET_ULONG` are 32-bit, `MET_LONG_LONG`
+/// and `MET_ULONG_LONG` 64-bit, whatever the machine's `long` is.
+fn parse_type(s: &str) -> Option<Sample> {
+    Some(match s {
+        "MET_CHAR" => Sample::I8,
+        "MET_UCHAR" => Sample::U8,
+        "MET_SHORT" => Sample::I16,
+        "MET_USHORT" => Sample::U16,
+        "MET_INT" | "MET_LONG" => Sample::I32,
+        "MET_UINT" | "MET_ULONG" => Sample::U32,
+        "MET_LONG_LONG" => Sample::I64,
+        "MET_ULONG_LONG" => Sample::U64,
+        "MET_FLOAT" => Sample::F32,
+        "MET_DOUBLE" => Sample::F64,
+        _ => return None,
+    })
+}
 
-    fn name(self) -> &'static str {
-        match self {
-            Sample::I8 => "MET_CHAR",
-            Sample::U8 => "MET_UCHAR",
-            Sample::I16 => "MET_SHORT",
-            Sample::U16 => "MET_USHORT",
-            Sample::I32 => "MET_INT",
-            Sample::U32 => "MET_UINT",
-            Sample::I64 => "MET_LONG_LONG",
-            Sample::U64 => "MET_ULONG_LONG",
-            Sample::F32 => "MET_FLOAT",
-            Sample::F64 => "MET_DOUBLE",
-        }
-    }
-
-    fn bytes(self) -> usize {
-        match self {
-            Sample::I8 | Sample::U8 => 1,
-            Sample::I16 | Sample::U16 => 2,
-            Sample::I32 | Sample::U32 | Sample::F32 => 4,
-            Sample::I64 | Sample::U64 | Sample::F64 => 8,
-        }
+fn type_name(s: Sample) -> &'static str {
+    match s {
+        Sample::I8 => "MET_CHAR",
+        Sample::U8 => "MET_UCHAR",
+        Sample::I16 => "MET_SHORT",
+        Sample::U16 => "MET_USHORT",
+        Sample::I32 => "MET_INT",
+        Sample::U32 => "MET_UINT",
+        Sample::I64 => "MET_LONG_LONG",
+        Sample::U64 => "MET_ULONG_LONG",
+        Sample::F32 => "MET_FLOAT",
+        Sample::F64 => "MET_DOUBLE",
     }
 }
 
@@ -348,7 +322,7 @@ impl Header {
         }
 
         let (l, v) = need("ElementType")?;
-        let sample = Sample::parse(v).ok_or_else(|| {
+        let sample = parse_type(v).ok_or_else(|| {
             bad(
                 l,
                 "ElementType",
@@ -572,7 +546,7 @@ fn read_data(header: &Path, part: &Path, start: u64, h: &Header, out: &mut Sampl
     }
     let len = meta.len();
     let want = out.count as u64 * h.sample.bytes() as u64;
-    let need = || format!("DimSize {:?} of {}", h.dims, h.sample.name());
+    let need = || format!("DimSize {:?} of {}", h.dims, type_name(h.sample));
     // MetaIO seeks to HeaderSize from the start of the data file, the header's own file
     // included (for LOCAL data that skips the header too).
     let begin = match h.header_size {
@@ -673,89 +647,6 @@ fn inflate(
         )));
     }
     Ok(())
-}
-
-/// The output being filled, and how to decode into it.
-struct Samples {
-    sample: Sample,
-    big_endian: bool,
-    /// Samples `DimSize` calls for, checked against the budget; reserved when the first bytes
-    /// arrive, so a file refused for its length allocates nothing.
-    count: usize,
-    data: Vec<f32>,
-}
-
-impl Samples {
-    /// Decodes whole samples; `bytes.len()` is a multiple of the sample size.
-    fn push(&mut self, bytes: &[u8]) {
-        if self.data.capacity() == 0 {
-            self.data.reserve_exact(self.count);
-        }
-        fn each<const N: usize>(
-            out: &mut Vec<f32>,
-            bytes: &[u8],
-            big: bool,
-            f: impl Fn([u8; N]) -> f32,
-        ) {
-            out.extend(bytes.chunks_exact(N).map(|c| {
-                let mut a: [u8; N] = c.try_into().expect("chunks_exact gives N bytes");
-                if big {
-                    a.reverse();
-                }
-                f(a)
-            }));
-        }
-        let (out, big) = (&mut self.data, self.big_endian);
-        match self.sample {
-            Sample::I8 => each(out, bytes, big, |a: [u8; 1]| i8::from_le_bytes(a) as f32),
-            Sample::U8 => each(out, bytes, big, |a: [u8; 1]| a[0] as f32),
-            Sample::I16 => each(out, bytes, big, |a| i16::from_le_bytes(a) as f32),
-            Sample::U16 => each(out, bytes, big, |a| u16::from_le_bytes(a) as f32),
-            Sample::I32 => each(out, bytes, big, |a| i32::from_le_bytes(a) as f32),
-            Sample::U32 => each(out, bytes, big, |a| u32::from_le_bytes(a) as f32),
-            Sample::I64 => each(out, bytes, big, |a| i64::from_le_bytes(a) as f32),
-            Sample::U64 => each(out, bytes, big, |a| u64::from_le_bytes(a) as f32),
-            Sample::F32 => each(out, bytes, big, f32::from_le_bytes),
-            Sample::F64 => each(out, bytes, big, |a| f64::from_le_bytes(a) as f32),
-        }
-    }
-}
-
-/// Reads as much as there is up to `buf.len()`: short only at the end of the stream.
-fn fill(r: &mut impl Read, buf: &mut [u8]) -> std::io::Result<usize> {
-    let mut got = 0;
-    while got < buf.len() {
-        match r.read(&mut buf[got..]) {
-            Ok(0) => break,
-            Ok(n) => got += n,
-            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-            Err(e) => return Err(e),
-        }
-    }
-    Ok(got)
-}
-
-/// Decodes exactly `want` bytes from `r` into `out`; `Err(got)` when the stream ends early.
-fn stream(
-    r: &mut impl Read,
-    want: u64,
-    out: &mut Samples,
-) -> std::io::Result<std::result::Result<(), u64>> {
-    let mut buf = vec![0u8; CHUNK];
-    let mut got = 0u64;
-    while got < want {
-        let n = (want - got).min(CHUNK as u64) as usize;
-        let read = fill(r, &mut buf[..n])?;
-        // Whole samples only: `want` and `CHUNK` are multiples of the sample size, so a short
-        // read is the end of the stream.
-        let whole = read - read % out.sample.bytes();
-        out.push(&buf[..whole]);
-        got += read as u64;
-        if read < n {
-            return Ok(Err(got));
-        }
-    }
-    Ok(Ok(()))
 }
 
 /// The error of an I/O failure on `p`.

@@ -9,6 +9,7 @@
 //! OpenVDB trees stay sparse, a mesh keeps only the bricks near its surface, and only the cells
 //! that the surface passes keep their samples (see `cells`).
 
+pub mod decode;
 pub mod frame;
 pub mod mesh;
 pub mod metaimage;

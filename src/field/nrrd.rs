@@ -27,6 +27,7 @@ use flate2::read::GzDecoder;
 use flate2::write::GzEncoder;
 use glam::DVec3;
 
+use super::decode::{CHUNK, Sample, Samples, fill, stream};
 use super::orient::{self, FileFrame, reorient};
 use super::volume::check_dims;
 use super::{Frame, Volume};
@@ -36,8 +37,6 @@ use crate::error::{Error, Result};
 const MAX_HEADER: u64 = 1 << 20;
 /// Most data files one header may list.
 const MAX_FILES: u64 = 1 << 16;
-/// Bytes decoded at a time; a multiple of every sample size.
-const CHUNK: usize = 1 << 16;
 
 /// How the samples are stored in the data file.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -47,57 +46,36 @@ pub enum Encoding {
     Bzip2,
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Sample {
-    I8,
-    U8,
-    I16,
-    U16,
-    I32,
-    U32,
-    F32,
-    F64,
+fn parse_type(s: &str) -> Option<Sample> {
+    let words: Vec<&str> = s.split_whitespace().collect();
+    Some(match words.join(" ").to_ascii_lowercase().as_str() {
+        "signed char" | "int8" | "int8_t" | "i8" => Sample::I8,
+        "uchar" | "unsigned char" | "uint8" | "uint8_t" | "u8" => Sample::U8,
+        "short" | "short int" | "signed short" | "signed short int" | "int16" | "int16_t"
+        | "i16" => Sample::I16,
+        "ushort" | "unsigned short" | "unsigned short int" | "uint16" | "uint16_t" | "u16" => {
+            Sample::U16
+        }
+        "int" | "signed int" | "int32" | "int32_t" | "i32" => Sample::I32,
+        "uint" | "unsigned int" | "uint32" | "uint32_t" | "u32" => Sample::U32,
+        "float" | "f32" => Sample::F32,
+        "double" | "f64" => Sample::F64,
+        _ => return None,
+    })
 }
 
-impl Sample {
-    fn parse(s: &str) -> Option<Sample> {
-        let words: Vec<&str> = s.split_whitespace().collect();
-        Some(match words.join(" ").to_ascii_lowercase().as_str() {
-            "signed char" | "int8" | "int8_t" | "i8" => Sample::I8,
-            "uchar" | "unsigned char" | "uint8" | "uint8_t" | "u8" => Sample::U8,
-            "short" | "short int" | "signed short" | "signed short int" | "int16" | "int16_t"
-            | "i16" => Sample::I16,
-            "ushort" | "unsigned short" | "unsigned short int" | "uint16" | "uint16_t" | "u16" => {
-                Sample::U16
-            }
-            "int" | "signed int" | "int32" | "int32_t" | "i32" => Sample::I32,
-            "uint" | "unsigned int" | "uint32" | "uint32_t" | "u32" => Sample::U32,
-            "float" | "f32" => Sample::F32,
-            "double" | "f64" => Sample::F64,
-            _ => return None,
-        })
-    }
-
-    fn name(self) -> &'static str {
-        match self {
-            Sample::I8 => "int8",
-            Sample::U8 => "uint8",
-            Sample::I16 => "int16",
-            Sample::U16 => "uint16",
-            Sample::I32 => "int32",
-            Sample::U32 => "uint32",
-            Sample::F32 => "float",
-            Sample::F64 => "double",
-        }
-    }
-
-    fn bytes(self) -> usize {
-        match self {
-            Sample::I8 | Sample::U8 => 1,
-            Sample::I16 | Sample::U16 => 2,
-            Sample::I32 | Sample::U32 | Sample::F32 => 4,
-            Sample::F64 => 8,
-        }
+fn type_name(s: Sample) -> &'static str {
+    match s {
+        Sample::I8 => "int8",
+        Sample::U8 => "uint8",
+        Sample::I16 => "int16",
+        Sample::U16 => "uint16",
+        Sample::I32 => "int32",
+        Sample::U32 => "uint32",
+        Sample::I64 => "int64",
+        Sample::U64 => "uint64",
+        Sample::F32 => "float",
+        Sample::F64 => "double",
     }
 }
 
@@ -355,7 +333,7 @@ impl Header {
         };
 
         let (l, v) = need("type")?;
-        let sample = Sample::parse(v).ok_or_else(|| {
+        let sample = parse_type(v).ok_or_else(|| {
             bad(
                 l,
                 "type",
@@ -763,64 +741,6 @@ fn printf(pattern: &str, n: i64) -> std::result::Result<String, String> {
     }
 }
 
-/// The output being filled, and how to decode into it.
-struct Samples {
-    sample: Sample,
-    big_endian: bool,
-    /// Samples the sizes call for, checked against the budget; reserved when the first
-    /// bytes arrive, so a file refused for its length allocates nothing.
-    count: usize,
-    data: Vec<f32>,
-}
-
-impl Samples {
-    /// Decodes whole samples; `bytes.len()` is a multiple of the sample size.
-    fn push(&mut self, bytes: &[u8]) {
-        if self.data.capacity() == 0 {
-            self.data.reserve_exact(self.count);
-        }
-        fn each<const N: usize>(
-            out: &mut Vec<f32>,
-            bytes: &[u8],
-            big: bool,
-            f: impl Fn([u8; N]) -> f32,
-        ) {
-            out.extend(bytes.chunks_exact(N).map(|c| {
-                let mut a: [u8; N] = c.try_into().expect("chunks_exact gives N bytes");
-                if big {
-                    a.reverse();
-                }
-                f(a)
-            }));
-        }
-        let (out, big) = (&mut self.data, self.big_endian);
-        match self.sample {
-            Sample::I8 => each(out, bytes, big, |a: [u8; 1]| i8::from_le_bytes(a) as f32),
-            Sample::U8 => each(out, bytes, big, |a: [u8; 1]| a[0] as f32),
-            Sample::I16 => each(out, bytes, big, |a| i16::from_le_bytes(a) as f32),
-            Sample::U16 => each(out, bytes, big, |a| u16::from_le_bytes(a) as f32),
-            Sample::I32 => each(out, bytes, big, |a| i32::from_le_bytes(a) as f32),
-            Sample::U32 => each(out, bytes, big, |a| u32::from_le_bytes(a) as f32),
-            Sample::F32 => each(out, bytes, big, f32::from_le_bytes),
-            Sample::F64 => each(out, bytes, big, |a| f64::from_le_bytes(a) as f32),
-        }
-    }
-}
-
-/// Reads as much as there is up to `buf.len()`: short only at the end of the stream.
-fn fill(r: &mut impl Read, buf: &mut [u8]) -> std::io::Result<usize> {
-    let mut got = 0;
-    while got < buf.len() {
-        match r.read(&mut buf[got..]) {
-            Ok(0) => break,
-            Ok(n) => got += n,
-            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-            Err(e) => return Err(e),
-        }
-    }
-    Ok(got)
-}
-
 /// Skips `n` lines; returns the bytes passed, or `None` when the stream ends first.
 fn skip_lines(r: &mut impl BufRead, n: u64) -> std::io::Result<Option<u64>> {
     let mut passed = 0;
@@ -892,7 +812,7 @@ fn read_part(
                         "has {} bytes of data, fewer than the {want} that sizes {:?} of {} need (truncated)",
                         len.saturating_sub(at),
                         h.sizes,
-                        h.sample.name()
+                        type_name(h.sample)
                     )));
                 }
                 len - want
@@ -903,14 +823,14 @@ fn read_part(
                     return Err(bad(format!(
                         "has {have} bytes of data after the skips, fewer than the {want} that sizes {:?} of {} need (truncated)",
                         h.sizes,
-                        h.sample.name()
+                        type_name(h.sample)
                     )));
                 }
                 if have > want {
                     return Err(bad(format!(
                         "has {have} bytes of data after the skips, but sizes {:?} of {} need exactly {want}",
                         h.sizes,
-                        h.sample.name()
+                        type_name(h.sample)
                     )));
                 }
                 begin
@@ -949,7 +869,7 @@ fn compressed(
         bad(format!(
             "the {what} stream ends after {got} of the {want} bytes that sizes {:?} of {} need (truncated)",
             h.sizes,
-            h.sample.name()
+            type_name(h.sample)
         ))
     };
     if h.byte_skip == -1 {
@@ -985,7 +905,7 @@ fn compressed(
         return Err(bad(format!(
             "the {what} stream holds more than the {want} bytes that sizes {:?} of {} need",
             h.sizes,
-            h.sample.name()
+            type_name(h.sample)
         )));
     }
     Ok(())
@@ -1027,29 +947,6 @@ fn last_bytes(r: &mut impl Read, n: u64, before: u64) -> std::io::Result<Tail> {
         return Ok(Tail::Short(window.len() as u64));
     }
     Ok(Tail::Found(window.split_off(window.len() - n)))
-}
-
-/// Decodes exactly `want` bytes from `r` into `out`; `Err(got)` when the stream ends early.
-fn stream(
-    r: &mut impl Read,
-    want: u64,
-    out: &mut Samples,
-) -> std::io::Result<std::result::Result<(), u64>> {
-    let mut buf = vec![0u8; CHUNK];
-    let mut got = 0u64;
-    while got < want {
-        let n = (want - got).min(CHUNK as u64) as usize;
-        let read = fill(r, &mut buf[..n])?;
-        // Whole samples only: `want` and `CHUNK` are multiples of the sample size, so a short
-        // read is the end of the stream.
-        let whole = read - read % out.sample.bytes();
-        out.push(&buf[..whole]);
-        got += read as u64;
-        if read < n {
-            return Ok(Err(got));
-        }
-    }
-    Ok(Ok(()))
 }
 
 /// Writes `vol` as an NRRD file with attached raw little-endian f32 samples.

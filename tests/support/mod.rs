@@ -2,6 +2,7 @@
 //! a parsed scene to the exact reference, and one-call renders.
 #![allow(dead_code)]
 
+pub mod ball;
 pub mod exact;
 pub mod rng;
 
