@@ -119,3 +119,26 @@ pub fn stream(
     }
     Ok(Ok(()))
 }
+
+/// A value quoted in a message, cut short so that a hostile header cannot flood the terminal.
+pub fn clip(s: &str) -> String {
+    let mut out: String = s.chars().take(60).collect();
+    if out.len() < s.len() {
+        out.push('…');
+    }
+    out
+}
+
+/// A header's axis sizes: `count` positive whole numbers (`of` names what asks for them, for
+/// the message).
+pub fn sizes(v: &str, count: usize, of: &str) -> Result<Vec<u64>, String> {
+    let sizes: Vec<u64> = v
+        .split_whitespace()
+        .map(|s| s.parse::<u64>().ok().filter(|&n| n >= 1))
+        .collect::<Option<_>>()
+        .ok_or_else(|| format!("'{}' are not positive whole numbers", clip(v)))?;
+    if sizes.len() != count {
+        return Err(format!("{} numbers for {of}", sizes.len()));
+    }
+    Ok(sizes)
+}

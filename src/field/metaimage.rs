@@ -37,7 +37,7 @@ use flate2::write::ZlibEncoder;
 use glam::DVec3;
 
 use super::Volume;
-use super::decode::{Sample, Samples, fill, stream};
+use super::decode::{Sample, Samples, clip, fill, sizes, stream};
 use super::orient::{self, FileFrame, reorient};
 use super::volume::check_dims;
 use crate::error::{Error, Result};
@@ -80,15 +80,6 @@ fn type_name(s: Sample) -> &'static str {
         Sample::F32 => "MET_FLOAT",
         Sample::F64 => "MET_DOUBLE",
     }
-}
-
-/// A value quoted in a message, cut short so that a hostile header cannot flood the terminal.
-fn clip(s: &str) -> String {
-    let mut out: String = s.chars().take(60).collect();
-    if out.len() < s.len() {
-        out.push('…');
-    }
-    out
 }
 
 /// The header's lines: values by key with the line they are on, and where the data starts
@@ -284,24 +275,8 @@ impl Header {
         };
 
         let (l, v) = need("DimSize")?;
-        let sizes: Vec<u64> = v
-            .split_whitespace()
-            .map(|s| s.parse::<u64>().ok().filter(|&n| n >= 1))
-            .collect::<Option<_>>()
-            .ok_or_else(|| {
-                bad(
-                    l,
-                    "DimSize",
-                    format!("'{}' are not positive whole numbers", clip(v)),
-                )
-            })?;
-        if sizes.len() != ndims {
-            return Err(bad(
-                l,
-                "DimSize",
-                format!("{} numbers for NDims = {ndims}", sizes.len()),
-            ));
-        }
+        let sizes =
+            sizes(v, ndims, &format!("NDims = {ndims}")).map_err(|m| bad(l, "DimSize", m))?;
         if ndims == 4 && sizes[3] != 1 {
             return Err(bad(
                 l,

@@ -27,7 +27,7 @@ use flate2::read::GzDecoder;
 use flate2::write::GzEncoder;
 use glam::DVec3;
 
-use super::decode::{CHUNK, Sample, Samples, fill, stream};
+use super::decode::{CHUNK, Sample, Samples, clip, fill, sizes, stream};
 use super::orient::{self, FileFrame, reorient};
 use super::volume::check_dims;
 use super::{Frame, Volume};
@@ -242,15 +242,6 @@ fn check_magic(line: &[u8]) -> std::result::Result<(), String> {
     }
 }
 
-/// A value quoted in a message, cut short so that a hostile header cannot flood the terminal.
-fn clip(s: &str) -> String {
-    let mut out: String = s.chars().take(60).collect();
-    if out.len() < s.len() {
-        out.push('…');
-    }
-    out
-}
-
 /// Reads a `.nrrd` or `.nhdr` file. `max_bytes` bounds the f32 samples that may be allocated.
 pub fn read_nrrd(path: &Path, max_bytes: u64) -> Result<Volume> {
     let bad = |msg: String| Error::Usage(format!("{}: {msg}", path.display()));
@@ -359,24 +350,8 @@ impl Header {
             }
         };
         let (l, v) = need("sizes")?;
-        let sizes: Vec<u64> = v
-            .split_whitespace()
-            .map(|s| s.parse::<u64>().ok().filter(|&n| n >= 1))
-            .collect::<Option<_>>()
-            .ok_or_else(|| {
-                bad(
-                    l,
-                    "sizes",
-                    format!("'{}' are not positive whole numbers", clip(v)),
-                )
-            })?;
-        if sizes.len() != dimension {
-            return Err(bad(
-                l,
-                "sizes",
-                format!("{} numbers for dimension {dimension}", sizes.len()),
-            ));
-        }
+        let sizes = sizes(v, dimension, &format!("dimension {dimension}"))
+            .map_err(|m| bad(l, "sizes", m))?;
         if dimension == 4 && sizes[0] != 1 {
             return Err(bad(
                 l,
