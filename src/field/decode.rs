@@ -142,3 +142,12 @@ pub fn sizes(v: &str, count: usize, of: &str) -> Result<Vec<u64>, String> {
     }
     Ok(sizes)
 }
+
+/// A header's dimension: 3, or 4 (with one axis of size 1, which the caller checks); `what`
+/// says which the format takes, for the message.
+pub fn three_or_four(v: &str, what: &str) -> Result<usize, String> {
+    match v.parse() {
+        Ok(d @ (3 | 4)) => Ok(d),
+        _ => Err(format!("'{}': only 3D volumes are read ({what})", clip(v))),
+    }
+}

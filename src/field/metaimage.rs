@@ -37,7 +37,7 @@ use flate2::write::ZlibEncoder;
 use glam::DVec3;
 
 use super::Volume;
-use super::decode::{Sample, Samples, clip, fill, sizes, stream};
+use super::decode::{Sample, Samples, clip, fill, sizes, stream, three_or_four};
 use super::orient::{self, FileFrame, reorient};
 use super::volume::check_dims;
 use crate::error::{Error, Result};
@@ -260,19 +260,8 @@ impl Header {
         }
 
         let (l, v) = need("NDims")?;
-        let ndims: usize = match v.parse() {
-            Ok(d @ (3 | 4)) => d,
-            _ => {
-                return Err(bad(
-                    l,
-                    "NDims",
-                    format!(
-                        "'{}': only 3D volumes are read (NDims = 3, or 4 with a last DimSize of 1)",
-                        clip(v)
-                    ),
-                ));
-            }
-        };
+        let ndims = three_or_four(v, "NDims = 3, or 4 with a last DimSize of 1")
+            .map_err(|m| bad(l, "NDims", m))?;
 
         let (l, v) = need("DimSize")?;
         let sizes =

@@ -27,7 +27,7 @@ use flate2::read::GzDecoder;
 use flate2::write::GzEncoder;
 use glam::DVec3;
 
-use super::decode::{CHUNK, Sample, Samples, clip, fill, sizes, stream};
+use super::decode::{CHUNK, Sample, Samples, clip, fill, sizes, stream, three_or_four};
 use super::orient::{self, FileFrame, reorient};
 use super::volume::check_dims;
 use super::{Frame, Volume};
@@ -336,19 +336,8 @@ impl Header {
         })?;
 
         let (l, v) = need("dimension")?;
-        let dimension: usize = match v.parse() {
-            Ok(d @ (3 | 4)) => d,
-            _ => {
-                return Err(bad(
-                    l,
-                    "dimension",
-                    format!(
-                        "'{}': only 3D volumes are read (dimension 3, or 4 with a leading axis of size 1)",
-                        clip(v)
-                    ),
-                ));
-            }
-        };
+        let dimension = three_or_four(v, "dimension 3, or 4 with a leading axis of size 1")
+            .map_err(|m| bad(l, "dimension", m))?;
         let (l, v) = need("sizes")?;
         let sizes = sizes(v, dimension, &format!("dimension {dimension}"))
             .map_err(|m| bad(l, "sizes", m))?;
