@@ -7,6 +7,9 @@
 //! holds more than it should is never held, since at most `want` bytes are asked of it.
 
 use std::io::Read;
+use std::path::Path;
+
+use crate::error::{Error, Result};
 
 /// Bytes decoded at a time; a multiple of every sample size.
 pub const CHUNK: usize = 1 << 16;
@@ -131,7 +134,7 @@ pub fn clip(s: &str) -> String {
 
 /// A header's axis sizes: `count` positive whole numbers (`of` names what asks for them, for
 /// the message).
-pub fn sizes(v: &str, count: usize, of: &str) -> Result<Vec<u64>, String> {
+pub fn sizes(v: &str, count: usize, of: &str) -> std::result::Result<Vec<u64>, String> {
     let sizes: Vec<u64> = v
         .split_whitespace()
         .map(|s| s.parse::<u64>().ok().filter(|&n| n >= 1))
@@ -145,9 +148,28 @@ pub fn sizes(v: &str, count: usize, of: &str) -> Result<Vec<u64>, String> {
 
 /// A header's dimension: 3, or 4 (with one axis of size 1, which the caller checks); `what`
 /// says which the format takes, for the message.
-pub fn three_or_four(v: &str, what: &str) -> Result<usize, String> {
+pub fn three_or_four(v: &str, what: &str) -> std::result::Result<usize, String> {
     match v.parse() {
         Ok(d @ (3 | 4)) => Ok(d),
         _ => Err(format!("'{}': only 3D volumes are read ({what})", clip(v))),
     }
+}
+
+/// A data file named by the header at `header` (or the header itself): its name for messages
+/// and its length, once it is known to be a regular file (a named pipe would block).
+pub fn data_part(header: &Path, part: &Path) -> Result<(String, u64)> {
+    let name = if part == header {
+        header.display().to_string()
+    } else {
+        format!("{}: data file {}", header.display(), part.display())
+    };
+    let meta = std::fs::metadata(part).map_err(|e| Error::Usage(format!("{name}: {e}")))?;
+    let why = if meta.is_dir() {
+        "is a directory, expected a data file"
+    } else if !meta.is_file() {
+        "is not a regular file"
+    } else {
+        return Ok((name, meta.len()));
+    };
+    Err(Error::Usage(format!("{name}: {why}")))
 }

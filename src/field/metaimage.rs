@@ -37,7 +37,7 @@ use flate2::write::ZlibEncoder;
 use glam::DVec3;
 
 use super::Volume;
-use super::decode::{Sample, Samples, clip, fill, sizes, stream, three_or_four};
+use super::decode::{Sample, Samples, clip, data_part, fill, sizes, stream, three_or_four};
 use super::orient::{self, FileFrame, reorient};
 use super::volume::check_dims;
 use crate::error::{Error, Result};
@@ -494,21 +494,9 @@ pub fn read_metaimage(path: &Path, max_bytes: u64) -> Result<Volume> {
 /// Reads the samples from `part`, whose data starts at byte `start` unless `HeaderSize` says
 /// otherwise.
 fn read_data(header: &Path, part: &Path, start: u64, h: &Header, out: &mut Samples) -> Result<()> {
-    let name = if part == header {
-        header.display().to_string()
-    } else {
-        format!("{}: data file {}", header.display(), part.display())
-    };
+    let (name, len) = data_part(header, part)?;
     let bad = |msg: String| Error::Usage(format!("{name}: {msg}"));
     let io = |e: std::io::Error| Error::Usage(format!("{name}: {e}"));
-    let meta = std::fs::metadata(part).map_err(io)?;
-    if meta.is_dir() {
-        return Err(bad("is a directory, expected a data file".into()));
-    }
-    if !meta.is_file() {
-        return Err(bad("is not a regular file".into()));
-    }
-    let len = meta.len();
     let want = out.count as u64 * h.sample.bytes() as u64;
     let need = || format!("DimSize {:?} of {}", h.dims, type_name(h.sample));
     // MetaIO seeks to HeaderSize from the start of the data file, the header's own file

@@ -24,7 +24,7 @@ use nifti::{InMemNiftiVolume, NiftiHeader, NiftiType};
 
 use super::Volume;
 use super::orient::{FileFrame, reorient};
-use super::volume::check_dims;
+use super::volume::{check_dims, regular_file};
 use crate::error::{Error, Result};
 
 /// The size of a NIfTI-1 header.
@@ -36,10 +36,8 @@ const MAX_EXTENSIONS: u64 = 64 << 20;
 
 pub fn read_nifti(path: &Path, max_bytes: u64) -> Result<Volume> {
     let bad = |msg: String| Error::Usage(format!("{}: {msg}", path.display()));
-    let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
-    if meta.is_dir() {
-        return Err(bad("is a directory, expected a NIfTI file".into()));
-    }
+    // A directory or a device (which could block or never end) is refused before it is opened.
+    regular_file(path, "a NIfTI file")?;
     let mut file = BufReader::new(File::open(path).map_err(|e| Error::io(path, e))?);
     let gz = std::io::BufRead::fill_buf(&mut file)
         .map_err(|e| Error::io(path, e))?

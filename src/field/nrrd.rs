@@ -27,7 +27,7 @@ use flate2::read::GzDecoder;
 use flate2::write::GzEncoder;
 use glam::DVec3;
 
-use super::decode::{CHUNK, Sample, Samples, clip, fill, sizes, stream, three_or_four};
+use super::decode::{CHUNK, Sample, Samples, clip, data_part, fill, sizes, stream, three_or_four};
 use super::orient::{self, FileFrame, reorient};
 use super::volume::check_dims;
 use super::{Frame, Volume};
@@ -742,21 +742,9 @@ fn read_part(
     want: u64,
     out: &mut Samples,
 ) -> Result<()> {
-    let name = if part == header {
-        header.display().to_string()
-    } else {
-        format!("{}: data file {}", header.display(), part.display())
-    };
+    let (name, len) = data_part(header, part)?;
     let bad = |msg: String| Error::Usage(format!("{name}: {msg}"));
     let io = |e: std::io::Error| Error::Usage(format!("{name}: {e}"));
-    let meta = std::fs::metadata(part).map_err(io)?;
-    if meta.is_dir() {
-        return Err(bad("is a directory, expected a data file".into()));
-    }
-    if !meta.is_file() {
-        return Err(bad("is not a regular file".into()));
-    }
-    let len = meta.len();
     let mut file = BufReader::new(File::open(part).map_err(io)?);
     file.seek(SeekFrom::Start(start.min(len))).map_err(io)?;
     let skipped = skip_lines(&mut file, h.line_skip)
