@@ -1,6 +1,7 @@
 //! NIfTI-1 volumes (`.nii`, and `.nii.gz` or any gzip-compressed `.nii`), the neuroimaging
-//! standard. The `nifti` crate parses the header (either byte order) and reads the samples;
-//! this module checks what the header asks for before anything is allocated, applies
+//! standard. The `nifti` crate parses the header (either byte order); the samples go through
+//! the chunked decoder of the other header formats (`decode`), straight into the output. This
+//! module checks what the header asks for before anything is allocated, applies
 //! `scl_slope`/`scl_inter`, and turns the file's index-to-world frame into isocast's: the
 //! `sform` if its code is set, else the `qform` (quaternion, `qfac`, offsets), else the voxel
 //! sizes alone. A frame whose axes run along the world axes in any order and either way (RAS
@@ -19,10 +20,10 @@ use std::path::Path;
 
 use flate2::read::GzDecoder;
 use glam::DVec3;
-use nifti::volume::element::DataElement;
-use nifti::{InMemNiftiVolume, NiftiHeader, NiftiType};
+use nifti::{NiftiHeader, NiftiType};
 
 use super::Volume;
+use super::decode::{Sample, Samples, fill, stream as stream_into};
 use super::orient::{FileFrame, reorient};
 use super::volume::{check_dims, regular_file};
 use crate::error::{Error, Result};
@@ -103,11 +104,12 @@ pub fn read_nifti(path: &Path, max_bytes: u64) -> Result<Volume> {
     let datatype = h
         .data_type()
         .map_err(|e| bad(format!("datatype {}: {e}", h.datatype)))?;
-    let Some(bytes) = sample_bytes(datatype) else {
+    let Some(sample) = sample_type(datatype) else {
         return Err(bad(format!(
             "holds {datatype:?} samples; scalar integers up to 32 bits, float and double are read"
         )));
     };
+    let bytes = sample.bytes();
     if i64::from(h.bitpix) != 8 * bytes as i64 {
         return Err(bad(format!(
             "bitpix {} does not match datatype {datatype:?} ({} bits)",
@@ -139,24 +141,31 @@ pub fn read_nifti(path: &Path, max_bytes: u64) -> Result<Volume> {
             HEADER_1 as u64 + passed
         )));
     }
-    let vol = InMemNiftiVolume::from_reader(&mut stream, &h).map_err(|e| match e {
-        nifti::NiftiError::IncompatibleLength(got, want) => bad(format!(
-            "has {got} bytes of data, fewer than the {want} that dims {spatial:?} of {datatype:?} need (truncated)"
-        )),
-        nifti::NiftiError::Io(e) => corrupt(e),
-        other => bad(other.to_string()),
-    })?;
+    // Decoded a chunk at a time straight into the output, as the other header formats are.
+    let mut out = Samples {
+        sample,
+        big_endian: h.endianness == nifti::Endianness::Big,
+        count,
+        data: Vec::new(),
+    };
+    let want = count as u64 * bytes as u64;
+    stream_into(&mut stream, want, &mut out)
+        .map_err(corrupt)?
+        .map_err(|got| {
+            bad(format!(
+                "has {got} bytes of data, fewer than the {want} that dims {spatial:?} of {datatype:?} need (truncated)"
+            ))
+        })?;
     if gz {
         // Reading on to the stream's end checks its checksum; surplus data is refused (at
         // most one byte of it is read).
-        let mut extra = [0u8; 1];
-        if stream.read(&mut extra).map_err(corrupt)? > 0 {
+        if fill(&mut stream, &mut [0u8; 1]).map_err(corrupt)? > 0 {
             return Err(bad(format!(
                 "the gzip stream holds more than the data that dims {spatial:?} of {datatype:?} need"
             )));
         }
     }
-    let mut data = samples(vol, datatype).map_err(|e| bad(e.to_string()))?;
+    let mut data = out.data;
     debug_assert_eq!(data.len(), count);
     // NIfTI: a zero slope means the samples are stored unscaled.
     let (slope, inter) = (h.scl_slope, h.scl_inter);
@@ -173,38 +182,20 @@ pub fn read_nifti(path: &Path, max_bytes: u64) -> Result<Volume> {
     reorient(dims, data, &frame).map_err(bad)
 }
 
-/// Bytes per sample of the scalar types read.
-fn sample_bytes(t: NiftiType) -> Option<usize> {
+/// The stored type of the scalar types read.
+fn sample_type(t: NiftiType) -> Option<Sample> {
     use NiftiType as T;
     Some(match t {
-        T::Uint8 | T::Int8 => 1,
-        T::Int16 | T::Uint16 => 2,
-        T::Int32 | T::Uint32 | T::Float32 => 4,
-        T::Float64 => 8,
+        T::Uint8 => Sample::U8,
+        T::Int8 => Sample::I8,
+        T::Uint16 => Sample::U16,
+        T::Int16 => Sample::I16,
+        T::Uint32 => Sample::U32,
+        T::Int32 => Sample::I32,
+        T::Float32 => Sample::F32,
+        T::Float64 => Sample::F64,
         _ => return None,
     })
-}
-
-/// The samples as f32, by their stored type.
-fn samples(vol: InMemNiftiVolume, t: NiftiType) -> nifti::Result<Vec<f32>> {
-    fn to_f32<T: DataElement + Copy>(
-        v: InMemNiftiVolume,
-        f: fn(T) -> f32,
-    ) -> nifti::Result<Vec<f32>> {
-        Ok(v.into_nifti_typed_data::<T>()?.into_iter().map(f).collect())
-    }
-    use NiftiType as T;
-    match t {
-        T::Uint8 => to_f32::<u8>(vol, f32::from),
-        T::Int8 => to_f32::<i8>(vol, f32::from),
-        T::Uint16 => to_f32::<u16>(vol, f32::from),
-        T::Int16 => to_f32::<i16>(vol, f32::from),
-        T::Uint32 => to_f32::<u32>(vol, |x| x as f32),
-        T::Int32 => to_f32::<i32>(vol, |x| x as f32),
-        T::Float32 => vol.into_nifti_typed_data::<f32>(),
-        T::Float64 => to_f32::<f64>(vol, |x| x as f32),
-        _ => unreachable!("sample_bytes admits only these"),
-    }
 }
 
 /// The file's index-to-world frame (NIfTI-1, "methods" 3, 2 and 1 in that order).
