@@ -9,9 +9,8 @@ mod support;
 use std::io::Write;
 
 use glam::DVec3;
-use isocast::field::Frame;
 use isocast::field::metaimage::{read_metaimage, write_metaimage};
-use support::ball::{CAMERA, DIMS, PRIMITIVE, gzip, le_f32, sphere};
+use support::ball::{CAMERA, DIMS, PRIMITIVE, every_integer_type_reads_back, gzip, le_f32, sphere};
 use support::{
     broken_files_are_refused, depth_bits, isocast, one_field_scene, scene_is_refused, tmp,
 };
@@ -204,42 +203,27 @@ fn every_layout_renders_what_the_primitive_renders() {
 #[test]
 fn every_sample_type_decodes() {
     let d = tmp("mha-types");
-    let values: [i64; 8] = [0, 1, 2, 3, 100, 120, 126, 127];
-    let signed: [i64; 8] = [-128, -2, -1, 0, 1, 2, 3, 127];
-    let cases: &[(&str, usize, &[i64; 8])] = &[
-        ("MET_UCHAR", 1, &values),
-        ("MET_CHAR", 1, &signed),
-        ("MET_USHORT", 2, &values),
-        ("MET_SHORT", 2, &signed),
-        ("MET_UINT", 4, &values),
-        ("MET_INT", 4, &signed),
-        ("MET_ULONG", 4, &values),
-        ("MET_LONG", 4, &signed),
-        ("MET_ULONG_LONG", 8, &values),
-        ("MET_LONG_LONG", 8, &signed),
+    let types = [
+        ("MET_UCHAR", 1, false),
+        ("MET_CHAR", 1, true),
+        ("MET_USHORT", 2, false),
+        ("MET_SHORT", 2, true),
+        ("MET_UINT", 4, false),
+        ("MET_INT", 4, true),
+        ("MET_ULONG", 4, false),
+        ("MET_LONG", 4, true),
+        ("MET_ULONG_LONG", 8, false),
+        ("MET_LONG_LONG", 8, true),
     ];
-    for &(ty, size, want) in cases {
-        for big in [false, true] {
-            let header = format!(
-                "NDims = 3\nDimSize = 2 2 2\nBinaryDataByteOrderMSB = {}\nElementType = {ty}\nElementDataFile = LOCAL\n",
-                if big { "True" } else { "False" }
-            );
-            let mut bytes = header.into_bytes();
-            for &v in want {
-                let mut b = v.to_le_bytes()[..size].to_vec();
-                if big {
-                    b.reverse();
-                }
-                bytes.extend(b);
-            }
-            let path = d.join("t.mha");
-            std::fs::write(&path, &bytes).unwrap();
-            let vol = read_metaimage(&path, 1 << 20).unwrap();
-            let got: Vec<i64> = vol.data.iter().map(|&x| x as i64).collect();
-            assert_eq!(&got[..], &want[..], "{ty} big={big}");
-            assert_eq!(vol.frame, Frame::new(DVec3::ZERO, DVec3::ONE));
-        }
-    }
+    every_integer_type_reads_back(&types, |ty, big, samples| {
+        let header = format!(
+            "NDims = 3\nDimSize = 2 2 2\nBinaryDataByteOrderMSB = {}\nElementType = {ty}\nElementDataFile = LOCAL\n",
+            if big { "True" } else { "False" }
+        );
+        let path = d.join("t.mha");
+        std::fs::write(&path, local(&header, &samples)).unwrap();
+        read_metaimage(&path, 1 << 20).unwrap()
+    });
     let floats = [-1.5f64, 0.0, 0.25, 2.0, 3.0, 1e6, -7.0, 8.5];
     for (ty, bytes) in [
         (

@@ -8,9 +8,9 @@ mod support;
 use std::io::Write;
 
 use glam::DVec3;
+use isocast::field::Volume;
 use isocast::field::nrrd::{Encoding, read_nrrd, write_nrrd, write_nrrd_with};
-use isocast::field::{Frame, Volume};
-use support::ball::{CAMERA, DIMS, PRIMITIVE, gzip, le_f32, sphere};
+use support::ball::{CAMERA, DIMS, PRIMITIVE, every_integer_type_reads_back, gzip, le_f32, sphere};
 use support::{data_file, depth_bits, isocast, one_field_scene, scene_is_refused, tmp};
 
 #[test]
@@ -157,39 +157,25 @@ fn every_layout_renders_what_the_primitive_renders() {
 #[test]
 fn every_sample_type_decodes() {
     let d = tmp("nrrd-types");
-    let values: [i64; 8] = [0, 1, 2, 3, 100, 120, 126, 127];
-    let signed: [i64; 8] = [-128, -2, -1, 0, 1, 2, 3, 127];
-    let cases: &[(&str, usize, bool, &[i64; 8])] = &[
-        ("uchar", 1, false, &values),
-        ("signed char", 1, true, &signed),
-        ("ushort", 2, false, &values),
-        ("short", 2, true, &signed),
-        ("unsigned int", 4, false, &values),
-        ("int32", 4, true, &signed),
+    let types = [
+        ("uchar", 1, false),
+        ("signed char", 1, true),
+        ("ushort", 2, false),
+        ("short", 2, true),
+        ("unsigned int", 4, false),
+        ("int32", 4, true),
     ];
-    for &(ty, size, is_signed, want) in cases {
-        for big in [false, true] {
-            let mut bytes = format!(
-                "NRRD0004\ntype: {ty}\ndimension: 3\nsizes: 2 2 2\nendian: {}\nencoding: raw\n\n",
-                if big { "big" } else { "little" }
-            )
-            .into_bytes();
-            for &v in want {
-                let le = v.to_le_bytes();
-                let mut b = le[..size].to_vec();
-                if big {
-                    b.reverse();
-                }
-                bytes.extend(b);
-            }
-            let path = d.join("t.nrrd");
-            std::fs::write(&path, &bytes).unwrap();
-            let vol = read_nrrd(&path, 1 << 20).unwrap();
-            let got: Vec<i64> = vol.data.iter().map(|&x| x as i64).collect();
-            assert_eq!(&got[..], &want[..], "{ty} big={big} signed={is_signed}");
-            assert_eq!(vol.frame, Frame::new(DVec3::ZERO, DVec3::ONE));
-        }
-    }
+    every_integer_type_reads_back(&types, |ty, big, samples| {
+        let mut bytes = format!(
+            "NRRD0004\ntype: {ty}\ndimension: 3\nsizes: 2 2 2\nendian: {}\nencoding: raw\n\n",
+            if big { "big" } else { "little" }
+        )
+        .into_bytes();
+        bytes.extend(samples);
+        let path = d.join("t.nrrd");
+        std::fs::write(&path, &bytes).unwrap();
+        read_nrrd(&path, 1 << 20).unwrap()
+    });
     // `spacings` give the spacing when there are no space directions.
     std::fs::write(
         d.join("s.nrrd"),

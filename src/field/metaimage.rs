@@ -26,7 +26,6 @@
 //! says is refused after one extra chunk, never held; raw data must have exactly the bytes
 //! `DimSize` needs.
 
-use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::{BufRead, BufReader, BufWriter, Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
@@ -37,13 +36,13 @@ use flate2::write::ZlibEncoder;
 use glam::DVec3;
 
 use super::Volume;
-use super::decode::{Sample, Samples, clip, data_part, fill, sizes, stream, three_or_four};
+use super::decode::{
+    HeaderKeys, HeaderLines, Line, Sample, Samples, clip, data_part, decompress, sizes, stream,
+    three_or_four,
+};
 use super::orient::{self, FileFrame, reorient};
 use super::volume::check_dims;
 use crate::error::{Error, Result};
-
-/// Longest header read; MetaImage headers are a few hundred bytes.
-const MAX_HEADER: u64 = 1 << 20;
 
 /// The element types read, by their MetaIO names.
 const TYPES: &str = "MET_CHAR, MET_UCHAR, MET_SHORT, MET_USHORT, MET_INT, MET_UINT, MET_LONG, \
@@ -84,44 +83,24 @@ fn type_name(s: Sample) -> &'static str {
 
 /// The header's lines: values by key with the line they are on, and where the data starts
 /// when it follows the header (the byte after the `ElementDataFile` line).
-struct Lines {
-    keys: BTreeMap<String, (usize, String)>,
+struct Lines<'a> {
+    keys: HeaderKeys<'a>,
     data_at: u64,
 }
 
 /// Reads `Key = Value` lines up to and including `ElementDataFile`, which ends the header
 /// (MetaIO stops there too; for `LOCAL` the data follows that line).
-fn read_lines(path: &Path, file: File) -> Result<Lines> {
+fn read_lines(path: &Path) -> Result<Lines<'_>> {
     let bad = |msg: String| Error::Usage(format!("{}: {msg}", path.display()));
-    let mut r = BufReader::new(file.take(MAX_HEADER));
-    let mut pos = 0u64;
-    let mut buf = Vec::new();
-    let mut keys: BTreeMap<String, (usize, String)> = BTreeMap::new();
-    let mut n = 0;
+    let mut header = HeaderLines::open(path, "a MetaImage file", "a MetaImage header")?;
+    let mut keys = HeaderKeys::new(path, |key| format!("{key} line"));
     loop {
-        n += 1;
-        buf.clear();
-        let got = r
-            .read_until(b'\n', &mut buf)
-            .map_err(|e| Error::io(path, e))?;
-        if got == 0 {
-            if n == 1 {
-                return Err(bad("is empty, expected a MetaImage header".into()));
-            }
-            if pos >= MAX_HEADER {
-                return Err(bad(format!(
-                    "the header does not end within {} KiB",
-                    MAX_HEADER >> 10
-                )));
-            }
+        let Some(Line { n, text, next, .. }) = header.next_line()? else {
             return Err(bad(
                 "the header has no ElementDataFile line (the line that ends it)".into(),
             ));
-        }
-        pos += got as u64;
-        let line = buf.strip_suffix(b"\n").unwrap_or(&buf);
-        let line = line.strip_suffix(b"\r").unwrap_or(line);
-        let Ok(line) = std::str::from_utf8(line) else {
+        };
+        let Ok(line) = std::str::from_utf8(text) else {
             return Err(bad(format!(
                 "line {n} is not text{}",
                 if n == 1 {
@@ -152,15 +131,12 @@ fn read_lines(path: &Path, file: File) -> Result<Lines> {
                 clip(key)
             )));
         }
-        if let Some((first, _)) = keys.get(key) {
-            return Err(bad(format!(
-                "line {n}: {} is given twice (first on line {first})",
-                clip(key)
-            )));
-        }
-        keys.insert(key.to_string(), (n, value.to_string()));
+        keys.insert(n, key, value)?;
         if key == "ElementDataFile" {
-            return Ok(Lines { keys, data_at: pos });
+            return Ok(Lines {
+                keys,
+                data_at: next,
+            });
         }
     }
 }
@@ -190,23 +166,15 @@ struct Header {
 
 impl Header {
     fn parse(path: &Path, lines: &Lines) -> Result<Header> {
-        let bad = |line: usize, key: &str, msg: String| {
-            Error::Usage(format!("{}: line {line}: {key}: {msg}", path.display()))
-        };
-        let get = |key: &str| lines.keys.get(key).map(|(l, v)| (*l, v.as_str()));
-        let need = |key: &str| {
-            get(key).ok_or_else(|| {
-                Error::Usage(format!("{}: the header has no {key} line", path.display()))
-            })
-        };
+        let keys = &lines.keys;
         let boolean = |key: &str| -> Result<Option<(usize, bool)>> {
-            let Some((l, v)) = get(key) else {
+            let Some((l, v)) = keys.get(key) else {
                 return Ok(None);
             };
             match v.to_ascii_lowercase().as_str() {
                 "true" | "1" => Ok(Some((l, true))),
                 "false" | "0" => Ok(Some((l, false))),
-                _ => Err(bad(
+                _ => Err(keys.bad(
                     l,
                     key,
                     format!("expected True or False, found '{}'", clip(v)),
@@ -218,13 +186,9 @@ impl Header {
                 .split_whitespace()
                 .map(|t| t.parse::<f64>().ok().filter(|x| x.is_finite()))
                 .collect::<Option<_>>()
-                .ok_or_else(|| bad(l, key, format!("'{}' are not finite numbers", clip(v))))?;
+                .ok_or_else(|| keys.bad(l, key, format!("'{}' are not finite numbers", clip(v))))?;
             if x.len() != n {
-                return Err(bad(
-                    l,
-                    key,
-                    format!("{} numbers, but NDims needs {n}", x.len()),
-                ));
+                return Err(keys.bad(l, key, format!("{} numbers, but NDims needs {n}", x.len())));
             }
             Ok(x)
         };
@@ -232,11 +196,13 @@ impl Header {
         let aliased = |names: &[&str], n: usize| -> Result<Option<(usize, Vec<f64>)>> {
             let mut found: Option<(usize, &str, Vec<f64>)> = None;
             for &name in names {
-                let Some((l, v)) = get(name) else { continue };
+                let Some((l, v)) = keys.get(name) else {
+                    continue;
+                };
                 let x = numbers(l, name, v, n)?;
                 match &found {
                     Some((fl, fname, fx)) if *fx != x => {
-                        return Err(bad(
+                        return Err(keys.bad(
                             l,
                             name,
                             format!("differs from {fname} on line {fl}, which it stands for"),
@@ -249,25 +215,25 @@ impl Header {
             Ok(found.map(|(l, _, x)| (l, x)))
         };
 
-        if let Some((l, v)) = get("ObjectType")
+        if let Some((l, v)) = keys.get("ObjectType")
             && v != "Image"
         {
-            return Err(bad(
+            return Err(keys.bad(
                 l,
                 "ObjectType",
                 format!("'{}': only images are read (ObjectType = Image)", clip(v)),
             ));
         }
 
-        let (l, v) = need("NDims")?;
+        let (l, v) = keys.need("NDims")?;
         let ndims = three_or_four(v, "NDims = 3, or 4 with a last DimSize of 1")
-            .map_err(|m| bad(l, "NDims", m))?;
+            .map_err(|m| keys.bad(l, "NDims", m))?;
 
-        let (l, v) = need("DimSize")?;
+        let (l, v) = keys.need("DimSize")?;
         let sizes =
-            sizes(v, ndims, &format!("NDims = {ndims}")).map_err(|m| bad(l, "DimSize", m))?;
+            sizes(v, ndims, &format!("NDims = {ndims}")).map_err(|m| keys.bad(l, "DimSize", m))?;
         if ndims == 4 && sizes[3] != 1 {
-            return Err(bad(
+            return Err(keys.bad(
                 l,
                 "DimSize",
                 format!("{sizes:?}: a 4D image is read only when its last axis has size 1"),
@@ -275,19 +241,19 @@ impl Header {
         }
         let dims = [sizes[0], sizes[1], sizes[2]];
 
-        if let Some((l, v)) = get("ElementNumberOfChannels")
+        if let Some((l, v)) = keys.get("ElementNumberOfChannels")
             && v != "1"
         {
-            return Err(bad(
+            return Err(keys.bad(
                 l,
                 "ElementNumberOfChannels",
                 format!("'{}': only images of one channel are read", clip(v)),
             ));
         }
 
-        let (l, v) = need("ElementType")?;
+        let (l, v) = keys.need("ElementType")?;
         let sample = parse_type(v).ok_or_else(|| {
-            bad(
+            keys.bad(
                 l,
                 "ElementType",
                 format!("'{}' is not read ({TYPES} are)", clip(v)),
@@ -295,7 +261,7 @@ impl Header {
         })?;
 
         if let Some((l, false)) = boolean("BinaryData")? {
-            return Err(bad(
+            return Err(keys.bad(
                 l,
                 "BinaryData",
                 "ASCII data is not read (BinaryData = True is)".into(),
@@ -310,7 +276,7 @@ impl Header {
             boolean("ElementByteOrderMSB")?,
         ) {
             (Some((_, a)), Some((l, b))) if a != b => {
-                return Err(bad(
+                return Err(keys.bad(
                     l,
                     "ElementByteOrderMSB",
                     "disagrees with BinaryDataByteOrderMSB".into(),
@@ -321,11 +287,11 @@ impl Header {
         };
 
         let compressed = boolean("CompressedData")?.is_some_and(|(_, c)| c);
-        let compressed_size = match get("CompressedDataSize") {
+        let compressed_size = match keys.get("CompressedDataSize") {
             Some((l, v)) if compressed => Some((
                 l,
                 v.parse::<u64>().ok().filter(|&n| n > 0).ok_or_else(|| {
-                    bad(
+                    keys.bad(
                         l,
                         "CompressedDataSize",
                         format!("'{}' is not a positive whole number", clip(v)),
@@ -336,11 +302,11 @@ impl Header {
             _ => None,
         };
 
-        let header_size = match get("HeaderSize") {
+        let header_size = match keys.get("HeaderSize") {
             None => None,
             Some((l, v)) => {
                 let n = v.parse::<i64>().ok().filter(|&n| n >= -1).ok_or_else(|| {
-                    bad(
+                    keys.bad(
                         l,
                         "HeaderSize",
                         format!("'{}' is not a whole number >= -1", clip(v)),
@@ -348,7 +314,7 @@ impl Header {
                 })?;
                 if n == -1 && compressed {
                     // The end of the file says nothing about where a compressed stream starts.
-                    return Err(bad(
+                    return Err(keys.bad(
                         l,
                         "HeaderSize",
                         "-1 (data at the end of the file) is read only for uncompressed data"
@@ -368,7 +334,7 @@ impl Header {
             Some(((l, s), key)) => {
                 for (a, &x) in s.iter().take(3).enumerate() {
                     if x <= 0.0 {
-                        return Err(bad(
+                        return Err(keys.bad(
                             l,
                             key,
                             format!("axis {a} has spacing {x}; expected a positive number"),
@@ -394,7 +360,7 @@ impl Header {
             for (a, axis) in axes.iter_mut().enumerate() {
                 let row = &m[a * ndims..(a + 1) * ndims];
                 if ndims == 4 && row[3] != 0.0 {
-                    return Err(bad(
+                    return Err(keys.bad(
                         l,
                         "TransformMatrix",
                         format!(
@@ -414,25 +380,28 @@ impl Header {
         if let Err(m) = orient::check(&frame) {
             let (l, key) = names
                 .iter()
-                .find_map(|&k| get(k).map(|(l, _)| (l, k)))
-                .or_else(|| get("ElementSpacing").map(|(l, _)| (l, "ElementSpacing")))
+                .find_map(|&k| keys.get(k).map(|(l, _)| (l, k)))
+                .or_else(|| {
+                    keys.get("ElementSpacing")
+                        .map(|(l, _)| (l, "ElementSpacing"))
+                })
                 .unwrap_or((0, "TransformMatrix"));
-            return Err(bad(l, key, m));
+            return Err(keys.bad(l, key, m));
         }
 
-        let (l, v) = need("ElementDataFile")?;
+        let (l, v) = keys.need("ElementDataFile")?;
         let data = match v {
             "LOCAL" | "Local" | "local" => DataFile::Local,
-            "" => return Err(bad(l, "ElementDataFile", "names no file".into())),
+            "" => return Err(keys.bad(l, "ElementDataFile", "names no file".into())),
             _ if v.split_whitespace().next() == Some("LIST") => {
-                return Err(bad(
+                return Err(keys.bad(
                     l,
                     "ElementDataFile",
                     "LIST (one file per slice) is not read; LOCAL or one data file is".into(),
                 ));
             }
             _ if v.contains('%') => {
-                return Err(bad(
+                return Err(keys.bad(
                     l,
                     "ElementDataFile",
                     format!(
@@ -460,15 +429,7 @@ impl Header {
 /// Reads a `.mha` or `.mhd` file. `max_bytes` bounds the f32 samples that may be allocated.
 pub fn read_metaimage(path: &Path, max_bytes: u64) -> Result<Volume> {
     let bad = |msg: String| Error::Usage(format!("{}: {msg}", path.display()));
-    let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
-    if meta.is_dir() {
-        return Err(bad("is a directory, expected a MetaImage file".into()));
-    }
-    if !meta.is_file() {
-        return Err(bad("is not a regular file".into()));
-    }
-    let file = File::open(path).map_err(|e| Error::io(path, e))?;
-    let lines = read_lines(path, file)?;
+    let lines = read_lines(path)?;
     let h = Header::parse(path, &lines)?;
     let (dims, count) = check_dims(h.dims, max_bytes).map_err(bad)?;
     let (part, start) = match &h.data {
@@ -483,11 +444,6 @@ pub fn read_metaimage(path: &Path, max_bytes: u64) -> Result<Volume> {
     };
     read_data(path, &part, start, &h, &mut out)?;
     debug_assert_eq!(out.data.len(), count);
-    if let Some(at) = out.data.iter().position(|v| !v.is_finite()) {
-        return Err(bad(format!(
-            "sample {at} is not a finite number as f32 (NaN and infinite samples are refused)"
-        )));
-    }
     reorient(dims, out.data, &h.frame).map_err(bad)
 }
 
@@ -558,47 +514,13 @@ fn read_data(header: &Path, part: &Path, start: u64, h: &Header, out: &mut Sampl
     let mut z = file.take(limit);
     // MetaIO inflates with zlib's automatic header detection: a zlib or a gzip stream.
     let gzip = z.fill_buf().map_err(io)?.starts_with(&[0x1f, 0x8b]);
+    let needs = format!("DimSize {:?} needs", h.dims);
     if gzip {
-        inflate(GzDecoder::new(z), "gzip", h, want, out, &bad)
+        decompress(GzDecoder::new(z), "gzip", 0, want, &needs, out)
     } else {
-        inflate(ZlibDecoder::new(z), "zlib", h, want, out, &bad)
+        decompress(ZlibDecoder::new(z), "zlib", 0, want, &needs, out)
     }
-}
-
-/// Decodes exactly `want` bytes of a compressed stream into `out`; the stream must end there.
-fn inflate(
-    mut z: impl Read,
-    what: &str,
-    h: &Header,
-    want: u64,
-    out: &mut Samples,
-    bad: &dyn Fn(String) -> Error,
-) -> Result<()> {
-    let corrupt = |e: std::io::Error| {
-        if e.kind() == std::io::ErrorKind::UnexpectedEof {
-            bad(format!("the {what} stream is truncated"))
-        } else {
-            bad(format!("bad {what} data: {e}"))
-        }
-    };
-    stream(&mut z, want, out)
-        .map_err(corrupt)?
-        .map_err(|got| {
-            bad(format!(
-                "the {what} stream ends after {got} of the {want} bytes that DimSize {:?} needs (truncated)",
-                h.dims
-            ))
-        })?;
-    // One more read reaches the stream's end and its checksum, or finds surplus data (which
-    // is not kept: at most one byte is read).
-    let mut extra = [0u8; 1];
-    if fill(&mut z, &mut extra).map_err(corrupt)? > 0 {
-        return Err(bad(format!(
-            "the {what} stream holds more than the {want} bytes that DimSize {:?} needs",
-            h.dims
-        )));
-    }
-    Ok(())
+    .map_err(bad)
 }
 
 /// The error of an I/O failure on `p`.

@@ -23,7 +23,7 @@ use glam::DVec3;
 use nifti::{NiftiHeader, NiftiType};
 
 use super::Volume;
-use super::decode::{Sample, Samples, fill, stream as stream_into};
+use super::decode::{Sample, Samples, ends_here, stream as stream_into};
 use super::orient::{FileFrame, reorient};
 use super::volume::{check_dims, regular_file};
 use crate::error::{Error, Result};
@@ -157,9 +157,8 @@ pub fn read_nifti(path: &Path, max_bytes: u64) -> Result<Volume> {
             ))
         })?;
     if gz {
-        // Reading on to the stream's end checks its checksum; surplus data is refused (at
-        // most one byte of it is read).
-        if fill(&mut stream, &mut [0u8; 1]).map_err(corrupt)? > 0 {
+        // Reading on to the stream's end checks its checksum; surplus data is refused.
+        if !ends_here(&mut stream).map_err(corrupt)? {
             return Err(bad(format!(
                 "the gzip stream holds more than the data that dims {spatial:?} of {datatype:?} need"
             )));
@@ -173,11 +172,6 @@ pub fn read_nifti(path: &Path, max_bytes: u64) -> Result<Volume> {
         for v in &mut data {
             *v = *v * slope + inter;
         }
-    }
-    if let Some(at) = data.iter().position(|v| !v.is_finite()) {
-        return Err(bad(format!(
-            "sample {at} is not a finite number as f32 (NaN and infinite samples are refused)"
-        )));
     }
     reorient(dims, data, &frame).map_err(bad)
 }

@@ -15,7 +15,6 @@
 //! output, so a gzip stream that inflates to more than the sizes say is refused after one
 //! extra chunk, never held; a raw part must have exactly the bytes the sizes need.
 
-use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::{BufRead, BufReader, BufWriter, Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
@@ -27,14 +26,15 @@ use flate2::read::GzDecoder;
 use flate2::write::GzEncoder;
 use glam::DVec3;
 
-use super::decode::{CHUNK, Sample, Samples, clip, data_part, fill, sizes, stream, three_or_four};
+use super::decode::{
+    CHUNK, HeaderKeys, HeaderLines, Line, MAX_HEADER, Sample, Samples, clip, data_part, decompress,
+    fill, sizes, stream, stream_error, three_or_four,
+};
 use super::orient::{self, FileFrame, reorient};
 use super::volume::check_dims;
 use super::{Frame, Volume};
 use crate::error::{Error, Result};
 
-/// Longest header read; NRRD headers are a few hundred bytes, key/value lines included.
-const MAX_HEADER: u64 = 1 << 20;
 /// Most data files one header may list.
 const MAX_FILES: u64 = 1 << 16;
 
@@ -139,51 +139,35 @@ const SPACES_3D: &[&str] = &[
 
 /// The header's lines: fields by their lower-case name with the line they are on, and the
 /// file names that follow `data file: LIST`.
-struct Lines {
-    fields: BTreeMap<String, (usize, String)>,
+struct Lines<'a> {
+    fields: HeaderKeys<'a>,
     list: Vec<String>,
     /// Where the data starts, when a blank line ended the header.
     data_at: Option<u64>,
 }
 
-fn read_lines(path: &Path, file: File) -> Result<Lines> {
+fn read_lines(path: &Path) -> Result<Lines<'_>> {
     let bad = |msg: String| Error::Usage(format!("{}: {msg}", path.display()));
-    let mut r = BufReader::new(file.take(MAX_HEADER));
-    let mut pos = 0u64;
-    let mut buf = Vec::new();
+    let mut header = HeaderLines::open(path, "an NRRD file", "an NRRD header")?;
     let mut lines = Lines {
-        fields: BTreeMap::new(),
+        fields: HeaderKeys::new(path, |field| format!("'{field}' field")),
         list: vec![],
         data_at: None,
     };
     let mut in_list = false;
-    for n in 1.. {
-        buf.clear();
-        let got = r
-            .read_until(b'\n', &mut buf)
-            .map_err(|e| Error::io(path, e))?;
-        if got == 0 {
-            if n == 1 {
-                return Err(bad("is empty, expected an NRRD header".into()));
-            }
-            if pos >= MAX_HEADER {
-                return Err(bad(format!(
-                    "the header does not end within {} KiB",
-                    MAX_HEADER >> 10
-                )));
-            }
-            break;
-        }
-        pos += got as u64;
-        let ended = buf.last() == Some(&b'\n');
-        let line = buf.strip_suffix(b"\n").unwrap_or(&buf);
-        let line = line.strip_suffix(b"\r").unwrap_or(line);
+    while let Some(Line {
+        n,
+        text: line,
+        ended,
+        next,
+    }) = header.next_line()?
+    {
         if n == 1 {
             check_magic(line).map_err(bad)?;
             continue;
         }
         if line.is_empty() && ended {
-            lines.data_at = Some(pos);
+            lines.data_at = Some(next);
             break;
         }
         let Ok(line) = std::str::from_utf8(line) else {
@@ -221,12 +205,7 @@ fn read_lines(path: &Path, file: File) -> Result<Lines> {
         if canonical == "data file" && value.split_whitespace().next() == Some("LIST") {
             in_list = true;
         }
-        if let Some((first, _)) = lines.fields.get(&canonical) {
-            return Err(bad(format!(
-                "line {n}: {canonical} is given twice (first on line {first})"
-            )));
-        }
-        lines.fields.insert(canonical, (n, value));
+        lines.fields.insert(n, &canonical, &value)?;
     }
     Ok(lines)
 }
@@ -245,15 +224,7 @@ fn check_magic(line: &[u8]) -> std::result::Result<(), String> {
 /// Reads a `.nrrd` or `.nhdr` file. `max_bytes` bounds the f32 samples that may be allocated.
 pub fn read_nrrd(path: &Path, max_bytes: u64) -> Result<Volume> {
     let bad = |msg: String| Error::Usage(format!("{}: {msg}", path.display()));
-    let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
-    if meta.is_dir() {
-        return Err(bad("is a directory, expected an NRRD file".into()));
-    }
-    if !meta.is_file() {
-        return Err(bad("is not a regular file".into()));
-    }
-    let file = File::open(path).map_err(|e| Error::io(path, e))?;
-    let lines = read_lines(path, file)?;
+    let lines = read_lines(path)?;
     let h = Header::parse(path, &lines)?;
     let first = h.dimension - 3;
     let spatial = [h.sizes[first], h.sizes[first + 1], h.sizes[first + 2]];
@@ -261,7 +232,7 @@ pub fn read_nrrd(path: &Path, max_bytes: u64) -> Result<Volume> {
 
     // Each part is a file and where its data starts: after the header, or in data files.
     let parts: Vec<(PathBuf, u64)> = match (lines.fields.get("data file"), lines.data_at) {
-        (Some((line, value)), _) => data_files(path, &h, *line, value, &lines.list)
+        (Some((line, value)), _) => data_files(path, &h, line, value, &lines.list)
             .map_err(bad)?
             .into_iter()
             .map(|f| (f, 0))
@@ -286,11 +257,6 @@ pub fn read_nrrd(path: &Path, max_bytes: u64) -> Result<Volume> {
         read_part(path, part, *start, &h, per_part, &mut out)?;
     }
     debug_assert_eq!(out.data.len(), count);
-    if let Some(at) = out.data.iter().position(|v| !v.is_finite()) {
-        return Err(bad(format!(
-            "sample {at} is not a finite number as f32 (NaN and infinite samples are refused)"
-        )));
-    }
     reorient(dims, out.data, &h.frame).map_err(bad)
 }
 
@@ -310,22 +276,11 @@ struct Header {
 
 impl Header {
     fn parse(path: &Path, lines: &Lines) -> Result<Header> {
-        let bad = |line: usize, field: &str, msg: String| {
-            Error::Usage(format!("{}: line {line}: {field}: {msg}", path.display()))
-        };
-        let get = |field: &str| lines.fields.get(field).map(|(l, v)| (*l, v.as_str()));
-        let need = |field: &str| {
-            get(field).ok_or_else(|| {
-                Error::Usage(format!(
-                    "{}: the header has no '{field}' field",
-                    path.display()
-                ))
-            })
-        };
+        let fields = &lines.fields;
 
-        let (l, v) = need("type")?;
+        let (l, v) = fields.need("type")?;
         let sample = parse_type(v).ok_or_else(|| {
-            bad(
+            fields.bad(
                 l,
                 "type",
                 format!(
@@ -335,14 +290,14 @@ impl Header {
             )
         })?;
 
-        let (l, v) = need("dimension")?;
+        let (l, v) = fields.need("dimension")?;
         let dimension = three_or_four(v, "dimension 3, or 4 with a leading axis of size 1")
-            .map_err(|m| bad(l, "dimension", m))?;
-        let (l, v) = need("sizes")?;
+            .map_err(|m| fields.bad(l, "dimension", m))?;
+        let (l, v) = fields.need("sizes")?;
         let sizes = sizes(v, dimension, &format!("dimension {dimension}"))
-            .map_err(|m| bad(l, "sizes", m))?;
+            .map_err(|m| fields.bad(l, "sizes", m))?;
         if dimension == 4 && sizes[0] != 1 {
-            return Err(bad(
+            return Err(fields.bad(
                 l,
                 "sizes",
                 format!("{sizes:?}: a 4D file is read only when its first axis has size 1"),
@@ -351,20 +306,20 @@ impl Header {
         // The three spatial axes: all of them, or all but the leading size-1 axis.
         let first = dimension - 3;
 
-        let (l, v) = need("encoding")?;
+        let (l, v) = fields.need("encoding")?;
         let encoding = match v.to_ascii_lowercase().as_str() {
             "raw" => Encoding::Raw,
             "gzip" | "gz" => Encoding::Gzip,
             "bzip2" | "bz2" => Encoding::Bzip2,
             "ascii" | "text" | "txt" | "hex" => {
-                return Err(bad(
+                return Err(fields.bad(
                     l,
                     "encoding",
                     format!("'{v}' is not read (raw, gzip and bzip2 are)"),
                 ));
             }
             _ => {
-                return Err(bad(
+                return Err(fields.bad(
                     l,
                     "encoding",
                     format!("unknown encoding '{}' (raw and gzip are read)", clip(v)),
@@ -372,7 +327,7 @@ impl Header {
             }
         };
 
-        let big_endian = match get("endian") {
+        let big_endian = match fields.get("endian") {
             None if sample.bytes() == 1 => false,
             None => {
                 return Err(Error::Usage(format!(
@@ -385,7 +340,7 @@ impl Header {
                 "little" => false,
                 "big" => true,
                 _ => {
-                    return Err(bad(
+                    return Err(fields.bad(
                         l,
                         "endian",
                         format!("expected little or big, found '{}'", clip(v)),
@@ -394,20 +349,20 @@ impl Header {
             },
         };
 
-        let line_skip = match get("line skip") {
+        let line_skip = match fields.get("line skip") {
             None => 0,
             Some((l, v)) => v.parse::<u64>().map_err(|_| {
-                bad(
+                fields.bad(
                     l,
                     "line skip",
                     format!("'{}' is not a whole number >= 0", clip(v)),
                 )
             })?,
         };
-        let byte_skip = match get("byte skip") {
+        let byte_skip = match fields.get("byte skip") {
             None => 0,
             Some((l, v)) => v.parse::<i64>().ok().filter(|&b| b >= -1).ok_or_else(|| {
-                bad(
+                fields.bad(
                     l,
                     "byte skip",
                     format!("'{}' is not a whole number >= -1", clip(v)),
@@ -415,19 +370,19 @@ impl Header {
             })?,
         };
 
-        if let Some((l, v)) = get("space dimension")
+        if let Some((l, v)) = fields.get("space dimension")
             && v != "3"
         {
-            return Err(bad(
+            return Err(fields.bad(
                 l,
                 "space dimension",
                 format!("'{}': only 3D spaces are read", clip(v)),
             ));
         }
-        if let Some((l, v)) = get("space")
+        if let Some((l, v)) = fields.get("space")
             && !SPACES_3D.contains(&v.to_ascii_lowercase().as_str())
         {
-            return Err(bad(
+            return Err(fields.bad(
                 l,
                 "space",
                 format!("'{}' is not a 3D space ({})", clip(v), SPACES_3D.join(", ")),
@@ -435,9 +390,9 @@ impl Header {
         }
 
         let mut axes = [DVec3::X, DVec3::Y, DVec3::Z];
-        match (get("spacings"), get("space directions")) {
+        match (fields.get("spacings"), fields.get("space directions")) {
             (Some((l, _)), Some(_)) => {
-                return Err(bad(
+                return Err(fields.bad(
                     l,
                     "spacings",
                     "given together with space directions; a file has one or the other".into(),
@@ -448,9 +403,11 @@ impl Header {
                     .split_whitespace()
                     .map(|t| t.parse::<f64>().ok())
                     .collect::<Option<_>>()
-                    .ok_or_else(|| bad(l, "spacings", format!("'{}' are not numbers", clip(v))))?;
+                    .ok_or_else(|| {
+                        fields.bad(l, "spacings", format!("'{}' are not numbers", clip(v)))
+                    })?;
                 if s.len() != dimension {
-                    return Err(bad(
+                    return Err(fields.bad(
                         l,
                         "spacings",
                         format!("{} numbers for dimension {dimension}", s.len()),
@@ -459,7 +416,7 @@ impl Header {
                 for a in 0..3 {
                     let x = s[first + a];
                     if !(x.is_finite() && x > 0.0) {
-                        return Err(bad(
+                        return Err(fields.bad(
                             l,
                             "spacings",
                             format!(
@@ -472,9 +429,9 @@ impl Header {
                 }
             }
             (None, Some((l, v))) => {
-                let dirs = vectors(v).map_err(|m| bad(l, "space directions", m))?;
+                let dirs = vectors(v).map_err(|m| fields.bad(l, "space directions", m))?;
                 if dirs.len() != dimension {
-                    return Err(bad(
+                    return Err(fields.bad(
                         l,
                         "space directions",
                         format!("{} entries for dimension {dimension}", dirs.len()),
@@ -482,7 +439,7 @@ impl Header {
                 }
                 for a in 0..3 {
                     let Some(dir) = dirs[first + a] else {
-                        return Err(bad(
+                        return Err(fields.bad(
                             l,
                             "space directions",
                             format!("spatial axis {} has none", first + a),
@@ -496,17 +453,17 @@ impl Header {
                     origin: DVec3::ZERO,
                     axes,
                 };
-                orient::check(&frame).map_err(|m| bad(l, "space directions", m))?;
+                orient::check(&frame).map_err(|m| fields.bad(l, "space directions", m))?;
             }
             (None, None) => {}
         }
 
-        let origin = match get("space origin") {
+        let origin = match fields.get("space origin") {
             None => DVec3::ZERO,
-            Some((l, v)) => match vectors(v).map_err(|m| bad(l, "space origin", m))?[..] {
+            Some((l, v)) => match vectors(v).map_err(|m| fields.bad(l, "space origin", m))?[..] {
                 [Some(o)] => o,
                 _ => {
-                    return Err(bad(
+                    return Err(fields.bad(
                         l,
                         "space origin",
                         format!("expected one vector (x,y,z), found '{}'", clip(v)),
@@ -810,18 +767,11 @@ fn compressed(
     out: &mut Samples,
     bad: &dyn Fn(String) -> Error,
 ) -> Result<()> {
-    let corrupt = |e: std::io::Error| {
-        if e.kind() == std::io::ErrorKind::UnexpectedEof {
-            bad(format!("the {what} stream is truncated"))
-        } else {
-            bad(format!("bad {what} data: {e}"))
-        }
-    };
+    let corrupt = |e| bad(stream_error(what, e));
+    let needs = format!("sizes {:?} of {} need", h.sizes, type_name(h.sample));
     let short = |got: u64| {
         bad(format!(
-            "the {what} stream ends after {got} of the {want} bytes that sizes {:?} of {} need (truncated)",
-            h.sizes,
-            type_name(h.sample)
+            "the {what} stream ends after {got} of the {want} bytes that {needs} (truncated)"
         ))
     };
     if h.byte_skip == -1 {
@@ -842,25 +792,7 @@ fn compressed(
             .map_err(corrupt)?
             .map_err(short);
     }
-    let skip = h.byte_skip as u64;
-    let passed = std::io::copy(&mut (&mut z).take(skip), &mut std::io::sink()).map_err(corrupt)?;
-    if passed < skip {
-        return Err(bad(format!(
-            "the {what} stream ends within the byte skip of {skip} (truncated)"
-        )));
-    }
-    stream(&mut z, want, out).map_err(corrupt)?.map_err(short)?;
-    // One more read reaches the stream's end and its checksum, or finds surplus data (which
-    // is not kept: at most one byte is read).
-    let mut extra = [0u8; 1];
-    if fill(&mut z, &mut extra).map_err(corrupt)? > 0 {
-        return Err(bad(format!(
-            "the {what} stream holds more than the {want} bytes that sizes {:?} of {} need",
-            h.sizes,
-            type_name(h.sample)
-        )));
-    }
-    Ok(())
+    decompress(z, what, h.byte_skip as u64, want, &needs, out).map_err(bad)
 }
 
 /// The last bytes of a stream, or why not.

@@ -75,9 +75,14 @@ fn plan(frame: &FileFrame) -> Option<[(usize, f64); 3]> {
 }
 
 /// `data` (x fastest, `dims`) in isocast's frame, given the file's `frame`. Fails as [`check`]
-/// does.
+/// does, and on a sample that is not finite (its index in the file's order is named).
 pub fn reorient(dims: UVec3, data: Vec<f32>, frame: &FileFrame) -> Result<Volume, String> {
     debug_assert_eq!(data.len(), (dims.x * dims.y * dims.z) as usize);
+    if let Some(at) = data.iter().position(|v| !v.is_finite()) {
+        return Err(format!(
+            "sample {at} is not a finite number as f32 (NaN and infinite samples are refused)"
+        ));
+    }
     let Some(world) = plan(frame) else {
         return Ok(Volume {
             dims,

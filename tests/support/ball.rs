@@ -1,6 +1,6 @@
 //! The sphere both header formats' tests sample (NRRD, MetaImage): a grid with a non-unit
 //! spacing and origin, the volume of its distances, the same field as a primitive scene, a
-//! camera that sees it, and byte helpers.
+//! camera that sees it, byte helpers, and the check every reader of integer samples passes.
 
 use std::io::Write;
 
@@ -49,4 +49,35 @@ pub fn gzip(bytes: &[u8]) -> Vec<u8> {
 
 pub fn le_f32(v: &[f32]) -> Vec<u8> {
     v.iter().flat_map(|x| x.to_le_bytes()).collect()
+}
+
+/// Values each integer sample type is tested with, for unsigned and for signed types: a
+/// byte's extremes and values whose bytes all differ in order.
+pub const UNSIGNED: [i64; 8] = [0, 1, 2, 3, 100, 120, 126, 127];
+pub const SIGNED: [i64; 8] = [-128, -2, -1, 0, 1, 2, 3, 127];
+
+/// Each integer type (its name in the format, bytes, signed) in either byte order: the
+/// 2×2×2 volume that `read(type, big_endian, samples)` writes around the samples and reads
+/// back holds the values, in the unit frame.
+pub fn every_integer_type_reads_back(
+    types: &[(&str, usize, bool)],
+    mut read: impl FnMut(&str, bool, Vec<u8>) -> Volume,
+) {
+    for &(ty, size, signed) in types {
+        let want = if signed { &SIGNED } else { &UNSIGNED };
+        for big in [false, true] {
+            let mut bytes = Vec::new();
+            for &v in want {
+                let mut b = v.to_le_bytes()[..size].to_vec();
+                if big {
+                    b.reverse();
+                }
+                bytes.extend(b);
+            }
+            let vol = read(ty, big, bytes);
+            let got: Vec<i64> = vol.data.iter().map(|&x| x as i64).collect();
+            assert_eq!(&got[..], &want[..], "{ty} big={big}");
+            assert_eq!(vol.frame, Frame::new(DVec3::ZERO, DVec3::ONE), "{ty}");
+        }
+    }
 }
