@@ -371,6 +371,17 @@ impl CellSampler<'_> {
     }
 }
 
+/// The bracket `(a, f(a), b, f(b))` with `f(a) > 0 >= f(b)` narrowed to the side of `x`
+/// (inside it, with `fx = f(x)`) that keeps the sign change.
+#[inline(always)]
+fn narrow((a, fa, b, fb): (f32, f32, f32, f32), x: f32, fx: f32) -> (f32, f32, f32, f32) {
+    if fx <= 0.0 {
+        (a, fa, x, fx)
+    } else {
+        (x, fx, b, fb)
+    }
+}
+
 /// Narrows a bracket with `f(a) > 0 >= f(b)`.
 pub fn refine(
     f: &impl Fn(f32) -> f32,
@@ -386,14 +397,7 @@ pub fn refine(
             for _ in 0..NEUBAUER_STEPS {
                 // fa > 0 >= fb, so the denominator is positive.
                 let x = a + (b - a) * (fa / (fa - fb));
-                let fx = f(x);
-                if fx <= 0.0 {
-                    b = x;
-                    fb = fx;
-                } else {
-                    a = x;
-                    fa = fx;
-                }
+                (a, fa, b, fb) = narrow((a, fa, b, fb), x, f(x));
             }
             a + (b - a) * (fa / (fa - fb))
         }
@@ -421,13 +425,7 @@ pub fn refine(
                 }
                 let x = (x1 - f1 * (x1 - x0) / denom).clamp(a, b);
                 let fx = f(x);
-                if fx <= 0.0 {
-                    b = x;
-                    fb = fx;
-                } else {
-                    a = x;
-                    fa = fx;
-                }
+                (a, fa, b, fb) = narrow((a, fa, b, fb), x, fx);
                 (x0, f0, x1, f1) = (x1, f1, x, fx);
             }
             // One last interpolation across the final bracket.
