@@ -9,6 +9,8 @@
 # dragon (dragon512.vdb) is there too, a one-field scene over it is added. Each scene is rendered
 # with the default options and with every variant of traversal, refinement, normals and shadows
 # that the renders differ by; `linear` only on the built-in scenes, where it takes seconds.
+# PNG files count as identical when their pixels are (the encoder's compression setting may
+# differ between the binaries); the PFM files must match byte for byte.
 # Exit status 0 when every file matches, 1 when one differs (each is named), 2 on bad usage.
 set -euo pipefail
 if [ $# -lt 2 ] || [ ! -x "$1" ] || [ ! -x "$2" ]; then
@@ -49,6 +51,44 @@ render() { # binary dir scene name options...
     --normals "$dir/$base.$name.normals.pfm" >/dev/null
 }
 
+# Whether two 8-bit RGB PNGs hold the same pixels (Python's standard library only: inflate the
+# image data and undo each row's filter).
+same_pixels() {
+  python3 - "$1" "$2" <<'PY'
+import struct, sys, zlib
+def pixels(path):
+    data = open(path, "rb").read()
+    pos, idat, head = 8, b"", None
+    while pos < len(data):
+        n, kind = struct.unpack(">I4s", data[pos:pos + 8])
+        body = data[pos + 8:pos + 8 + n]
+        if kind == b"IHDR":
+            head = body
+        elif kind == b"IDAT":
+            idat += body
+        pos += 12 + n
+    w, h = struct.unpack(">II", head[:8])
+    raw, bpp, stride = zlib.decompress(idat), 3, 3 * w
+    prev, rows = bytearray(stride), []
+    for y in range(h):
+        f, line = raw[y * (stride + 1)], bytearray(raw[y * (stride + 1) + 1:(y + 1) * (stride + 1)])
+        for i in range(stride):
+            a = line[i - bpp] if i >= bpp else 0
+            b, c = prev[i], prev[i - bpp] if i >= bpp else 0
+            if f == 1: line[i] = (line[i] + a) & 255
+            elif f == 2: line[i] = (line[i] + b) & 255
+            elif f == 3: line[i] = (line[i] + (a + b) // 2) & 255
+            elif f == 4:
+                p = a + b - c
+                pa, pb, pc = abs(p - a), abs(p - b), abs(p - c)
+                line[i] = (line[i] + (a if pa <= pb and pa <= pc else b if pb <= pc else c)) & 255
+        rows.append(bytes(line))
+        prev = line
+    return head, rows
+sys.exit(0 if pixels(sys.argv[1]) == pixels(sys.argv[2]) else 1)
+PY
+}
+
 failed=0 files=0
 for scene in $builtin $data; do
   list=("${variants[@]}")
@@ -62,7 +102,8 @@ for scene in $builtin $data; do
     for ext in png depth.pfm normals.pfm; do
       f=$(basename "$scene" .toml).$name.$ext
       files=$((files + 1))
-      if ! cmp -s "$out/old/$f" "$out/new/$f"; then
+      if ! cmp -s "$out/old/$f" "$out/new/$f" &&
+        ! { [ "$ext" = png ] && same_pixels "$out/old/$f" "$out/new/$f"; }; then
         echo "differs: $f"
         failed=1
       fi

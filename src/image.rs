@@ -7,6 +7,9 @@ use std::path::Path;
 
 use crate::error::{Error, Result};
 
+/// Writes the 8-bit RGB image as a PNG, compressed at `png`'s fast setting (its deflate tuned
+/// for PNG): at 2048² the default setting took about 100 ms a frame, the fast one under 15,
+/// for files 10–50% larger.
 pub fn write_png(path: &Path, width: u32, height: u32, rgb: &[[u8; 3]]) -> Result<()> {
     let io = |e| Error::io(path, e);
     let file = File::create(path).map_err(io)?;
@@ -14,6 +17,7 @@ pub fn write_png(path: &Path, width: u32, height: u32, rgb: &[[u8; 3]]) -> Resul
     enc.set_color(png::ColorType::Rgb);
     enc.set_depth(png::BitDepth::Eight);
     enc.set_source_srgb(png::SrgbRenderingIntent::Perceptual);
+    enc.set_compression(png::Compression::Fast);
     let png_err = |e: png::EncodingError| Error::Usage(format!("{}: {e}", path.display()));
     let mut w = enc.write_header().map_err(png_err)?;
     w.write_image_data(bytemuck::cast_slice(rgb))

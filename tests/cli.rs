@@ -69,6 +69,7 @@ fn render_writes_the_three_files_and_stats() {
         "load_ms",
         "build_ms",
         "render_ms",
+        "write_ms",
         "mrays_per_s",
         "threads",
         "traversal",

@@ -696,6 +696,7 @@ fn render(a: RenderArgs) -> Result<()> {
     };
     let frame = Renderer::new(&iso, &camera, &lights, &scene.material, &opts).render()?;
 
+    let written = Instant::now();
     isocast::image::write_png(&a.out, frame.width, frame.height, &frame.rgb)?;
     if let Some(p) = &a.depth {
         isocast::image::write_pfm(p, frame.width, frame.height, 1, &frame.depth)?;
@@ -707,6 +708,7 @@ fn render(a: RenderArgs) -> Result<()> {
     if let Some(p) = &a.time_map {
         isocast::image::write_pfm(p, frame.width, frame.height, 1, &frame.time)?;
     }
+    let write_ms = written.elapsed().as_secs_f64() * 1e3;
     if a.stats {
         let rays = a.width as u64 * a.height as u64;
         let shape = iso.accel.shape();
@@ -728,6 +730,7 @@ fn render(a: RenderArgs) -> Result<()> {
             "load_ms": load_ms,
             "build_ms": build_ms,
             "render_ms": frame.render_ms,
+            "write_ms": write_ms,
             "mrays_per_s": rays as f64 / (frame.render_ms * 1e3).max(1e-9),
             "threads": threads,
             "traversal": traversal.name,
