@@ -1,4 +1,4 @@
-//! NIfTI-1 volumes: every frame a scanner writes (sform, qform, voxel sizes alone; flipped and
+//! NIfTI-1 and NIfTI-2 volumes: every frame a scanner writes (sform, qform, voxel sizes alone; flipped and
 //! permuted axes) puts each node where the primitive puts it, so the renders agree bit for bit;
 //! scaling is applied; pynrrd's NIfTI ball is its NRRD ball in its own frame; hostile files are
 //! refused with status 2 and one line.
@@ -127,9 +127,84 @@ fn header(
     h
 }
 
-/// The sphere as a float NIfTI file laid out as `l` says.
-fn sphere_file(l: &Layout, big: bool) -> Vec<u8> {
-    let mut f = header(l.dims, 16, 32, &l.frame, (0.0, 0.0), big);
+/// The same header as NIfTI-2 (540 bytes, the extension flag, data at 544): `nifti2.h`'s
+/// layout, every field widened to 64 bits.
+fn header_2(
+    dims: [u32; 3],
+    datatype: i16,
+    bitpix: i16,
+    frame: &Frame,
+    scale: (f32, f32),
+    big: bool,
+) -> Vec<u8> {
+    let mut h = vec![0u8; 544];
+    let put = |h: &mut Vec<u8>, at: usize, b: &[u8]| {
+        let mut b = b.to_vec();
+        if big {
+            b.reverse();
+        }
+        h[at..at + b.len()].copy_from_slice(&b);
+    };
+    put(&mut h, 0, &540i32.to_le_bytes());
+    h[4..12].copy_from_slice(b"n+2\0\r\n\x1a\n");
+    put(&mut h, 12, &datatype.to_le_bytes());
+    put(&mut h, 14, &bitpix.to_le_bytes());
+    let dim = [
+        3,
+        dims[0] as i64,
+        dims[1] as i64,
+        dims[2] as i64,
+        1,
+        1,
+        1,
+        1,
+    ];
+    for (n, d) in dim.iter().enumerate() {
+        put(&mut h, 16 + 8 * n, &d.to_le_bytes());
+    }
+    let (pixdim, qfac) = match frame {
+        Frame::Sform(_) => ([1.0; 3], 1.0),
+        Frame::Qform(_, _, p, q) => (*p, *q),
+        Frame::Pixdim(p) => (*p, 1.0),
+    };
+    let f = |v: f32| f64::from(v).to_le_bytes();
+    put(&mut h, 104, &f(qfac));
+    for (n, p) in pixdim.iter().enumerate() {
+        put(&mut h, 112 + 8 * n, &f(*p));
+    }
+    put(&mut h, 168, &544i64.to_le_bytes());
+    put(&mut h, 176, &f(scale.0));
+    put(&mut h, 184, &f(scale.1));
+    match frame {
+        Frame::Sform(rows) => {
+            put(&mut h, 348, &1i32.to_le_bytes());
+            for (r, row) in rows.iter().enumerate() {
+                for (c, v) in row.iter().enumerate() {
+                    put(&mut h, 400 + 32 * r + 8 * c, &f(*v));
+                }
+            }
+        }
+        Frame::Qform(q, o, _, _) => {
+            put(&mut h, 344, &1i32.to_le_bytes());
+            for (n, v) in q.iter().chain(o).enumerate() {
+                put(&mut h, 352 + 8 * n, &f(*v));
+            }
+        }
+        Frame::Pixdim(_) => {}
+    }
+    h
+}
+
+/// Writes `bytes` as `name` in `d` and reads it.
+fn read_nifti_bytes(d: &std::path::Path, name: &str, bytes: &[u8]) -> isocast::Result<()> {
+    std::fs::write(d.join(name), bytes).unwrap();
+    read_nifti(&d.join(name), 1 << 20).map(|_| ())
+}
+
+/// The sphere as a float NIfTI file (`version` 1 or 2) laid out as `l` says.
+fn sphere_file(l: &Layout, big: bool, version: u8) -> Vec<u8> {
+    let write = if version == 2 { header_2 } else { header };
+    let mut f = write(l.dims, 16, 32, &l.frame, (0.0, 0.0), big);
     for c in 0..l.dims[2] {
         for b in 0..l.dims[1] {
             for a in 0..l.dims[0] {
@@ -224,12 +299,15 @@ fn every_frame_renders_what_the_primitive_renders() {
     ];
     let mut names = vec![];
     for (name, l) in &layouts {
-        let f = sphere_file(l, false);
-        std::fs::write(d.join(name), &f).unwrap();
-        std::fs::write(d.join(format!("{name}.gz")), gzip(&f)).unwrap();
-        let big = name.replace(".nii", "-be.nii");
-        std::fs::write(d.join(&big), sphere_file(l, true)).unwrap();
-        names.extend([name.to_string(), format!("{name}.gz"), big]);
+        for version in [1, 2] {
+            let name = name.replace(".nii", &format!("-v{version}.nii"));
+            let f = sphere_file(l, false, version);
+            std::fs::write(d.join(&name), &f).unwrap();
+            std::fs::write(d.join(format!("{name}.gz")), gzip(&f)).unwrap();
+            let big = name.replace(".nii", "-be.nii");
+            std::fs::write(d.join(&big), sphere_file(l, true, version)).unwrap();
+            names.extend([format!("{name}.gz"), name, big]);
+        }
     }
     for name in &names {
         let scene = one_field_scene(&d, "file", name);
@@ -241,7 +319,7 @@ fn every_frame_renders_what_the_primitive_renders() {
         node: |n| n,
         frame: Frame::Pixdim(s),
     };
-    std::fs::write(d.join("pixdim.nii"), sphere_file(&l, false)).unwrap();
+    std::fs::write(d.join("pixdim.nii"), sphere_file(&l, false, 1)).unwrap();
     let vol = read_nifti(&d.join("pixdim.nii"), 1 << 30).unwrap();
     assert_eq!(
         (vol.frame.origin, vol.frame.spacing),
@@ -263,13 +341,19 @@ fn samples_are_scaled_as_the_header_says() {
         (512, 16, 2),
         (8, 32, 4),
         (768, 32, 4),
+        (1024, 64, 8),
+        (1280, 64, 8),
     ] {
-        for (slope, inter) in [(0.0f32, 0.0f32), (2.0, -3.0), (0.5, 10.0)] {
-            let mut f = header([2, 2, 2], datatype, bitpix, &frame, (slope, inter), false);
+        for ((slope, inter), version) in [(0.0f32, 0.0f32), (2.0, -3.0), (0.5, 10.0)]
+            .into_iter()
+            .flat_map(|s| [(s, 1), (s, 2)])
+        {
+            let write = if version == 2 { header_2 } else { header };
+            let mut f = write([2, 2, 2], datatype, bitpix, &frame, (slope, inter), false);
             for v in values {
                 f.extend(&v.to_le_bytes()[..bytes]);
             }
-            let name = format!("t{datatype}-{slope}.nii");
+            let name = format!("t{datatype}-{slope}-v{version}.nii");
             std::fs::write(d.join(&name), &f).unwrap();
             let vol = read_nifti(&d.join(&name), 1 << 30).unwrap();
             let want: Vec<f32> = values
@@ -284,7 +368,7 @@ fn samples_are_scaled_as_the_header_says() {
                 .collect();
             assert_eq!(
                 vol.data, want,
-                "datatype {datatype}, slope {slope}, inter {inter}"
+                "NIfTI-{version}, datatype {datatype}, slope {slope}, inter {inter}"
             );
         }
     }
@@ -347,6 +431,19 @@ fn broken_nifti_files_exit_2_naming_the_file() {
         }
         f
     };
+    let good_2 = || {
+        let mut f = header_2([2, 2, 2], 16, 32, &frame, (0.0, 0.0), false);
+        f.extend([0u8; 32]);
+        f
+    };
+    let with_2 = |patches: &[(usize, &[u8])]| {
+        let mut f = good_2();
+        for (at, bytes) in patches {
+            f[*at..at + bytes.len()].copy_from_slice(bytes);
+        }
+        f
+    };
+    assert!(read_nifti_bytes(&d, "v2-good.nii", &good_2()).is_ok());
     let i16le = |v: i16| v.to_le_bytes();
     let mut nan = good([2, 2, 2]);
     nan[352 + 8..352 + 12].copy_from_slice(&f32::NAN.to_le_bytes());
@@ -373,6 +470,66 @@ fn broken_nifti_files_exit_2_naming_the_file() {
             "not a NIfTI file",
         ),
         ("nifti2.nii", with(&[(0, &540i32.to_le_bytes())]), "NIfTI-2"),
+        (
+            "v2-short.nii",
+            good_2()[..300].to_vec(),
+            "shorter than a NIfTI-2",
+        ),
+        ("v2-magic.nii", with_2(&[(4, b"xyz\0")]), "NIfTI-2"),
+        ("v2-pair.nii", with_2(&[(4, b"ni2\0")]), ".hdr/.img"),
+        (
+            "v2-axes.nii",
+            with_2(&[(16, &9i64.to_le_bytes())]),
+            "1 to 7",
+        ),
+        (
+            "v2-zero.nii",
+            with_2(&[(32, &0i64.to_le_bytes())]),
+            "axis of 0",
+        ),
+        (
+            "v2-negative.nii",
+            with_2(&[(24, &i64::MIN.to_le_bytes())]),
+            "axis of",
+        ),
+        (
+            "v2-huge.nii",
+            with_2(&[
+                (24, &(1i64 << 40).to_le_bytes()),
+                (32, &(1i64 << 40).to_le_bytes()),
+                (40, &(1i64 << 40).to_le_bytes()),
+            ]),
+            "65536 nodes",
+        ),
+        (
+            "v2-memory.nii",
+            with_2(&[
+                (24, &60000i64.to_le_bytes()),
+                (32, &60000i64.to_le_bytes()),
+                (40, &60000i64.to_le_bytes()),
+            ]),
+            "memory",
+        ),
+        (
+            "v2-offset.nii",
+            with_2(&[(168, &352i64.to_le_bytes())]),
+            "at least 544",
+        ),
+        (
+            "v2-extensions.nii",
+            with_2(&[(168, &i64::MAX.to_le_bytes())]),
+            "extensions",
+        ),
+        (
+            "v2-complex.nii",
+            with_2(&[(12, &i16le(1792))]),
+            "Complex128",
+        ),
+        (
+            "v2-nan-frame.nii",
+            with_2(&[(112, &f64::NAN.to_le_bytes())]),
+            "non-finite",
+        ),
         ("pair.nii", with(&[(344, b"ni1\0")]), ".hdr/.img"),
         ("magic.nii", with(&[(344, b"xyz\0")]), "NIfTI-1"),
         ("dims2d.nii", with(&[(40, &i16le(2))]), "3D volume"),

@@ -1,4 +1,4 @@
-//! Any bytes as a NIfTI-1 file (plain, or gzip when they start like gzip):
+//! Any bytes as a NIfTI-1 or NIfTI-2 file (plain, or gzip when they start like gzip):
 //! `nifti::read_nifti` returns a volume or an error.
 #![no_main]
 
