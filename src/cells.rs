@@ -332,18 +332,10 @@ fn sample_block(
 ) -> (f32, f32) {
     let mut min = f32::INFINITY;
     let mut max = f32::NEG_INFINITY;
-    for z in 0..side {
-        let k = (lo.z + z as u32).min(hi.z);
-        for y in 0..side {
-            let j = (lo.y + y as u32).min(hi.y);
-            for x in 0..side {
-                let i = (lo.x + x as u32).min(hi.x);
-                let v = field.node_value(grid, i, j, k);
-                blk[x + side * (y + side * z)] = v;
-                min = min.min(v);
-                max = max.max(v);
-            }
-        }
+    field.block_values(grid, lo, hi, side, blk);
+    for &v in blk.iter() {
+        min = min.min(v);
+        max = max.max(v);
     }
     (min, max)
 }

@@ -574,3 +574,46 @@ fn ray_triangle(o: DVec3, d: DVec3, a: DVec3, b: DVec3, c: DVec3) -> Option<f64>
     let t = e2.dot(q) * inv;
     (t > 0.0).then_some(t)
 }
+
+/// A tree fills a block of nodes (clamped at its far corner, as cells thinner than `cell`
+/// are) with exactly the values it gives node by node: on the test sphere and, when the data
+/// is there, the OpenVDB dragon, for boxes anywhere in the grid, across leaves and tiles.
+#[test]
+fn a_block_of_nodes_is_the_nodes_one_by_one() {
+    let mut files = vec![data("sphere.vdb")];
+    files.extend(data_file("dragon512.vdb"));
+    let mut rng = support::Rng::new(0xb10c);
+    for path in files {
+        let v = Vdb::read(&path, None, 1 << 32).expect("reads");
+        let dims = v.dims;
+        for _ in 0..2000 {
+            let side = 2 + rng.below(9);
+            let lo = glam::UVec3::new(
+                rng.below(dims.x as usize) as u32,
+                rng.below(dims.y as usize) as u32,
+                rng.below(dims.z as usize) as u32,
+            );
+            // Clamped as the cell builder clamps: to the grid, or short of it.
+            let hi =
+                (lo + glam::UVec3::splat(rng.below(side + 1) as u32)).min(dims - glam::UVec3::ONE);
+            let mut block = vec![f32::NAN; side * side * side];
+            v.block(lo, hi, side, &mut block);
+            let mut n = 0;
+            for z in 0..side as u32 {
+                for y in 0..side as u32 {
+                    for x in 0..side as u32 {
+                        let c = (lo + glam::UVec3::new(x, y, z)).min(hi);
+                        let want = v.value(c.x, c.y, c.z);
+                        assert_eq!(
+                            block[n].to_bits(),
+                            want.to_bits(),
+                            "{}: node {c} of the block at {lo} to {hi}, side {side}",
+                            path.display()
+                        );
+                        n += 1;
+                    }
+                }
+            }
+        }
+    }
+}

@@ -124,6 +124,31 @@ impl Field {
         }
     }
 
+    /// The normalised values at nodes `lo + (x, y, z)`, each coordinate clamped to `hi`, for
+    /// `x, y, z < side`, x fastest: [`node_value`](Self::node_value) at each. An OpenVDB tree
+    /// fills the block at once, with a lookup per row run in a leaf instead of per node.
+    pub fn block_values(&self, grid: &Grid, lo: UVec3, hi: UVec3, side: usize, out: &mut [f32]) {
+        if let Source::Vdb(v) = &self.source {
+            v.block(lo, hi, side, out);
+            for x in out.iter_mut() {
+                *x = self.normalise(*x as f64);
+            }
+            return;
+        }
+        let mut n = 0;
+        for z in 0..side {
+            let k = (lo.z + z as u32).min(hi.z);
+            for y in 0..side {
+                let j = (lo.y + y as u32).min(hi.y);
+                for x in 0..side {
+                    let i = (lo.x + x as u32).min(hi.x);
+                    out[n] = self.node_value(grid, i, j, k);
+                    n += 1;
+                }
+            }
+        }
+    }
+
     /// A bound on the normalised field over the nodes of the grid-space box `[lo, hi]` that
     /// costs less than sampling them, when the source has one. Exact distances are 1-Lipschitz
     /// in world units, so the value at the box centre ± the half diagonal bounds every node in

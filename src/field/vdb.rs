@@ -98,6 +98,47 @@ impl Tree {
             .unwrap_or(self.background)
     }
 
+    /// The values at index `lo + (x, y, z)` for `x, y, z < side`, each coordinate clamped to
+    /// `hi`, x fastest: what [`value`](Self::value) gives at each, with one lookup per run of
+    /// a row within one leaf (or one tile-covered 8³ region: tiles are at least that big)
+    /// instead of one per node.
+    pub fn block(&self, lo: IVec3, hi: IVec3, side: usize, out: &mut [f32]) {
+        debug_assert_eq!(out.len(), side * side * side);
+        let at = |a: usize, d: usize| (lo[a] + d as i32).min(hi[a]);
+        let mut i = 0;
+        for z in 0..side {
+            for y in 0..side {
+                let (cy, cz) = (at(1, y), at(2, z));
+                let mut x = 0;
+                while x < side {
+                    let c = IVec3::new(at(0, x), cy, cz);
+                    let region = c & IVec3::splat(!7);
+                    // The nodes of this row that lie in the same region.
+                    let mut end = x + 1;
+                    while end < side && at(0, end) & !7 == region.x {
+                        end += 1;
+                    }
+                    match self.leaves.get(&region) {
+                        Some(&l) => {
+                            let leaf = &self.leaf_values[l as usize * LEAF_LEN..][..LEAF_LEN];
+                            let yz = ((cy & 7) << 3 | (cz & 7)) as usize;
+                            for d in x..end {
+                                out[i] = leaf[((at(0, d) & 7) << 6) as usize | yz];
+                                i += 1;
+                            }
+                        }
+                        None => {
+                            let v = self.tile_value(c);
+                            out[i..i + end - x].fill(v);
+                            i += end - x;
+                        }
+                    }
+                    x = end;
+                }
+            }
+        }
+    }
+
     /// The minimum and maximum over the index box `lo..=hi`, from whole leaves and tiles: a
     /// box that meets no leaf is settled by its tiles alone, without reading a voxel.
     pub fn range(&self, lo: IVec3, hi: IVec3) -> (f32, f32) {
@@ -239,6 +280,14 @@ impl Vdb {
     pub fn value(&self, i: u32, j: u32, k: u32) -> f32 {
         self.tree
             .value(self.offset + UVec3::new(i, j, k).as_ivec3())
+    }
+
+    /// The raw values of scene grid nodes `lo + (x, y, z)`, clamped to `hi`, for
+    /// `x, y, z < side`, x fastest (see [`Tree::block`]).
+    pub fn block(&self, lo: UVec3, hi: UVec3, side: usize, out: &mut [f32]) {
+        let o = self.offset;
+        self.tree
+            .block(o + lo.as_ivec3(), o + hi.as_ivec3(), side, out);
     }
 
     /// The raw minimum and maximum over scene grid nodes `lo..=hi`.
