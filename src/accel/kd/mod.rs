@@ -6,16 +6,18 @@
 //! its region and on a cell boundary; every stored cell is in exactly one leaf, inside that
 //! leaf's region; no leaf holds more than `leaf_cells` cells; every node's box (`bounds`) is
 //! exactly the box of the cells below it.
-
 //!
-//! Walks: `single.rs` for one ray, `packet.rs` for eight with one shared stack.
+//! Walks: `single.rs` for one ray, `packet.rs` for eight with one shared stack, both generic
+//! over [`KdLayout`] (`layout.rs`), so that a tree of another layout (`kdsah`) shares them.
 
 pub mod build;
+pub mod layout;
 pub mod node;
-mod packet;
-mod single;
+pub(crate) mod packet;
+pub(crate) mod single;
 mod validate;
 
+pub use layout::{KdLayout, TaggedNode};
 pub use node::KdNode;
 
 use super::{Accel, AccelInfo, Query, Scratch, Shape};

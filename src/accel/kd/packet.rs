@@ -1,9 +1,10 @@
-//! The kd-tree's packet walk: eight rays walk the kd-tree together with one shared stack of far children;
-//! each stack entry is a node and per-lane `t` ranges, a lane being inactive where its range is
-//! empty. At a leaf, every cell is sampled for all lanes that pass it at once (SIMD sampling),
-//! each lane keeping its nearest hit; lanes that have hit retire from the mask. At every node
-//! the lanes' ranges are first clipped to the box of the node's cells (`KdTree::bounds`); a
-//! leaf's cells are sampled by the shared [`Nearest8::sample_run`].
+//! The kd-trees' packet walk, for any [`KdLayout`]: eight rays walk the tree together with one
+//! shared stack of far children; each stack entry is a node and per-lane `t` ranges, a lane
+//! being inactive where its range is empty. At a leaf, every cell is sampled for all lanes that
+//! pass it at once (SIMD sampling), each lane keeping its nearest hit; lanes that have hit
+//! retire from the mask. At every node the lanes' ranges are first clipped to the box of the
+//! node's cells (`KdLayout::node_bounds`); a leaf's cells are sampled by the shared
+//! [`Nearest8::sample_run`].
 //!
 //! Policy where lanes disagree: the near child of a split is chosen by the direction's sign on
 //! its axis, so the packet is traced together only when all its lanes share the sign on every
@@ -17,8 +18,8 @@
 //! A lane with a hit stays in the walk only for stacked far children that start no later than
 //! its hit cell's entry (the rule of `accel::leaf`).
 
+use super::layout::{KdLayout, TaggedNode};
 use super::single::trace_range;
-use super::{KdNode, KdTree};
 use crate::accel::leaf::{Nearest8, Ranked};
 use crate::accel::{Query, Scratch};
 use crate::ray::packet::{clip_box8_with, finite_axes};
@@ -28,8 +29,8 @@ use crate::simd::{F8, LANES, arr, bits, le, lt, mask, select, splat};
 /// The packet walk; lanes still alive are finished as single rays once no more than
 /// `single_at` remain, and a cell that no more than `single_at` lanes pass is sampled lane by
 /// lane (0: never).
-pub(super) fn trace_packet(
-    tree: &KdTree,
+pub(crate) fn trace_packet<T: KdLayout>(
+    tree: &T,
     q: Query,
     p: &RayPacket,
     single_at: u32,
@@ -101,7 +102,7 @@ pub(super) fn trace_packet(
         crate::count!(scratch.counters.active_lanes += live.count_ones());
         crate::count!(scratch.counters.nodes += 1);
         // Only the part of each lane's range that passes the node's cells' box matters.
-        let [lo, hi] = tree.bounds[index];
+        let [lo, hi] = tree.node_bounds(index);
         let (enter, exit) = clip_box8_with(rays, finite, lo, hi);
         tmin = tmin.fast_max(enter);
         tmax = tmax.fast_min(exit);
@@ -110,10 +111,10 @@ pub(super) fn trace_packet(
             tmax = -inf;
             continue;
         }
-        let node = tree.nodes[index];
+        let node = tree.node(index);
         if !node.is_leaf() {
             let axis = node.axis();
-            let plane = splat(node.split() as f32);
+            let plane = splat(tree.plane(index, node));
             // Per lane the single-ray walk's choices. A lane lying in the plane (0 · ∞ = NaN)
             // goes to both sides over its whole range; its `ts` is made infinite so that no
             // operand below is NaN and the plain min and max serve.
@@ -121,11 +122,11 @@ pub(super) fn trace_packet(
             let in_plane = ts.is_nan();
             let flat = bits(in_plane) & live;
             let ts = select(in_plane, if neg[axis] { -inf } else { inf }, ts);
-            let below = KdNode::below(index);
+            let (below, above) = tree.children(index, node);
             let (near, far) = if neg[axis] {
-                (below + 1, below)
+                (above, below)
             } else {
-                (below, below + 1)
+                (below, above)
             };
             let lm = mask(live);
             let (mut go_near, mut go_far) = (lm & le(tmin, ts), lm & le(ts, tmax));
@@ -156,7 +157,7 @@ pub(super) fn trace_packet(
             continue;
         }
         // A leaf: every cell for the lanes that pass it; each lane keeps its nearest hit.
-        let run = tree.leaf_run(node);
+        let run = tree.leaf_run(index, node);
         best.sample_run(q, run, p, finite, live, single_at, scratch);
         done |= best.found() & live;
         tmax = -inf;
@@ -166,8 +167,8 @@ pub(super) fn trace_packet(
 
 /// Traces lanes `lanes` one by one from `from` (or their start), keeping the hits already in
 /// `found.0` (with their cells' entries, `found.1`) unless a cell comes before them by the rule.
-fn single_rays(
-    tree: &KdTree,
+fn single_rays<T: KdLayout>(
+    tree: &T,
     q: Query,
     p: &RayPacket,
     lanes: u32,

@@ -1,13 +1,13 @@
-//! The kd-tree's single-ray walk: one ray through the kd-tree, front to back with an explicit stack of far children
-//! (thesis 3.1.4; Havran's classification of the nine entry/exit cases reduces to three
-//! outcomes: near side only, far side only, or near then far).
+//! The kd-trees' single-ray walk, for any [`KdLayout`]: one ray through the tree, front to back
+//! with an explicit stack of far children (thesis 3.1.4; Havran's classification of the nine
+//! entry/exit cases reduces to three outcomes: near side only, far side only, or near then far).
 //!
 //! The near child of a split is the one the direction's sign points away from (below for a
 //! positive component), which handles planes behind the origin and an origin on the plane
 //! alike. A direction component of exactly zero never crosses its planes: the ray stays on its
 //! origin's side, or walks both sides where it lies in the plane, and nothing is divided by it.
-//! At every
-//! node the range is first clipped to the box of the node's cells (`KdTree::bounds`).
+//! At every node the range is first clipped to the box of the node's cells
+//! (`KdLayout::node_bounds`).
 //!
 //! The answer follows the rule of `accel::leaf`. A far child's cells are entered no earlier
 //! than where the ray crosses its plane, so once a leaf has a hit the walk only goes on to the
@@ -17,20 +17,21 @@
 
 use glam::Vec3;
 
-use super::{KdNode, KdTree};
+use super::layout::{KdLayout, TaggedNode};
 use crate::accel::leaf::{Ranked, consider, first_hit_in};
 use crate::accel::{Query, Scratch};
 use crate::ray::GridRay;
 
-/// Stack depth: more than the deepest tree the builder makes.
+/// Stack depth: more than the deepest tree either builder makes (a ray stacks at most one far
+/// child per level).
 const STACK: usize = 64;
 
 /// Walks the leaves the ray meets on `walk = [from, to]` of its clipped range `[t0, t1]`; cells are
 /// sampled over their whole segment within `[t0, t1]`, so a walk resumed part way (the hybrid
 /// mode) samples exactly what a full walk would. `best` is a hit found before (by a packet
 /// walk), which a cell of this walk replaces only where it comes first by the rule.
-pub(super) fn trace_range(
-    tree: &KdTree,
+pub(crate) fn trace_range<T: KdLayout>(
+    tree: &T,
     q: Query,
     ray: &GridRay,
     [from, to]: [f32; 2],
@@ -46,81 +47,75 @@ pub(super) fn trace_range(
     loop {
         crate::count!(scratch.counters.nodes += 1);
         // Only the part of the range that passes the node's cells' box matters.
-        let [lo, hi] = tree.bounds[index];
+        let [lo, hi] = tree.node_bounds(index);
         (t_min, t_max) = clip_range(ray, inv, lo, hi, t_min, t_max);
-        let node = if t_min <= t_max {
-            tree.nodes[index]
-        } else {
-            KdNode::EMPTY
-        };
-        if !node.is_leaf() {
-            // Follow the ray through the split: the near side (by the direction's sign) for
-            // `t` up to the plane, the far side after it, pushed on the stack.
-            let axis = node.axis();
-            let plane = node.split() as f32;
-            let (o, d) = (ray.origin[axis], ray.dir[axis]);
-            let neg = d.is_sign_negative();
-            let below = KdNode::below(index);
-            let (near, far) = if neg {
-                (below + 1, below)
-            } else {
-                (below, below + 1)
-            };
-            let t_split = if d == 0.0 {
-                if o == plane {
-                    // Lying in the plane: the cells on both sides touch the ray, so both are
-                    // walked over the whole range.
-                    stack[sp] = (far as u32, t_min, t_max);
-                    sp += 1;
-                    index = near;
-                    continue;
-                }
-                // Never crosses: stay on the origin's side.
-                if (o < plane) != neg {
-                    f32::INFINITY
+        if t_min <= t_max {
+            let node = tree.node(index);
+            if !node.is_leaf() {
+                // Follow the ray through the split: the near side (by the direction's sign) for
+                // `t` up to the plane, the far side after it, pushed on the stack.
+                let axis = node.axis();
+                let plane = tree.plane(index, node);
+                let (o, d) = (ray.origin[axis], ray.dir[axis]);
+                let neg = d.is_sign_negative();
+                let (below, above) = tree.children(index, node);
+                let (near, far) = if neg { (above, below) } else { (below, above) };
+                let t_split = if d == 0.0 {
+                    if o == plane {
+                        // Lying in the plane: the cells on both sides touch the ray, so both
+                        // are walked over the whole range.
+                        stack[sp] = (far as u32, t_min, t_max);
+                        sp += 1;
+                        index = near;
+                        continue;
+                    }
+                    // Never crosses: stay on the origin's side.
+                    if (o < plane) != neg {
+                        f32::INFINITY
+                    } else {
+                        f32::NEG_INFINITY
+                    }
                 } else {
-                    f32::NEG_INFINITY
+                    (plane - o) * inv[axis]
+                };
+                let go_near = t_min <= t_split;
+                let go_far = t_split <= t_max;
+                match (go_near, go_far) {
+                    (true, true) => {
+                        stack[sp] = (far as u32, t_split.max(t_min), t_max);
+                        sp += 1;
+                        index = near;
+                        t_max = t_split.min(t_max);
+                        continue;
+                    }
+                    (true, false) => {
+                        index = near;
+                        t_max = t_split.min(t_max);
+                        continue;
+                    }
+                    (false, true) => {
+                        index = far;
+                        t_min = t_split.max(t_min);
+                        continue;
+                    }
+                    (false, false) => {}
                 }
             } else {
-                (plane - o) * inv[axis]
-            };
-            let go_near = t_min <= t_split;
-            let go_far = t_split <= t_max;
-            match (go_near, go_far) {
-                (true, true) => {
-                    stack[sp] = (far as u32, t_split.max(t_min), t_max);
-                    sp += 1;
-                    index = near;
-                    t_max = t_split.min(t_max);
-                    continue;
-                }
-                (true, false) => {
-                    index = near;
-                    t_max = t_split.min(t_max);
-                    continue;
-                }
-                (false, true) => {
-                    index = far;
-                    t_min = t_split.max(t_min);
-                    continue;
-                }
-                (false, false) => {}
-            }
-        } else {
-            // A leaf: its cells in order of entry distance; the first hit is the answer.
-            let run = tree.leaf_run(node);
-            if !run.is_empty() {
-                let cand = &mut scratch.candidates;
-                cand.clear();
-                for &cell in run {
-                    consider(q.cells, ray, cell, t0, t1, cand);
-                }
-                if let Some(b) = best {
-                    cand.retain(|&(enter, _, cell)| b.ranks_before(enter, cell));
-                }
-                let counters = &mut scratch.counters;
-                if let Some(hit) = first_hit_in(q, ray, cand, counters) {
-                    best = Some(hit);
+                // A leaf: its cells in order of entry distance; the first hit is the answer.
+                let run = tree.leaf_run(index, node);
+                if !run.is_empty() {
+                    let cand = &mut scratch.candidates;
+                    cand.clear();
+                    for &cell in run {
+                        consider(q.cells, ray, cell, t0, t1, cand);
+                    }
+                    if let Some(b) = best {
+                        cand.retain(|&(enter, _, cell)| b.ranks_before(enter, cell));
+                    }
+                    let counters = &mut scratch.counters;
+                    if let Some(hit) = first_hit_in(q, ray, cand, counters) {
+                        best = Some(hit);
+                    }
                 }
             }
         }
