@@ -15,6 +15,7 @@
 //! never in a structure's inner loops.
 
 pub mod kd;
+pub mod kdsah;
 pub mod leaf;
 pub mod linear;
 
@@ -163,7 +164,7 @@ pub struct AccelInfo {
     pub build: fn(&CellGrid, &AccelOptions) -> Result<Box<dyn Accel>>,
 }
 
-pub static ACCELS: &[AccelInfo] = &[kd::INFO, linear::INFO];
+pub static ACCELS: &[AccelInfo] = &[kd::INFO, kdsah::INFO, linear::INFO];
 
 /// The structure used when none is named: the thesis's kd-tree.
 pub const DEFAULT_ACCEL: &str = "kd";

@@ -24,7 +24,7 @@ use crate::ray::GridRay;
 
 /// Stack depth: more than the deepest tree either builder makes (a ray stacks at most one far
 /// child per level).
-const STACK: usize = 64;
+pub(crate) const STACK: usize = 64;
 
 /// Walks the leaves the ray meets on `walk = [from, to]` of its clipped range `[t0, t1]`; cells are
 /// sampled over their whole segment within `[t0, t1]`, so a walk resumed part way (the hybrid
