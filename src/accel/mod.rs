@@ -14,6 +14,7 @@
 //! modes (`traverse`) then run over it. Calls go through `dyn Accel` once per ray or packet,
 //! never in a structure's inner loops.
 
+pub mod bvh;
 pub mod kd;
 pub mod kdsah;
 pub mod leaf;
@@ -164,7 +165,7 @@ pub struct AccelInfo {
     pub build: fn(&CellGrid, &AccelOptions) -> Result<Box<dyn Accel>>,
 }
 
-pub static ACCELS: &[AccelInfo] = &[kd::INFO, kdsah::INFO, linear::INFO];
+pub static ACCELS: &[AccelInfo] = &[kd::INFO, kdsah::INFO, bvh::INFO, linear::INFO];
 
 /// The structure used when none is named: the thesis's kd-tree.
 pub const DEFAULT_ACCEL: &str = "kd";
