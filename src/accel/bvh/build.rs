@@ -7,15 +7,17 @@
 //!
 //! Costs: `CELL_COST` is the price of a cell in a visited leaf (its clip and its place in the
 //! entry order; sampling is left out, since a ray samples the cells it passes whatever the
-//! tree) and `NODE_COST` that of an inner node (both child boxes, the order, the stack). Their
-//! ratio was chosen by rendering dragon, skull, bunny and the dragon level set at 512² on one
-//! thread with `--leaf-cells 4` and 8 over ratios from 1/4 to 4 and keeping the fastest for
-//! both traversal modes (docs/PERFORMANCE.md).
+//! tree) and `NODE_COST` that of an inner node (both child boxes, the order, the stack). The
+//! ratio was measured: builds with `NODE_COST / CELL_COST` from 1/4 to 8 rendered dragon,
+//! bunny, skull and the OpenVDB dragon at 512² on one thread, single rays and packets, with 4
+//! and 8 cells per leaf, within a few percent of each other (the host's noise); below 1 every
+//! pair of cells is cut apart (twice the nodes), and the higher it is the fuller the leaves:
+//! 2 keeps the speed with 40% fewer nodes than 1 at 4 cells per leaf.
 //!
-//! Below [`SAH_DEPTH`] splits are at the median cell along the widest centroid axis, which
-//! bounds the depth by [`MAX_DEPTH`] whatever the cells. Subtrees of more than
-//! [`PARALLEL_CELLS`] cells are built on rayon threads and joined; the arrays come out the same
-//! as a sequential build's, whatever the thread count.
+//! From [`SAH_DEPTH`] down splits are at the median cell along the widest centroid axis, which
+//! bounds the depth by [`MAX_DEPTH`] whatever the cells. The build is sequential: subtrees built
+//! on rayon threads and joined (tried, for 40,555 and 163,158 cells of the OpenVDB dragon) were
+//! no faster on two cores.
 
 use glam::Vec3;
 
@@ -27,7 +29,7 @@ use crate::error::{Error, Result};
 /// Centroid bins per axis.
 pub const BINS: usize = 32;
 /// The cost of an inner node, in units of a cell in a leaf (see the module doc).
-pub const NODE_COST: f32 = 1.0;
+pub const NODE_COST: f32 = 2.0;
 pub const CELL_COST: f32 = 1.0;
 /// Depth from which splits are at the median rather than by SAH.
 pub const SAH_DEPTH: u32 = 40;
@@ -35,8 +37,6 @@ pub const SAH_DEPTH: u32 = 40;
 /// 2^[`MAX_CELLS_LOG2`] of them.
 pub const MAX_DEPTH: u32 = SAH_DEPTH + MAX_CELLS_LOG2;
 const MAX_CELLS_LOG2: u32 = 29;
-/// Subtrees of more cells than this are built in parallel.
-const PARALLEL_CELLS: usize = 8192;
 
 impl Bvh {
     pub fn build(cells: &CellGrid, leaf_cells: u32) -> Result<Bvh> {
@@ -49,41 +49,33 @@ impl Bvh {
                 cells.len()
             )));
         }
-        let ctx = Ctx {
+        let mut items: Vec<u32> = (0..cells.len() as u32).collect();
+        let mut b = Builder {
             cells,
             centroid: (0..cells.len())
                 .map(|c| (cells.lo[c] + cells.hi[c]) * 0.5)
                 .collect(),
             leaf_cells: leaf_cells as usize,
+            bvh: Bvh {
+                nodes: vec![BvhNode::leaf(0)],
+                bounds: vec![cells_box(cells, items.iter().copied())],
+                leaves: vec![],
+                leaf_cells,
+                depth: 0,
+            },
         };
-        let mut items: Vec<u32> = (0..cells.len() as u32).collect();
-        let root = cells_box(cells, items.iter().copied());
-        let part = ctx.part(&mut items, root, 0);
-        Ok(Bvh {
-            nodes: part.nodes,
-            bounds: part.bounds,
-            leaves: part.leaves,
-            leaf_cells,
-            depth: part.depth,
-        })
+        b.node(0, &mut items, 0);
+        Ok(b.bvh)
     }
 }
 
-/// What every node's build reads.
-struct Ctx<'a> {
+struct Builder<'a> {
     cells: &'a CellGrid,
     /// Per cell, the centre of its box.
     centroid: Vec<Vec3>,
     leaf_cells: usize,
-}
-
-/// A subtree, laid out as the whole tree is: its root at 0, then depth first, children side by
-/// side; leaf offsets into its own `leaves`.
-struct Part {
-    nodes: Vec<BvhNode>,
-    bounds: Vec<[Vec3; 2]>,
-    leaves: Vec<u32>,
-    depth: u32,
+    /// The hierarchy so far.
+    bvh: Bvh,
 }
 
 /// A cut of a node's cells: the first `left` of them (as partitioned) go to the first child.
@@ -127,75 +119,27 @@ fn half_area([lo, hi]: [Vec3; 2]) -> f32 {
     d.x * d.y + d.y * d.z + d.z * d.x
 }
 
-impl Ctx<'_> {
-    /// The subtree over `items`, whose cells' box is `bbox`, at `depth`.
-    fn part(&self, items: &mut [u32], bbox: [Vec3; 2], depth: u32) -> Part {
-        let mut p = Part {
-            nodes: vec![BvhNode::leaf(0)],
-            bounds: vec![bbox],
-            leaves: vec![],
-            depth,
-        };
-        if items.len() <= PARALLEL_CELLS {
-            self.node(&mut p, 0, items, depth);
-            return p;
-        }
-        let Some(cut) = self.cut(items, bbox, depth) else {
-            self.leaf(&mut p, 0, items);
-            return p;
-        };
-        let (l, r) = items.split_at_mut(cut.left);
-        let [bl, br] = cut.boxes;
-        let (pl, pr) = rayon::join(
-            || self.part(l, bl, depth + 1),
-            || self.part(r, br, depth + 1),
-        );
-        // The children's roots go to 1 and 2, the rest of each after them in turn; a node at
-        // `i > 0` of a part moves by the same shift as the inner nodes' child indices.
-        p.nodes[0] = BvhNode::inner(1);
-        let shift = [2, pl.nodes.len() + 1];
-        let leaf_shift = [0, pl.leaves.len()];
-        let moved = |k: usize, n: BvhNode| {
-            if n.is_leaf() {
-                BvhNode::leaf((n.leaf_offset() + leaf_shift[k]) as u32)
-            } else {
-                BvhNode::inner((n.first_child() + shift[k]) as u32)
-            }
-        };
-        for (k, q) in [&pl, &pr].into_iter().enumerate() {
-            p.nodes.push(moved(k, q.nodes[0]));
-            p.bounds.push(q.bounds[0]);
-        }
-        for (k, q) in [&pl, &pr].into_iter().enumerate() {
-            p.nodes.extend(q.nodes[1..].iter().map(|&n| moved(k, n)));
-            p.bounds.extend_from_slice(&q.bounds[1..]);
-        }
-        p.leaves = pl.leaves;
-        p.leaves.extend_from_slice(&pr.leaves);
-        p.depth = pl.depth.max(pr.depth);
-        p
-    }
-
-    /// Builds node `index` of `p` (its box already set) over `items`, sequentially.
-    fn node(&self, p: &mut Part, index: usize, items: &mut [u32], depth: u32) {
-        p.depth = p.depth.max(depth);
-        let Some(cut) = self.cut(items, p.bounds[index], depth) else {
-            self.leaf(p, index, items);
+impl Builder<'_> {
+    /// Builds node `index` (its box already set) over `items`, depth first: a cut puts both
+    /// children at the end of the array, then builds the first one's subtree, then the other's.
+    fn node(&mut self, index: usize, items: &mut [u32], depth: u32) {
+        let bvh = &mut self.bvh;
+        bvh.depth = bvh.depth.max(depth);
+        let Some(cut) = self.cut(items, self.bvh.bounds[index], depth) else {
+            let bvh = &mut self.bvh;
+            bvh.nodes[index] = BvhNode::leaf(bvh.leaves.len() as u32);
+            bvh.leaves.push(items.len() as u32);
+            bvh.leaves.extend_from_slice(items);
             return;
         };
-        let c = p.nodes.len();
-        p.nodes[index] = BvhNode::inner(c as u32);
-        p.nodes.extend([BvhNode::leaf(0); 2]);
-        p.bounds.extend(cut.boxes);
+        let bvh = &mut self.bvh;
+        let c = bvh.nodes.len();
+        bvh.nodes[index] = BvhNode::inner(c as u32);
+        bvh.nodes.extend([BvhNode::leaf(0); 2]);
+        bvh.bounds.extend(cut.boxes);
         let (l, r) = items.split_at_mut(cut.left);
-        self.node(p, c, l, depth + 1);
-        self.node(p, c + 1, r, depth + 1);
-    }
-
-    fn leaf(&self, p: &mut Part, index: usize, items: &[u32]) {
-        p.nodes[index] = BvhNode::leaf(p.leaves.len() as u32);
-        p.leaves.push(items.len() as u32);
-        p.leaves.extend_from_slice(items);
+        self.node(c, l, depth + 1);
+        self.node(c + 1, r, depth + 1);
     }
 
     /// How to cut `items` (partitioning them), or `None` where the node is a leaf.
