@@ -155,7 +155,7 @@ fn single_rays(
         if stack.is_empty() {
             continue;
         }
-        crate::count!(scratch.counters.rays += 1);
+        // Counted as a ray of the packet already.
         let ray = p.lane(l);
         let before = out.lane(l).map(|hit| Ranked {
             hit,
