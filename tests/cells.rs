@@ -146,6 +146,23 @@ fn cells_left_out_contain_no_surface() {
     }
 }
 
+/// Every registered structure passes its own check (which includes its leaf maximum) at every
+/// leaf size, on the built-in, random and thin-edged scenes.
+#[test]
+fn every_structure_validates_at_every_leaf_size() {
+    for scene in scenes() {
+        let cells = CellGrid::build(&scene);
+        for a in isocast::accel::ACCELS {
+            for leaf in [1, 2, 3, 4, 8, 64, 1 << 20] {
+                let opts = isocast::accel::AccelOptions { leaf_cells: leaf };
+                let s = (a.build)(&cells, &opts).unwrap();
+                s.validate(&cells)
+                    .unwrap_or_else(|e| panic!("{} {} leaf {leaf}: {e}", scene.name, a.name));
+            }
+        }
+    }
+}
+
 #[test]
 fn trees_validate_at_every_leaf_size() {
     for scene in scenes() {

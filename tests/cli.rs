@@ -82,10 +82,10 @@ fn render_writes_the_three_files_and_stats() {
     assert_eq!(v["rays"], 48 * 32);
     assert_eq!(v["fields"], 2);
     assert_eq!(v["threads"], 1);
-    // The defaults: the kd-tree walked by packets.
+    // The defaults: the SAH kd-tree walked by packets.
     assert_eq!(
         (&v["accel"], &v["traversal"]),
-        (&"kd".into(), &"packet".into())
+        (&"kd-sah".into(), &"packet".into())
     );
     let bytes = |k: &str| v[k].as_u64().unwrap();
     assert_eq!(
@@ -257,7 +257,7 @@ fn listing_commands_work() {
     }
     let s = stdout_of(&d, "info drilled-blocks");
     assert!(
-        s.contains("cells") && s.contains("accel        kd:") && s.contains("memory"),
+        s.contains("cells") && s.contains("accel        kd-sah:") && s.contains("memory"),
         "{s}"
     );
     let s = stdout_of(&d, "info drilled-blocks --accel linear");
@@ -549,8 +549,14 @@ fn bench_sweeps_every_combination_and_writes_the_rows() {
         // Every variant and thread count sees the same surface.
         let same_scene = records.iter().filter(|o| o[scene] == r[scene]);
         assert!(same_scene.clone().all(|o| o[hits] == r[hits]), "{r:?}");
-        // The old name `kd` is the kd-tree walked one ray at a time.
-        assert_eq!(&r[col("accel")], "kd");
+        // The old name `kd` is the kd-tree walked one ray at a time; `packet` alone walks the
+        // default structure.
+        let accel = if &r[traversal] == "single" {
+            "kd"
+        } else {
+            "kd-sah"
+        };
+        assert_eq!(&r[col("accel")], accel, "{r:?}");
         assert!(["single", "packet"].contains(&&r[traversal]) && ["1", "2"].contains(&&r[threads]));
     }
     let json: serde_json::Value =

@@ -167,8 +167,11 @@ pub struct AccelInfo {
 
 pub static ACCELS: &[AccelInfo] = &[kd::INFO, kdsah::INFO, bvh::INFO, linear::INFO];
 
-/// The structure used when none is named: the thesis's kd-tree.
-pub const DEFAULT_ACCEL: &str = "kd";
+/// The structure used when none is named: the kd-tree in its fastest form on the data scenes,
+/// SAH planes in the compact layout (as fast as the thesis's `kd` or faster on every scene
+/// measured, 8–10% on the OpenVDB dragon at 1024², and a twentieth of its memory there;
+/// docs/PERFORMANCE.md). Every structure gives the same hits, so the default changes no image.
+pub const DEFAULT_ACCEL: &str = "kd-sah";
 
 pub fn find(name: &str) -> Option<&'static AccelInfo> {
     ACCELS.iter().find(|a| a.name == name)

@@ -63,7 +63,7 @@ struct AccuracyArgs {
     /// Normal methods, comma separated.
     #[arg(long, value_delimiter = ',', default_value = "gradient", value_parser = normal_arg)]
     normal_method: Vec<NormalMethod>,
-    /// Acceleration structure (see `isocast variants`); default kd.
+    /// Acceleration structure (see `isocast variants`); default kd-sah.
     #[arg(long)]
     accel: Option<String>,
     #[arg(long, default_value = DEFAULT_TRAVERSAL)]
@@ -111,7 +111,7 @@ struct VoxelizeArgs {
 struct BenchArgs {
     /// Scenes (.toml files or built-in names); default: every built-in scene.
     scenes: Vec<String>,
-    /// Acceleration structures, comma separated; default: kd (or what the traversal names).
+    /// Acceleration structures, comma separated; default: kd-sah (or what the traversal names).
     #[arg(long, value_delimiter = ',')]
     accel: Vec<String>,
     /// Traversal modes (or the older combined names), comma separated; default: every mode.
@@ -151,7 +151,7 @@ struct SceneArgs {
     /// Voxels per cell edge (overrides the scene's grid.cell).
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=MAX_CELL as i64))]
     cell: Option<u32>,
-    /// Acceleration structure (see `isocast variants`); default kd.
+    /// Acceleration structure (see `isocast variants`); default kd-sah.
     #[arg(long)]
     accel: Option<String>,
     /// Maximum cells per leaf, for structures with leaves.
