@@ -424,24 +424,23 @@ fn broken_nifti_files_exit_2_naming_the_file() {
         ));
         f
     };
-    let with = |patches: &[(usize, &[u8])]| {
-        let mut f = good([2, 2, 2]);
+    let patch = |mut f: Vec<u8>, patches: &[(usize, &[u8])]| {
         for (at, bytes) in patches {
             f[*at..at + bytes.len()].copy_from_slice(bytes);
         }
         f
     };
+    let with = |patches: &[(usize, &[u8])]| patch(good([2, 2, 2]), patches);
     let good_2 = || {
         let mut f = header_2([2, 2, 2], 16, 32, &frame, (0.0, 0.0), false);
         f.extend([0u8; 32]);
         f
     };
-    let with_2 = |patches: &[(usize, &[u8])]| {
-        let mut f = good_2();
-        for (at, bytes) in patches {
-            f[*at..at + bytes.len()].copy_from_slice(bytes);
-        }
-        f
+    let with_2 = |patches: &[(usize, &[u8])]| patch(good_2(), patches);
+    // A NIfTI-2 header asking for `n`³ nodes.
+    let cube_2 = |n: i64| {
+        let b = n.to_le_bytes();
+        with_2(&[(24, &b), (32, &b), (40, &b)])
     };
     assert!(read_nifti_bytes(&d, "v2-good.nii", &good_2()).is_ok());
     let i16le = |v: i16| v.to_le_bytes();
@@ -492,24 +491,8 @@ fn broken_nifti_files_exit_2_naming_the_file() {
             with_2(&[(24, &i64::MIN.to_le_bytes())]),
             "axis of",
         ),
-        (
-            "v2-huge.nii",
-            with_2(&[
-                (24, &(1i64 << 40).to_le_bytes()),
-                (32, &(1i64 << 40).to_le_bytes()),
-                (40, &(1i64 << 40).to_le_bytes()),
-            ]),
-            "65536 nodes",
-        ),
-        (
-            "v2-memory.nii",
-            with_2(&[
-                (24, &60000i64.to_le_bytes()),
-                (32, &60000i64.to_le_bytes()),
-                (40, &60000i64.to_le_bytes()),
-            ]),
-            "memory",
-        ),
+        ("v2-huge.nii", cube_2(1 << 40), "65536 nodes"),
+        ("v2-memory.nii", cube_2(60000), "memory"),
         (
             "v2-offset.nii",
             with_2(&[(168, &352i64.to_le_bytes())]),

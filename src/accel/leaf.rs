@@ -38,6 +38,29 @@ impl Ranked {
     }
 }
 
+/// The first hit by the rule among the cells of `run` that the ray's segment `[t0, t1]`
+/// passes, of those that come before `best` (all of them without one): a leaf's answer for a
+/// single ray.
+#[inline]
+pub fn first_hit_in_run(
+    q: Query,
+    ray: &GridRay,
+    run: &[u32],
+    [t0, t1]: [f32; 2],
+    best: Option<Ranked>,
+    s: &mut Scratch,
+) -> Option<Ranked> {
+    let cand = &mut s.candidates;
+    cand.clear();
+    for &cell in run {
+        consider(q.cells, ray, cell, t0, t1, cand);
+    }
+    if let Some(b) = best {
+        cand.retain(|&(enter, _, cell)| b.ranks_before(enter, cell));
+    }
+    first_hit_in(q, ray, cand, &mut s.counters)
+}
+
 /// Samples the candidate cells in `candidates` in order of entry distance (then index) and
 /// returns the first hit.
 pub fn first_hit_in(

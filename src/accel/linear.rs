@@ -4,7 +4,7 @@
 
 use glam::Vec3;
 
-use super::leaf::{Nearest8, consider, first_hit_in};
+use super::leaf::{Nearest8, first_hit_in_run};
 use super::{Accel, AccelInfo, Query, Scratch, Shape, cells_box};
 use crate::cells::CellGrid;
 use crate::ray::packet::finite_axes;
@@ -75,12 +75,7 @@ impl Accel for Linear {
 
     fn trace(&self, q: Query, ray: &GridRay, t0: f32, t1: f32, s: &mut Scratch) -> Option<Hit> {
         crate::count!(s.counters.rays += 1);
-        let cand = &mut s.candidates;
-        cand.clear();
-        for &cell in &self.all {
-            consider(q.cells, ray, cell, t0, t1, cand);
-        }
-        first_hit_in(q, ray, cand, &mut s.counters).map(|r| r.hit)
+        first_hit_in_run(q, ray, &self.all, [t0, t1], None, s).map(|r| r.hit)
     }
 
     fn trace_packet(&self, q: Query, p: &RayPacket, single_at: u32, s: &mut Scratch) -> PacketHits {

@@ -72,3 +72,31 @@ pub fn clip_box(origin: Vec3, dir: Vec3, lo: Vec3, hi: Vec3) -> Option<(f32, f32
     }
     (t0 <= t1).then_some((t0, t1, axis))
 }
+
+/// `[t_min, t_max]` clipped to the box `[lo, hi]` (empty where `t_min > t_max`), with `inv`
+/// zero on the ray's zero direction components, which keep the whole line where the origin is
+/// inside that slab and nothing otherwise.
+#[inline]
+pub fn clip_range(
+    ray: &GridRay,
+    inv: Vec3,
+    lo: Vec3,
+    hi: Vec3,
+    t_min: f32,
+    t_max: f32,
+) -> (f32, f32) {
+    let (mut a, mut b) = (t_min, t_max);
+    for k in 0..3 {
+        let (o, d) = (ray.origin[k], ray.dir[k]);
+        if d == 0.0 {
+            if o < lo[k] || o > hi[k] {
+                return (f32::INFINITY, f32::NEG_INFINITY);
+            }
+            continue;
+        }
+        let (n, f) = ((lo[k] - o) * inv[k], (hi[k] - o) * inv[k]);
+        a = a.max(n.min(f));
+        b = b.min(n.max(f));
+    }
+    (a, b)
+}

@@ -10,15 +10,15 @@
 //! no later than any of its cells.
 //!
 //! A direction component of exactly zero is never divided by: its slab keeps the whole line
-//! where the origin lies in it and nothing otherwise (`clip_range`).
+//! where the origin lies in it and nothing otherwise (`ray::clip_range`).
 
 use glam::Vec3;
 
 use super::Bvh;
 use super::build::MAX_DEPTH;
-use crate::accel::leaf::{Ranked, consider, first_hit_in};
+use crate::accel::leaf::{Ranked, first_hit_in_run};
 use crate::accel::{Query, Scratch};
-use crate::ray::GridRay;
+use crate::ray::{GridRay, clip_range};
 
 /// Stack depth: a depth-first walk holds at most one node per level below the root, and a walk
 /// finished from a packet's stack (`packet.rs`) at most one more.
@@ -105,15 +105,7 @@ pub(super) fn walk(
             if node.is_leaf() {
                 // A leaf: its cells in order of entry; the first hit is the best so far.
                 let run = bvh.leaf_run(node);
-                let cand = &mut scratch.candidates;
-                cand.clear();
-                for &cell in run {
-                    consider(q.cells, ray, cell, t0, t1, cand);
-                }
-                if let Some(b) = best {
-                    cand.retain(|&(enter, _, cell)| b.ranks_before(enter, cell));
-                }
-                if let Some(hit) = first_hit_in(q, ray, cand, &mut scratch.counters) {
+                if let Some(hit) = first_hit_in_run(q, ray, run, [t0, t1], best, scratch) {
                     best = Some(hit);
                 }
                 break;
@@ -142,25 +134,4 @@ pub(super) fn walk(
         }
     }
     best
-}
-
-/// `[t_min, t_max]` clipped to the box `[lo, hi]` (empty where `t_min > t_max`), with `inv`
-/// zero on the ray's zero direction components, which keep the whole line where the origin is
-/// inside that slab and nothing otherwise.
-#[inline]
-fn clip_range(ray: &GridRay, inv: Vec3, lo: Vec3, hi: Vec3, t_min: f32, t_max: f32) -> (f32, f32) {
-    let (mut a, mut b) = (t_min, t_max);
-    for k in 0..3 {
-        let (o, d) = (ray.origin[k], ray.dir[k]);
-        if d == 0.0 {
-            if o < lo[k] || o > hi[k] {
-                return (f32::INFINITY, f32::NEG_INFINITY);
-            }
-            continue;
-        }
-        let (n, f) = ((lo[k] - o) * inv[k], (hi[k] - o) * inv[k]);
-        a = a.max(n.min(f));
-        b = b.min(n.max(f));
-    }
-    (a, b)
 }

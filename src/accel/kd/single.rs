@@ -18,9 +18,9 @@
 use glam::Vec3;
 
 use super::layout::{KdLayout, TaggedNode};
-use crate::accel::leaf::{Ranked, consider, first_hit_in};
+use crate::accel::leaf::{Ranked, first_hit_in_run};
 use crate::accel::{Query, Scratch};
-use crate::ray::GridRay;
+use crate::ray::{GridRay, clip_range};
 
 /// Stack depth: more than the deepest tree either builder makes (a ray stacks at most one far
 /// child per level).
@@ -103,19 +103,10 @@ pub(crate) fn trace_range<T: KdLayout>(
             } else {
                 // A leaf: its cells in order of entry distance; the first hit is the answer.
                 let run = tree.leaf_run(index, node);
-                if !run.is_empty() {
-                    let cand = &mut scratch.candidates;
-                    cand.clear();
-                    for &cell in run {
-                        consider(q.cells, ray, cell, t0, t1, cand);
-                    }
-                    if let Some(b) = best {
-                        cand.retain(|&(enter, _, cell)| b.ranks_before(enter, cell));
-                    }
-                    let counters = &mut scratch.counters;
-                    if let Some(hit) = first_hit_in(q, ray, cand, counters) {
-                        best = Some(hit);
-                    }
+                if !run.is_empty()
+                    && let Some(hit) = first_hit_in_run(q, ray, run, [t0, t1], best, scratch)
+                {
+                    best = Some(hit);
                 }
             }
         }
@@ -133,25 +124,4 @@ pub(crate) fn trace_range<T: KdLayout>(
             }
         }
     }
-}
-
-/// `[t_min, t_max]` clipped to the box `[lo, hi]` (empty where `t_min > t_max`), with `inv`
-/// zero on the ray's zero direction components, which keep the whole line where the origin is
-/// inside that slab and nothing otherwise.
-#[inline]
-fn clip_range(ray: &GridRay, inv: Vec3, lo: Vec3, hi: Vec3, t_min: f32, t_max: f32) -> (f32, f32) {
-    let (mut a, mut b) = (t_min, t_max);
-    for k in 0..3 {
-        let (o, d) = (ray.origin[k], ray.dir[k]);
-        if d == 0.0 {
-            if o < lo[k] || o > hi[k] {
-                return (f32::INFINITY, f32::NEG_INFINITY);
-            }
-            continue;
-        }
-        let (n, f) = ((lo[k] - o) * inv[k], (hi[k] - o) * inv[k]);
-        a = a.max(n.min(f));
-        b = b.min(n.max(f));
-    }
-    (a, b)
 }
