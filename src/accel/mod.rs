@@ -177,6 +177,32 @@ pub fn find(name: &str) -> Option<&'static AccelInfo> {
     ACCELS.iter().find(|a| a.name == name)
 }
 
+/// Checks leaf `leaf`'s run for a structure's `validate`: every cell it names exists, is in no
+/// leaf seen before (`seen` marks them), and lies in `region` where the structure has regions.
+pub fn check_leaf_run(
+    cells: &CellGrid,
+    leaf: usize,
+    run: &[u32],
+    seen: &mut [bool],
+    region: Option<[Vec3; 2]>,
+) -> std::result::Result<(), String> {
+    for &c in run {
+        let c = c as usize;
+        if c >= cells.len() {
+            return Err(format!("leaf {leaf} names cell {c}, past the last"));
+        }
+        if std::mem::replace(&mut seen[c], true) {
+            return Err(format!("cell {c} is in two leaves"));
+        }
+        if let Some([lo, hi]) = region
+            && (cells.lo[c].cmplt(lo).any() || cells.hi[c].cmpgt(hi).any())
+        {
+            return Err(format!("cell {c} lies outside leaf {leaf}'s region"));
+        }
+    }
+    Ok(())
+}
+
 /// The box of `cells`' boxes ([`EMPTY_BOX`] for none).
 pub fn cells_box(cells: &CellGrid, of: impl IntoIterator<Item = u32>) -> [Vec3; 2] {
     let mut b = [Vec3::INFINITY, Vec3::NEG_INFINITY];

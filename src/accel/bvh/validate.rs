@@ -4,7 +4,7 @@ use glam::Vec3;
 
 use super::Bvh;
 use super::build::MAX_DEPTH;
-use crate::accel::EMPTY_BOX;
+use crate::accel::{EMPTY_BOX, check_leaf_run};
 use crate::cells::CellGrid;
 
 impl Bvh {
@@ -78,15 +78,12 @@ impl Bvh {
                     self.leaf_cells
                 ));
             }
+            check_leaf_run(cells, index, run, seen, None)?;
             for &c in run {
-                let c = c as usize;
-                if c >= cells.len() {
-                    return Err(format!("leaf {index} names cell {c}, past the last"));
-                }
-                if std::mem::replace(&mut seen[c], true) {
-                    return Err(format!("cell {c} is in two leaves"));
-                }
-                b = [b[0].min(cells.lo[c]), b[1].max(cells.hi[c])];
+                b = [
+                    b[0].min(cells.lo[c as usize]),
+                    b[1].max(cells.hi[c as usize]),
+                ];
             }
         } else {
             let c = node.first_child();

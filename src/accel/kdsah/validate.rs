@@ -4,7 +4,7 @@ use glam::Vec3;
 
 use super::KdSahTree;
 use super::build::MAX_DEPTH;
-use crate::accel::EMPTY_BOX;
+use crate::accel::{EMPTY_BOX, check_leaf_run};
 use crate::cells::CellGrid;
 
 impl KdSahTree {
@@ -47,18 +47,7 @@ impl KdSahTree {
                         self.leaf_cells
                     ));
                 }
-                for &c in run {
-                    let c = c as usize;
-                    if c >= cells.len() {
-                        return Err(format!("leaf {index} names cell {c}, past the last"));
-                    }
-                    if std::mem::replace(&mut seen[c], true) {
-                        return Err(format!("cell {c} is in two leaves"));
-                    }
-                    if cells.lo[c].cmplt(lo).any() || cells.hi[c].cmpgt(hi).any() {
-                        return Err(format!("cell {c} lies outside leaf {index}'s region"));
-                    }
-                }
+                check_leaf_run(cells, index, run, &mut seen, Some([lo, hi]))?;
                 continue;
             }
             let axis = node.axis();
