@@ -5,6 +5,9 @@
 //! | 0–1   | split axis: 0 = x, 1 = y, 2 = z          | 3                                    |
 //! | 2–31  | split plane, a grid node coordinate      | offset of the leaf's run in `leaves` |
 //!
+//! `kd-sah` uses the same node with another payload for inner nodes: the index of the child
+//! above the plane (its child below being the next node), its plane kept beside it.
+//!
 //! Children are implicit, as in the thesis's array tree: node `i` has its children at
 //! `2i + 1` (below the plane) and `2i + 2` (above). A leaf run is `leaves[offset]` = count,
 //! followed by that many cell indices. Slots of the array under a leaf are unused and hold
@@ -58,6 +61,14 @@ impl KdNode {
         self.0 >> Self::TAG_BITS
     }
 
+    /// An inner node's payload, whatever its layout makes of it (the plane here, the child
+    /// above in `kd-sah`).
+    #[inline]
+    pub fn payload(self) -> u32 {
+        debug_assert!(!self.is_leaf());
+        self.0 >> Self::TAG_BITS
+    }
+
     /// The offset of a leaf's run.
     #[inline]
     pub fn leaf_offset(self) -> u32 {
@@ -101,7 +112,7 @@ mod tests {
             for split in [0, 1, 4, 1000, KdNode::MAX_PAYLOAD] {
                 let n = KdNode::inner(axis, split);
                 assert!(!n.is_leaf());
-                assert_eq!((n.axis(), n.split()), (axis, split));
+                assert_eq!((n.axis(), n.split(), n.payload()), (axis, split, split));
                 assert_eq!(bytemuck::cast::<KdNode, u32>(n), n.bits());
             }
         }

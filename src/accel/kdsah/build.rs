@@ -9,7 +9,8 @@
 
 use glam::Vec3;
 
-use super::{KdSahTree, SahNode};
+use super::KdSahTree;
+use crate::accel::kd::KdNode;
 use crate::accel::kd::single;
 use crate::accel::{EMPTY_BOX, cells_box};
 use crate::cells::CellGrid;
@@ -43,7 +44,7 @@ impl KdSahTree {
             return Err(Error::Usage("--leaf-cells must be at least 1".into()));
         }
         // At most 2n - 1 nodes (every split has cells on both sides), each named by a payload.
-        if 2 * cells.len() as u64 >= SahNode::MAX_PAYLOAD as u64 {
+        if 2 * cells.len() as u64 >= KdNode::MAX_PAYLOAD as u64 {
             return Err(Error::Limit(format!(
                 "{} cells are more than the tree can index",
                 cells.len()
@@ -119,17 +120,17 @@ impl Builder<'_> {
         let Some(Split { axis, plane, .. }) = split else {
             self.tree
                 .nodes
-                .push(SahNode::leaf(self.tree.runs.len() as u32));
+                .push(KdNode::leaf(self.tree.runs.len() as u32));
             self.tree.aux.push(n as u32);
             self.tree.runs.extend_from_slice(&self.order[0][start..end]);
             return;
         };
         // A placeholder until the child above has its index.
-        self.tree.nodes.push(SahNode::leaf(0));
+        self.tree.nodes.push(KdNode::leaf(0));
         self.tree.aux.push(plane * cells.grid.cell);
         let k = self.partition(start, end, axis, plane);
         self.node(depth + 1, start, start + k);
-        self.tree.nodes[index] = SahNode::inner(axis, self.tree.nodes.len() as u32);
+        self.tree.nodes[index] = KdNode::inner(axis, self.tree.nodes.len() as u32);
         self.node(depth + 1, start + k, end);
     }
 

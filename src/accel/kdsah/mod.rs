@@ -19,7 +19,7 @@
 //! The two costs: see [`build::COST_STEP`] and [`build::COST_CELL`] for the ratio and how it was
 //! measured.
 //!
-//! Layout (`node.rs`): nodes depth first, the child below a plane right after its parent and
+//! Layout: nodes depth first, the child below a plane right after its parent and
 //! the one above named in the parent's payload; per node one tagged `u32`, one `u32` of `aux`
 //! (an inner node's plane in grid coordinates, a leaf's cell count) and its box in `bounds`.
 //! Every slot is a reachable node, so memory follows the nodes the tree has.
@@ -31,16 +31,13 @@
 //! depth [`build::MAX_DEPTH`]; every node's box is exactly the box of the cells below it.
 
 pub mod build;
-pub mod node;
 #[cfg(test)]
 mod tests;
 mod validate;
 
 use glam::Vec3;
 
-pub use node::SahNode;
-
-use super::kd::{KdLayout, packet, single};
+use super::kd::{KdLayout, KdNode, packet, single};
 use super::{Accel, AccelInfo, Query, Scratch, Shape};
 use crate::cells::CellGrid;
 use crate::ray::{GridRay, Hit, PacketHits, RayPacket};
@@ -54,8 +51,9 @@ pub const INFO: AccelInfo = AccelInfo {
 
 #[derive(Debug)]
 pub struct KdSahTree {
-    /// Depth first from the root at 0 (bit table in [`node`]).
-    pub nodes: Vec<SahNode>,
+    /// Depth first from the root at 0: the thesis tree's [`KdNode`], whose inner payload is
+    /// here the index of the child above.
+    pub nodes: Vec<KdNode>,
     /// Per node: an inner node's split plane (a grid node coordinate along its axis), a
     /// leaf's cell count.
     pub aux: Vec<u32>,
@@ -91,10 +89,10 @@ impl KdSahTree {
 }
 
 impl KdLayout for KdSahTree {
-    type Node = SahNode;
+    type Node = KdNode;
 
     #[inline(always)]
-    fn node(&self, index: usize) -> SahNode {
+    fn node(&self, index: usize) -> KdNode {
         self.nodes[index]
     }
 
@@ -104,18 +102,18 @@ impl KdLayout for KdSahTree {
     }
 
     #[inline(always)]
-    fn plane(&self, index: usize, _node: SahNode) -> f32 {
+    fn plane(&self, index: usize, _node: KdNode) -> f32 {
         self.aux[index] as f32
     }
 
     #[inline(always)]
-    fn children(&self, index: usize, node: SahNode) -> (usize, usize) {
-        (index + 1, node.above())
+    fn children(&self, index: usize, node: KdNode) -> (usize, usize) {
+        (index + 1, node.payload() as usize)
     }
 
     #[inline(always)]
-    fn leaf_run(&self, index: usize, node: SahNode) -> &[u32] {
-        let o = node.leaf_offset();
+    fn leaf_run(&self, index: usize, node: KdNode) -> &[u32] {
+        let o = node.leaf_offset() as usize;
         &self.runs[o..o + self.aux[index] as usize]
     }
 }

@@ -3,8 +3,9 @@
 
 use glam::{DVec3, UVec3, Vec3};
 
+use super::KdSahTree;
 use super::build::{COST_CELL, COST_STEP, EMPTY_BONUS, split_cost, surface_area};
-use super::{KdSahTree, SahNode};
+use crate::accel::kd::KdNode;
 use crate::cells::CellGrid;
 use crate::field::{Frame, Grid};
 
@@ -62,7 +63,7 @@ fn built(cells: &CellGrid, leaf_cells: u32) -> KdSahTree {
 fn root_split(t: &KdSahTree) -> (usize, u32, usize) {
     let root = t.nodes[0];
     assert!(!root.is_leaf(), "the root splits");
-    (root.axis(), t.aux[0], root.above())
+    (root.axis(), t.aux[0], root.payload() as usize)
 }
 
 #[test]
@@ -192,15 +193,15 @@ fn validate_catches_broken_trees() {
     broken(t, "a leaf box short of its cells");
 
     let mut t = fresh();
-    t.nodes[0] = SahNode::inner(t.nodes[0].axis(), 1);
+    t.nodes[0] = KdNode::inner(t.nodes[0].axis(), 1);
     broken(t, "the child above is the child below");
 
     let mut t = fresh();
-    t.nodes[0] = SahNode::inner(t.nodes[0].axis(), t.nodes.len() as u32);
+    t.nodes[0] = KdNode::inner(t.nodes[0].axis(), t.nodes.len() as u32);
     broken(t, "a child past the array");
 
     let mut t = fresh();
-    t.nodes.push(SahNode::leaf(0));
+    t.nodes.push(KdNode::leaf(0));
     t.aux.push(0);
     t.bounds.push(crate::accel::EMPTY_BOX);
     broken(t, "a node no walk reaches");

@@ -36,7 +36,7 @@ impl KdSahTree {
             depth = depth.max(d);
             let node = self.nodes[index];
             if node.is_leaf() {
-                let (o, n) = (node.leaf_offset(), self.aux[index] as usize);
+                let (o, n) = (node.leaf_offset() as usize, self.aux[index] as usize);
                 let run = self.runs.get(o..o + n).ok_or(format!(
                     "leaf {index}'s run {o}..{} is past the runs",
                     o + n
@@ -63,7 +63,7 @@ impl KdSahTree {
                     "node {index}'s plane {split} is not on a cell boundary"
                 ));
             }
-            let above = node.above();
+            let above = node.payload() as usize;
             if above <= index + 1 {
                 return Err(format!(
                     "node {index}'s child above is {above}, not after the one below"
@@ -105,7 +105,7 @@ impl KdSahTree {
         let node = self.nodes[index];
         let mut b = [Vec3::INFINITY, Vec3::NEG_INFINITY];
         if node.is_leaf() {
-            let o = node.leaf_offset();
+            let o = node.leaf_offset() as usize;
             for &c in &self.runs[o..o + self.aux[index] as usize] {
                 b = [
                     b[0].min(cells.lo[c as usize]),
@@ -113,7 +113,7 @@ impl KdSahTree {
                 ];
             }
         } else {
-            for k in [index + 1, node.above()] {
+            for k in [index + 1, node.payload() as usize] {
                 let [lo, hi] = self.check_bounds(cells, k)?;
                 if lo != EMPTY_BOX[0] {
                     b = [b[0].min(lo), b[1].max(hi)];
