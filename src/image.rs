@@ -8,8 +8,9 @@ use std::path::Path;
 use crate::error::{Error, Result};
 
 /// Writes the 8-bit RGB image as a PNG, compressed at `png`'s fast setting (its deflate tuned
-/// for PNG): at 2048² the default setting took about 100 ms a frame, the fast one under 15,
-/// for files 10–50% larger.
+/// for PNG): at 2048² the default setting took about 100 ms a frame on a built-in scene and
+/// over half a second on the OpenVDB dragon, the fast one under 15 and 50 ms, for files 10–50%
+/// larger.
 pub fn write_png(path: &Path, width: u32, height: u32, rgb: &[[u8; 3]]) -> Result<()> {
     let io = |e| Error::io(path, e);
     let file = File::create(path).map_err(io)?;
