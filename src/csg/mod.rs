@@ -425,6 +425,36 @@ fn run_value_with<const N: usize>(prog: &[Op], slots: &[f32]) -> f32 {
     stack[0]
 }
 
+/// A lower bound on a cell program's value where each slot `s` lies in `[lo[s], hi[s]]`: its
+/// interval extension (min, max and negation are monotone), lower end only.
+#[inline]
+pub fn run_lower(prog: &[Op], lo: &[f32], hi: &[f32]) -> f32 {
+    if let [Op(s)] = prog {
+        return lo[*s as usize];
+    }
+    let mut stack = [(0.0f32, 0.0f32); MAX_STACK];
+    let mut sp = 0;
+    for &op in prog {
+        match op {
+            Op::MIN | Op::MAX => {
+                sp -= 1;
+                let ((a, b), (c, d)) = (stack[sp - 1], stack[sp]);
+                stack[sp - 1] = if op == Op::MIN {
+                    (a.min(c), b.min(d))
+                } else {
+                    (a.max(c), b.max(d))
+                };
+            }
+            Op::NEG => stack[sp - 1] = (-stack[sp - 1].1, -stack[sp - 1].0),
+            Op(slot) => {
+                stack[sp] = (lo[slot as usize], hi[slot as usize]);
+                sp += 1;
+            }
+        }
+    }
+    stack[0].0
+}
+
 struct Parser<'a> {
     src: &'a [u8],
     pos: usize,

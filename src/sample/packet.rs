@@ -164,8 +164,11 @@ pub fn first_hit_x8(
         };
     }
     let slots = cells.cell_slots(cell);
-    // The adaptive and exact searches branch per lane (step lengths, voxel walks, root counts),
-    // which lanes cannot share: their lanes run the scalar search one by one.
+    if s.refine == Refine::Exact && slots.len() <= super::exact::lanes::SLOTS {
+        return super::exact::lanes::exact_x8(cells, cell, rays, a, b, want);
+    }
+    // The adaptive search branches per lane (its step lengths), which lanes cannot share: its
+    // lanes run the scalar search one by one, as do cells with many slots.
     if slots.len() > SLOTS || matches!(s.refine, Refine::Adaptive | Refine::Exact) {
         return scalar_lanes(cells, cell, rays, a, b, want, s);
     }

@@ -15,9 +15,11 @@
 //! What it cannot see: a field that only touches zero (a double root) where float rounding
 //! leaves its minimum a hair above zero.
 
+pub mod lanes;
+
 use glam::Vec3;
 
-use crate::csg;
+use crate::csg::{self, Op};
 
 use super::CellSampler;
 use crate::ray::{GridRay, Hit};
@@ -105,25 +107,39 @@ impl Cubic {
         (r, n)
     }
 
-    /// Each sign change on `[0, len]` (a value `<= 0` counts as inside), ascending: for each
-    /// monotone piece whose ends differ in sign, the point on the inside of the bisected
-    /// bracket.
-    pub fn sign_changes(&self, len: f32, out: &mut impl FnMut(f32)) {
+    /// The cubic's monotone pieces on `[0, len]`: the breakpoints `0 <= q1 <= q2 <= len` (the
+    /// turning points inside, the missing ones replaced by `len`, which leaves empty pieces)
+    /// and the cubic's values at them. A piece whose ends differ in sign (a value `<= 0`
+    /// counts as inside) holds exactly one sign change.
+    pub fn pieces(&self, len: f32) -> ([f32; 4], [f32; 4]) {
         let (tp, n) = self.turning_points(len);
-        let mut p = 0.0f32;
-        let mut fp = self.at(p);
-        for &q in tp[..n].iter().chain(std::iter::once(&len)) {
-            let fq = self.at(q);
-            if (fp <= 0.0) != (fq <= 0.0) {
-                out(self.bisect(p, fp, q));
-            }
-            (p, fp) = (q, fq);
-        }
+        let q = [
+            0.0,
+            if n >= 1 { tp[0] } else { len },
+            if n >= 2 { tp[1] } else { len },
+            len,
+        ];
+        (q, q.map(|x| self.at(x)))
+    }
+
+    /// Whether the piece from `q[j]` to `q[j + 1]` changes sign.
+    #[inline]
+    pub fn changes(f: &[f32; 4], j: usize) -> bool {
+        (f[j] <= 0.0) != (f[j + 1] <= 0.0)
+    }
+
+    /// The first sign change on `[0, len]`: the inside end of the bisected bracket of the
+    /// first piece whose ends differ in sign.
+    pub fn first_sign_change(&self, len: f32) -> Option<f32> {
+        let (q, f) = self.pieces(len);
+        (0..3)
+            .find(|&j| Self::changes(&f, j))
+            .map(|j| self.bisect(q[j], f[j], q[j + 1]))
     }
 
     /// Bisects `[lo, hi]`, whose ends differ in sign, until no float lies between its ends;
     /// returns the end that is inside.
-    fn bisect(&self, mut lo: f32, flo: f32, mut hi: f32) -> f32 {
+    pub fn bisect(&self, mut lo: f32, flo: f32, mut hi: f32) -> f32 {
         let lo_inside = flo <= 0.0;
         // 2^-40 of a voxel is far below f32 resolution: the loop ends by the midpoint test.
         for _ in 0..40 {
@@ -141,42 +157,88 @@ impl Cubic {
     }
 }
 
+/// `a < b ? a : b`: the lanes' minimum (`F8::fast_min`) in scalar form, so that both pick the
+/// same one of two equal values (`-0.0` and `0.0`).
+#[inline(always)]
+pub(crate) fn min_ps(a: f32, b: f32) -> f32 {
+    if a < b { a } else { b }
+}
+
+/// `a > b ? a : b`: the lanes' maximum (`F8::fast_max`) in scalar form.
+#[inline(always)]
+pub(crate) fn max_ps(a: f32, b: f32) -> f32 {
+    if a > b { a } else { b }
+}
+
+/// The smallest and largest of a voxel's 8 corner values, folded in the lanes' order: the
+/// trilinear field stays between them in the whole voxel.
+#[inline(always)]
+pub(crate) fn corner_range(c: &[f32; 8]) -> (f32, f32) {
+    let (mut lo, mut hi) = (c[0], c[0]);
+    for &x in &c[1..] {
+        lo = min_ps(lo, x);
+        hi = max_ps(hi, x);
+    }
+    (lo, hi)
+}
+
+/// Working memory of one walk, a slot each: the voxel's corners, their range, the cubics and
+/// the fields' values at a point.
+struct Work<'w> {
+    corners: &'w mut [[f32; 8]],
+    lo: &'w mut [f32],
+    hi: &'w mut [f32],
+    cubics: &'w mut [Cubic],
+    vals: &'w mut [f32],
+}
+
 impl CellSampler<'_> {
     /// The exact first hit on `[t0, t1]`.
     pub(super) fn exact_hit(&self, ray: &GridRay, t0: f32, t1: f32) -> Option<Hit> {
-        let hit = |t, entered_inside| {
-            Some(Hit {
-                t,
-                cell: self.cell,
-                entered_inside,
-            })
-        };
         if self.value(ray.origin + ray.dir * t0) <= 0.0 {
-            return hit(t0, true);
+            return Some(Hit {
+                t: t0,
+                cell: self.cell,
+                entered_inside: true,
+            });
         }
         let n = self.slots.len();
         if n > INLINE_SLOTS {
-            let (mut c, mut r, mut v) = (
+            let (mut c, mut lo, mut hi, mut k, mut v) = (
+                vec![[0.0; 8]; n],
+                vec![0.0; n],
+                vec![0.0; n],
                 vec![Cubic([0.0; 4]); n],
-                vec![(0.0, 0); 3 * n],
                 vec![0.0; n],
             );
-            return self.exact_walk(ray, t0, t1, (&mut c, &mut r, &mut v));
+            let w = Work {
+                corners: &mut c,
+                lo: &mut lo,
+                hi: &mut hi,
+                cubics: &mut k,
+                vals: &mut v,
+            };
+            return self.exact_walk(ray, t0, t1, w);
         }
         // Working memory on the stack for the usual few fields.
-        let mut c = [Cubic([0.0; 4]); INLINE_SLOTS];
-        let mut r = [(0.0, 0); 3 * INLINE_SLOTS];
-        let mut v = [0.0; INLINE_SLOTS];
-        self.exact_walk(ray, t0, t1, (&mut c[..n], &mut r[..3 * n], &mut v[..n]))
+        let mut c = [[0.0; 8]; INLINE_SLOTS];
+        let (mut lo, mut hi, mut v) = (
+            [0.0; INLINE_SLOTS],
+            [0.0; INLINE_SLOTS],
+            [0.0; INLINE_SLOTS],
+        );
+        let mut k = [Cubic([0.0; 4]); INLINE_SLOTS];
+        let w = Work {
+            corners: &mut c[..n],
+            lo: &mut lo[..n],
+            hi: &mut hi[..n],
+            cubics: &mut k[..n],
+            vals: &mut v[..n],
+        };
+        self.exact_walk(ray, t0, t1, w)
     }
 
-    fn exact_walk(
-        &self,
-        ray: &GridRay,
-        t0: f32,
-        t1: f32,
-        (cubics, roots, vals): (&mut [Cubic], &mut [(f32, usize)], &mut [f32]),
-    ) -> Option<Hit> {
+    fn exact_walk(&self, ray: &GridRay, t0: f32, t1: f32, w: Work) -> Option<Hit> {
         // The DDA in cell-local voxel coordinates.
         let o = ray.origin - self.lo;
         let d = ray.dir;
@@ -203,20 +265,27 @@ impl CellSampler<'_> {
         let side = self.cells.side;
         let mut ta = t0;
         loop {
-            let tb = next[0].min(next[1]).min(next[2]).min(t1).max(ta);
+            let tb = max_ps(min_ps(min_ps(min_ps(next[0], next[1]), next[2]), t1), ta);
             let base = vox[0] as usize + side * (vox[1] as usize + side * vox[2] as usize);
-            let v = glam::Vec3::new(vox[0] as f32, vox[1] as f32, vox[2] as f32);
-            let p = o + d * ta - v;
-            for (cubic, &slot) in cubics.iter_mut().zip(self.slots) {
-                let c = trilinear::corners(self.cells.block(slot), base, side);
-                *cubic = Cubic::along(&c, p, d);
+            for (k, &slot) in self.slots.iter().enumerate() {
+                w.corners[k] = trilinear::corners(self.cells.block(slot), base, side);
+                (w.lo[k], w.hi[k]) = corner_range(&w.corners[k]);
             }
-            if let Some(s) = self.first_root_inside(cubics, roots, vals, tb - ta) {
-                return Some(Hit {
-                    t: (ta + s).clamp(t0, t1),
-                    cell: self.cell,
-                    entered_inside: false,
-                });
+            // A voxel whose corner ranges prove the program positive everywhere in it holds no
+            // surface: it is stepped over without its cubics.
+            if csg::run_lower(self.prog, w.lo, w.hi) <= 0.0 {
+                let v = glam::Vec3::new(vox[0] as f32, vox[1] as f32, vox[2] as f32);
+                let p = o + d * ta - v;
+                for (cubic, c) in w.cubics.iter_mut().zip(w.corners.iter()) {
+                    *cubic = Cubic::along(c, p, d);
+                }
+                if let Some(s) = self.first_root_inside(w.cubics, w.vals, tb - ta) {
+                    return Some(Hit {
+                        t: (ta + s).clamp(t0, t1),
+                        cell: self.cell,
+                        entered_inside: false,
+                    });
+                }
             }
             if tb >= t1 {
                 return None;
@@ -238,14 +307,9 @@ impl CellSampler<'_> {
         }
     }
 
-    /// The first root of any field on `[0, len]` where the CSG program is `<= 0`.
-    fn first_root_inside(
-        &self,
-        cubics: &[Cubic],
-        roots: &mut [(f32, usize)],
-        vals: &mut [f32],
-        len: f32,
-    ) -> Option<f32> {
+    /// The first root of any field on `[0, len]` where the CSG program is `<= 0`: the smallest
+    /// such root, which is the first in order.
+    fn first_root_inside(&self, cubics: &[Cubic], vals: &mut [f32], len: f32) -> Option<f32> {
         // The voxel's start first: the previous voxel ended outside by its own cubics, but
         // rounding may put this voxel's start inside (a surface through the shared face).
         for (v, c) in vals.iter_mut().zip(cubics) {
@@ -254,31 +318,30 @@ impl CellSampler<'_> {
         if csg::run_value(self.prog, vals) <= 0.0 {
             return Some(0.0);
         }
-        // Roots of every field, as (s, slot); at most three per field.
-        let mut count = 0;
-        for (k, c) in cubics.iter().enumerate() {
-            c.sign_changes(len, &mut |s| {
-                roots[count] = (s, k);
-                count += 1;
-            });
-        }
-        let roots = &mut roots[..count];
-        if roots.is_empty() {
-            return None;
-        }
         // A lone field: its first sign change is an entry, since the segment starts outside.
-        if self.prog.len() == 1 {
-            return Some(roots[0].0);
+        if let [Op(s)] = self.prog {
+            return cubics[*s as usize].first_sign_change(len);
         }
-        roots.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
-        for &(s, k) in roots.iter() {
-            for (j, (v, c)) in vals.iter_mut().zip(cubics).enumerate() {
-                *v = if j == k { 0.0 } else { c.at(s) };
-            }
-            if csg::run_value(self.prog, vals) <= 0.0 {
-                return Some(s);
+        let mut best = f32::INFINITY;
+        for (k, c) in cubics.iter().enumerate() {
+            let (q, f) = c.pieces(len);
+            for j in 0..3 {
+                // A piece starting at or after the best root so far cannot better it.
+                if !Cubic::changes(&f, j) || q[j] >= best {
+                    continue;
+                }
+                let s = c.bisect(q[j], f[j], q[j + 1]);
+                if s >= best {
+                    continue;
+                }
+                for (i, (v, ci)) in vals.iter_mut().zip(cubics).enumerate() {
+                    *v = if i == k { 0.0 } else { ci.at(s) };
+                }
+                if csg::run_value(self.prog, vals) <= 0.0 {
+                    best = s;
+                }
             }
         }
-        None
+        (best < f32::INFINITY).then_some(best)
     }
 }

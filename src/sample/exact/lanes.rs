@@ -1,0 +1,331 @@
+//! The exact search on 8 lanes: the twin of [`super`]'s scalar search, bit for bit.
+//!
+//! Each lane walks its own voxels of the cell; every step of the loop takes the current voxel
+//! of all lanes still walking at once: their corners in one gather per slot, the corner ranges
+//! that let a voxel without surface be stepped over, and where any lane needs it the cubics,
+//! their monotone pieces and the bisection of the pieces that change sign. Lanes retire as
+//! they hit or leave the cell. Every value is computed in the scalar twin's operation order
+//! (no fused multiply-adds; `fast_min`/`fast_max` against `min_ps`/`max_ps`), and each lane's
+//! control flow is the scalar one's, so the results agree to the bit.
+
+use crate::cells::CellGrid;
+use crate::csg::Op;
+use crate::csg::lanes::{run_lower8, run8};
+use crate::ray::{PacketHits, RayPacket};
+use crate::sample::corners::locate8;
+use crate::sample::lanes::interpolate8;
+use crate::simd::{F8, LANES, arr, bits, eq, gather_corners, le, lt, mask, select, splat};
+
+/// Cells with more slots than this are searched lane by lane with the scalar search.
+pub const SLOTS: usize = 8;
+
+/// A cubic on lanes, the twin of [`super::Cubic`].
+#[derive(Clone, Copy)]
+pub struct Cubic8(pub [F8; 4]);
+
+impl Cubic8 {
+    /// The twin of [`super::Cubic::along`], in its operation order.
+    #[inline(always)]
+    pub fn along(c: &[F8; 8], p: [F8; 3], d: [F8; 3]) -> Cubic8 {
+        let a = c[0];
+        let b = c[1] - c[0];
+        let cc = c[2] - c[0];
+        let dd = c[4] - c[0];
+        let e = c[3] - c[2] - c[1] + c[0];
+        let f = c[5] - c[4] - c[1] + c[0];
+        let g = c[6] - c[4] - c[2] + c[0];
+        let h = c[7] - c[6] - c[5] - c[3] + c[1] + c[2] + c[4] - c[0];
+        let [pu, pv, pw] = p;
+        let [du, dv, dw] = d;
+        let k0 = a
+            + b * pu
+            + cc * pv
+            + dd * pw
+            + e * pu * pv
+            + f * pu * pw
+            + g * pv * pw
+            + h * pu * pv * pw;
+        let k1 = b * du
+            + cc * dv
+            + dd * dw
+            + e * (pu * dv + pv * du)
+            + f * (pu * dw + pw * du)
+            + g * (pv * dw + pw * dv)
+            + h * (pu * pv * dw + pu * pw * dv + pv * pw * du);
+        let k2 = e * du * dv
+            + f * du * dw
+            + g * dv * dw
+            + h * (pu * dv * dw + pv * du * dw + pw * du * dv);
+        let k3 = h * du * dv * dw;
+        Cubic8([k0, k1, k2, k3])
+    }
+
+    #[inline(always)]
+    pub fn at(&self, s: F8) -> F8 {
+        let k = &self.0;
+        ((k[3] * s + k[2]) * s + k[1]) * s + k[0]
+    }
+
+    /// The twin of [`super::Cubic::pieces`]: breakpoints and values.
+    #[inline(always)]
+    pub fn pieces(&self, len: F8) -> ([F8; 4], [F8; 4]) {
+        let zero = splat(0.0);
+        let (a, b, c) = (splat(3.0) * self.0[3], splat(2.0) * self.0[2], self.0[1]);
+        let inside = |x: F8| lt(zero, x) & lt(x, len);
+        let flat = eq(a, zero);
+        // a == 0: the one root of the linear derivative.
+        let lin = -c / b;
+        let lin_ok = flat & !eq(b, zero) & inside(lin);
+        // Otherwise the cancellation-free pair of quadratic roots, in the scalar push order.
+        let disc = b * b - splat(4.0) * a * c;
+        let real = !flat & crate::simd::ge(disc, zero);
+        let q = splat(-0.5) * (b + (disc.sqrt().abs() | (b & splat(-0.0))));
+        let x1 = q / a;
+        let x2 = c / q;
+        let ok1 = real & inside(x1);
+        let ok2 = real & !eq(q, zero) & inside(x2);
+        // The first and second roots pushed, then sorted when there are two.
+        let first_ok = lin_ok | ok1 | ok2;
+        let first = select(lin_ok, lin, select(ok1, x1, x2));
+        let two = ok1 & ok2;
+        let swap = two & lt(x2, x1);
+        let r0 = select(swap, x2, first);
+        let r1 = select(swap, x1, x2);
+        let q = [zero, select(first_ok, r0, len), select(two, r1, len), len];
+        (q, q.map(|x| self.at(x)))
+    }
+
+    /// The twin of [`super::Cubic::bisect`] for the lanes of `run`: each lane stops where the
+    /// scalar loop would.
+    #[inline(always)]
+    pub fn bisect(&self, mut lo: F8, flo: F8, mut hi: F8, mut run: F8) -> F8 {
+        let zero = splat(0.0);
+        let lo_inside = le(flo, zero);
+        for _ in 0..40 {
+            let m = splat(0.5) * (lo + hi);
+            run &= !(le(m, lo) | crate::simd::ge(m, hi));
+            if bits(run) == 0 {
+                break;
+            }
+            // Inside at `m` as the low end is: the low end moves.
+            let low = !(le(self.at(m), zero) ^ lo_inside);
+            lo = select(run & low, m, lo);
+            hi = select(run & !low, m, hi);
+        }
+        select(lo_inside, lo, hi)
+    }
+}
+
+/// Whether a piece's ends differ in sign, per lane.
+#[inline(always)]
+fn changes(f: &[F8; 4], j: usize) -> F8 {
+    let zero = splat(0.0);
+    le(f[j], zero) ^ le(f[j + 1], zero)
+}
+
+/// The exact first hit in cell `cell` of the lanes of `want` over their segments `[a, b]`,
+/// for cells of at most [`SLOTS`] slots with a program. No gradient is handed over.
+pub fn exact_x8(
+    cells: &CellGrid,
+    cell: u32,
+    rays: &RayPacket,
+    a: F8,
+    b: F8,
+    want: u32,
+) -> PacketHits {
+    let c = cell as usize;
+    let slots = cells.cell_slots(cell);
+    let prog = cells.program(cell);
+    let n = slots.len();
+    debug_assert!(n <= SLOTS && !prog.is_empty());
+    let side = cells.side;
+    let mut blocks: [&[f32]; SLOTS] = [&[]; SLOTS];
+    for (bl, &s) in blocks.iter_mut().zip(slots) {
+        *bl = cells.block(s);
+    }
+    let blocks = &blocks[..n];
+    let zero = splat(0.0);
+    let one = splat(1.0);
+    // Lanes not wanted get the segment [0, 0], so that all their points are finite.
+    let wm = mask(want);
+    let (t0, t1) = (select(wm, a, zero), select(wm, b, zero));
+    let lo = cells.lo[c].to_array().map(splat);
+    let ext_v = cells.hi[c] - cells.lo[c];
+    let ext = ext_v.to_array().map(splat);
+    let last = (ext_v - glam::Vec3::ONE).to_array().map(splat);
+
+    // The segment's start, as `CellSampler::value` takes it.
+    let (base0, f0) = locate8(rays, t0, &lo, &ext, &last, splat(side as f32));
+    let idx0: [u32; LANES] = bytemuck::cast(base0.fast_trunc_int());
+    let mut vals = [zero; SLOTS];
+    for (v, bl) in vals.iter_mut().zip(blocks) {
+        *v = interpolate8(&gather_corners(bl, &idx0, side), f0);
+    }
+    let entered = bits(le(run8(prog, &vals[..n]), zero)) & want;
+    let mut out = PacketHits {
+        t: arr(t0),
+        hit: entered,
+        cell: [cell; LANES],
+        entered,
+        graded: 0,
+        grad: [zero; 3],
+    };
+    let mut walking = want & !entered;
+    if walking == 0 {
+        return out;
+    }
+
+    // The DDA in cell-local voxel coordinates, as in the scalar walk.
+    let o: [F8; 3] = std::array::from_fn(|k| rays.origin[k] - lo[k]);
+    let d = rays.dir;
+    let mut vox = [zero; 3];
+    let mut step = [zero; 3];
+    let mut next = [splat(f32::INFINITY); 3];
+    for k in 0..3 {
+        let p0 = o[k] + d[k] * t0;
+        // `floor as i32` then the clamp, for every finite value the walk meets.
+        let mut v = p0.floor().fast_max(zero).fast_min(last[k]);
+        let down = lt(d[k], zero);
+        let up = lt(zero, d[k]);
+        v = select(down & lt(zero, v) & le(p0, v), v - one, v);
+        vox[k] = v;
+        step[k] = select(up, one, select(down, -one, zero));
+        let face = select(up, v + one, v);
+        next[k] = select(up | down, (face - o[k]) / d[k], next[k]);
+    }
+    let side_f = splat(side as f32);
+    let mut ta = t0;
+    let mut t_hit = t0;
+    let mut corners = [[zero; 8]; SLOTS];
+    let (mut clo, mut chi) = ([zero; SLOTS], [zero; SLOTS]);
+    let mut cubics = [Cubic8([zero; 4]); SLOTS];
+    let lone = match prog {
+        [Op(s)] => Some(*s as usize),
+        _ => None,
+    };
+    while walking != 0 {
+        let tb = next[0]
+            .fast_min(next[1])
+            .fast_min(next[2])
+            .fast_min(t1)
+            .fast_max(ta);
+        let base = vox[0] + side_f * (vox[1] + side_f * vox[2]);
+        let idx: [u32; LANES] = bytemuck::cast(base.fast_trunc_int());
+        for k in 0..n {
+            let cs = gather_corners(blocks[k], &idx, side);
+            let (mut l, mut h) = (cs[0], cs[0]);
+            for &x in &cs[1..] {
+                l = l.fast_min(x);
+                h = h.fast_max(x);
+            }
+            corners[k] = cs;
+            (clo[k], chi[k]) = (l, h);
+        }
+        // Lanes whose voxel may hold surface.
+        let open = bits(le(run_lower8(prog, &clo[..n], &chi[..n]), zero)) & walking;
+        if open != 0 {
+            let p: [F8; 3] = std::array::from_fn(|k| o[k] + d[k] * ta - vox[k]);
+            for (cubic, cs) in cubics.iter_mut().zip(&corners[..n]) {
+                *cubic = Cubic8::along(cs, p, d);
+            }
+            let len = tb - ta;
+            let (found, s) = first_root_inside(prog, lone, &cubics[..n], len, open);
+            if found != 0 {
+                let t = ta + s;
+                let t = select(lt(t, t0), t0, t);
+                let t = select(lt(t1, t), t1, t);
+                t_hit = select(mask(found), t, t_hit);
+                out.hit |= found;
+                walking &= !found;
+            }
+        }
+        // Lanes at their segment's end miss.
+        walking &= !bits(crate::simd::ge(tb, t1));
+        if walking == 0 {
+            break;
+        }
+        // One step along the axis of the nearest face.
+        let x = le(next[0], next[1]) & le(next[0], next[2]);
+        let y = !x & le(next[1], next[2]);
+        let z = !x & !y;
+        let wmask = mask(walking);
+        for (k, axis) in [x, y, z].into_iter().enumerate() {
+            let m = axis & wmask;
+            let v = vox[k] + step[k];
+            // Lanes leaving the cell miss; their voxel stays a valid one to gather.
+            let left = m & (lt(v, zero) | lt(last[k], v));
+            walking &= !bits(left);
+            let m = m & !left;
+            vox[k] = select(m, v, vox[k]);
+            let face = select(lt(zero, step[k]), v + one, v);
+            next[k] = select(m, (face - o[k]) / d[k], next[k]);
+        }
+        ta = select(wmask, tb, ta);
+    }
+    out.t = arr(t_hit);
+    out
+}
+
+/// The twin of `CellSampler::first_root_inside` for the lanes of `open`: the lanes with a
+/// root where the program is `<= 0`, and that root per lane.
+#[inline(always)]
+fn first_root_inside(
+    prog: &[Op],
+    lone: Option<usize>,
+    cubics: &[Cubic8],
+    len: F8,
+    open: u32,
+) -> (u32, F8) {
+    let zero = splat(0.0);
+    let mut vals = [zero; SLOTS];
+    let n = cubics.len();
+    for (v, c) in vals.iter_mut().zip(cubics) {
+        *v = c.0[0];
+    }
+    // The voxel's start.
+    let start = bits(le(run8(prog, &vals[..n]), zero)) & open;
+    let mut found = start;
+    let mut best = select(mask(start), zero, splat(f32::INFINITY));
+    let rest = open & !start;
+    if rest == 0 {
+        return (found, best);
+    }
+    if let Some(k) = lone {
+        // The first piece that changes sign, per lane, bisected once.
+        let c = &cubics[k];
+        let (q, f) = c.pieces(len);
+        let (c0, c1, c2) = (changes(&f, 0), changes(&f, 1), changes(&f, 2));
+        let any = bits(c0 | c1 | c2) & rest;
+        if any != 0 {
+            let lo = select(c0, q[0], select(c1, q[1], q[2]));
+            let flo = select(c0, f[0], select(c1, f[1], f[2]));
+            let hi = select(c0, q[1], select(c1, q[2], q[3]));
+            let s = c.bisect(lo, flo, hi, mask(any));
+            best = select(mask(any), s, best);
+            found |= any;
+        }
+        return (found, best);
+    }
+    for (k, c) in cubics.iter().enumerate() {
+        let (q, f) = c.pieces(len);
+        for j in 0..3 {
+            // A piece starting at or after the best root so far cannot better it.
+            let run = changes(&f, j) & lt(q[j], best) & mask(rest);
+            if bits(run) == 0 {
+                continue;
+            }
+            let s = c.bisect(q[j], f[j], q[j + 1], run);
+            let better = run & lt(s, best);
+            if bits(better) == 0 {
+                continue;
+            }
+            for (i, (v, ci)) in vals.iter_mut().zip(cubics).enumerate() {
+                *v = if i == k { zero } else { ci.at(s) };
+            }
+            let inside = better & le(run8(prog, &vals[..n]), zero);
+            best = select(inside, s, best);
+            found |= bits(inside);
+        }
+    }
+    (found, best)
+}
