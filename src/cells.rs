@@ -15,6 +15,9 @@
 //! - `gradient_bound`: per cell, the largest difference between neighbouring nodes along each
 //!   axis over all its fields, which bounds the trilinear CSG field's gradient in the cell
 //!   (the adaptive search's safe step).
+//! - `open`: per cell, `open_words` words of one bit per voxel (`x + cell (y + cell z)`), set
+//!   where the voxel may hold surface: where the program's interval extension over the
+//!   voxel's corner ranges is not positive. The exact search steps over the others unread.
 //! - `interior`: one bit per grid cell, set where an unstored cell is wholly inside the solid,
 //!   so that an eye there knows it is inside.
 //! - `map`: cell coordinate → cell index, for neighbours (central differences across cells).
@@ -56,6 +59,10 @@ pub struct CellGrid {
     pub ops: Vec<Op>,
     pub slabs: Vec<Vec<f32>>,
     pub gradient_bound: Vec<Vec3>,
+    /// Words of `open` per cell: `cell³` bits.
+    pub open_words: usize,
+    /// Per cell, one bit per voxel: set where the voxel may hold surface (see the module).
+    pub open: Vec<u64>,
     /// One bit per cell of the grid: set for the unstored cells that are wholly inside.
     pub interior: Vec<u64>,
     pub map: FxHashMap<u64, u32>,
@@ -67,6 +74,7 @@ struct Built {
     fields: Vec<usize>,
     ops: Vec<Op>,
     blocks: Vec<f32>,
+    open: Vec<u64>,
 }
 
 impl CellGrid {
@@ -75,6 +83,7 @@ impl CellGrid {
         let n = grid.cells_per_axis();
         let side = grid.cell as usize + 1;
         let block_len = side * side * side;
+        let open_words = (grid.cell as usize).pow(3).div_ceil(64);
         let nf = scene.fields.len();
 
         // Each z-layer of cells is independent; layers are concatenated in order, so the cell
@@ -117,6 +126,7 @@ impl CellGrid {
                                         fields: vec![],
                                         ops: vec![],
                                         blocks: vec![],
+                                        open: vec![0; open_words],
                                     });
                                 } else {
                                     interior.push(coord);
@@ -134,11 +144,13 @@ impl CellGrid {
                                         &blocks[f * block_len..(f + 1) * block_len],
                                     );
                                 }
+                                let open = open_voxels(&ops, &cell_blocks, hi - lo, &grid);
                                 out.push(Built {
                                     coord,
                                     fields: used,
                                     ops,
                                     blocks: cell_blocks,
+                                    open,
                                 });
                             }
                         }
@@ -162,6 +174,8 @@ impl CellGrid {
             ops: vec![],
             slabs: vec![vec![]; nf],
             gradient_bound: Vec::with_capacity(count),
+            open_words,
+            open: Vec::with_capacity(count * open_words),
             interior: vec![0; (n.x as usize * n.y as usize * n.z as usize).div_ceil(64)],
             map: FxHashMap::default(),
             grid,
@@ -196,6 +210,7 @@ impl CellGrid {
                     .fold(Vec3::ZERO, Vec3::max),
             );
             cg.ops.extend_from_slice(&b.ops);
+            cg.open.extend_from_slice(&b.open);
             cg.slot_start.push(cg.slots.len() as u32);
             cg.prog_start.push(cg.ops.len() as u32);
         }
@@ -245,6 +260,13 @@ impl CellGrid {
         })
     }
 
+    /// The open-voxel bits of a cell (see the module).
+    #[inline]
+    pub fn open_bits(&self, cell: u32) -> &[u64] {
+        let o = cell as usize * self.open_words;
+        &self.open[o..o + self.open_words]
+    }
+
     #[inline]
     pub fn program(&self, cell: u32) -> &[Op] {
         let c = cell as usize;
@@ -264,7 +286,7 @@ impl CellGrid {
         &self.slabs[slot.field as usize][o..o + self.block_len]
     }
 
-    /// Bytes of cell samples, cell records and the neighbour map.
+    /// Bytes of cell samples, cell records (open-voxel bits included) and the neighbour map.
     pub fn memory_bytes(&self) -> usize {
         let n = self.len();
         let samples: usize = self.slabs.iter().map(|s| s.len() * 4).sum();
@@ -272,7 +294,7 @@ impl CellGrid {
             + self.slots.len() * std::mem::size_of::<Slot>()
             + self.ops.len();
         let map = self.map.capacity() * (8 + 4 + 1);
-        samples + records + map + self.interior.len() * 8
+        samples + records + map + (self.interior.len() + self.open.len()) * 8
     }
 
     /// The CSG value at grid point `p` in cell `cell` (clamped into the cell), with the
@@ -294,6 +316,34 @@ impl CellGrid {
         let (v, slot, neg) = crate::csg::run(prog, &vals[..self.cell_slots(cell).len()]);
         (v, Some((slot, neg)))
     }
+}
+
+/// A cell's open-voxel bits (see the module) from its program and its slots' blocks (each
+/// `side³`, in slot order), for the `ext` voxels it has along each axis: the decision the exact
+/// search would make from the voxel's corners, `corner_range` and `run_lower`, made once.
+fn open_voxels(ops: &[Op], blocks: &[f32], ext: UVec3, grid: &Grid) -> Vec<u64> {
+    let cell = grid.cell as usize;
+    let side = cell + 1;
+    let block_len = side * side * side;
+    let n = blocks.len() / block_len;
+    let mut bits = vec![0u64; (cell * cell * cell).div_ceil(64)];
+    let (mut lo, mut hi) = (vec![0.0f32; n], vec![0.0f32; n]);
+    for z in 0..ext.z as usize {
+        for y in 0..ext.y as usize {
+            for x in 0..ext.x as usize {
+                let base = x + side * (y + side * z);
+                for (k, blk) in blocks.chunks_exact(block_len).enumerate() {
+                    let c = trilinear::corners(blk, base, side);
+                    (lo[k], hi[k]) = crate::sample::exact::corner_range(&c);
+                }
+                if crate::csg::run_lower(ops, &lo, &hi) <= 0.0 {
+                    let v = x + cell * (y + cell * z);
+                    bits[v / 64] |= 1 << (v % 64);
+                }
+            }
+        }
+    }
+    bits
 }
 
 /// The largest absolute difference between neighbouring nodes of a block along each axis: the

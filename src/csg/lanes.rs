@@ -86,33 +86,3 @@ fn run8_with<const N: usize>(prog: &[Op], slots: &[F8]) -> F8 {
     }
     stack[0]
 }
-
-/// A cell program's lower bound on lanes: the twin of `csg::run_lower`. Only the sign of the
-/// bound is read, which the plain min and max decide as the scalar ones do.
-#[inline]
-pub fn run_lower8(prog: &[Op], lo: &[F8], hi: &[F8]) -> F8 {
-    if let [Op(s)] = prog {
-        return lo[*s as usize];
-    }
-    let mut stack = [(splat(0.0), splat(0.0)); MAX_STACK];
-    let mut sp = 0;
-    for &op in prog {
-        match op {
-            Op::MIN | Op::MAX => {
-                sp -= 1;
-                let ((a, b), (c, d)) = (stack[sp - 1], stack[sp]);
-                stack[sp - 1] = if op == Op::MIN {
-                    (a.fast_min(c), b.fast_min(d))
-                } else {
-                    (a.fast_max(c), b.fast_max(d))
-                };
-            }
-            Op::NEG => stack[sp - 1] = (-stack[sp - 1].1, -stack[sp - 1].0),
-            Op(slot) => {
-                stack[sp] = (lo[slot as usize], hi[slot as usize]);
-                sp += 1;
-            }
-        }
-    }
-    stack[0].0
-}

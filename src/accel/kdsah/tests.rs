@@ -35,6 +35,8 @@ fn cell_set(per_axis: UVec3, coords: &[UVec3]) -> CellGrid {
         ops: Vec::new(),
         slabs: Vec::new(),
         gradient_bound: vec![Vec3::ZERO; coords.len()],
+        open_words: 0,
+        open: Vec::new(),
         interior: Vec::new(),
         map: Default::default(),
     }

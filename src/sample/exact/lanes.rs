@@ -1,20 +1,21 @@
 //! The exact search on 8 lanes: the twin of [`super`]'s scalar search, bit for bit.
 //!
 //! Each lane walks its own voxels of the cell; every step of the loop takes the current voxel
-//! of all lanes still walking at once: their corners in one gather per slot, the corner ranges
-//! that let a voxel without surface be stepped over, and where any lane needs it the cubics,
-//! their monotone pieces and the bisection of the pieces that change sign. Lanes retire as
+//! of all lanes still walking at once: the open-voxel bits that let a voxel without surface be
+//! stepped over unread, and where any lane needs it the corners in one gather per slot, the
+//! cubics, their monotone pieces and the narrowing of the pieces that change sign. Lanes retire as
 //! they hit or leave the cell. Every value is computed in the scalar twin's operation order
 //! (no fused multiply-adds; `fast_min`/`fast_max` against `min_ps`/`max_ps`), and each lane's
 //! control flow is the scalar one's, so the results agree to the bit.
 
+use super::{ROOT_STEPS, ROOT_TOL};
 use crate::cells::CellGrid;
 use crate::csg::Op;
-use crate::csg::lanes::{run_lower8, run8};
+use crate::csg::lanes::run8;
 use crate::ray::{PacketHits, RayPacket};
 use crate::sample::corners::locate8;
 use crate::sample::lanes::interpolate8;
-use crate::simd::{F8, LANES, arr, bits, eq, gather_corners, le, lt, mask, select, splat};
+use crate::simd::{F8, LANES, arr, bits, eq, gather_corners, ge, le, lt, mask, select, splat};
 
 /// Cells with more slots than this are searched lane by lane with the scalar search.
 pub const SLOTS: usize = 8;
@@ -78,7 +79,7 @@ impl Cubic8 {
         let lin_ok = flat & !eq(b, zero) & inside(lin);
         // Otherwise the cancellation-free pair of quadratic roots, in the scalar push order.
         let disc = b * b - splat(4.0) * a * c;
-        let real = !flat & crate::simd::ge(disc, zero);
+        let real = !flat & ge(disc, zero);
         let q = splat(-0.5) * (b + (disc.sqrt().abs() | (b & splat(-0.0))));
         let x1 = q / a;
         let x2 = c / q;
@@ -95,22 +96,46 @@ impl Cubic8 {
         (q, q.map(|x| self.at(x)))
     }
 
-    /// The twin of [`super::Cubic::bisect`] for the lanes of `run`: each lane stops where the
-    /// scalar loop would.
     #[inline(always)]
-    pub fn bisect(&self, mut lo: F8, flo: F8, mut hi: F8, mut run: F8) -> F8 {
+    pub fn slope(&self, s: F8) -> F8 {
+        let k = &self.0;
+        (splat(3.0) * k[3] * s + splat(2.0) * k[2]) * s + k[1]
+    }
+
+    /// The twin of [`super::Cubic::root`] for the lanes of `run`: each lane takes the scalar
+    /// loop's steps and stops where it would.
+    #[inline(always)]
+    pub fn root(&self, mut lo: F8, flo: F8, mut hi: F8, fhi: F8, mut run: F8) -> F8 {
         let zero = splat(0.0);
+        let half = splat(0.5);
         let lo_inside = le(flo, zero);
-        for _ in 0..40 {
-            let m = splat(0.5) * (lo + hi);
-            run &= !(le(m, lo) | crate::simd::ge(m, hi));
+        let tol = (hi - lo) * splat(ROOT_TOL);
+        let mut x = lo + (hi - lo) * (flo / (flo - fhi));
+        for i in 0..ROOT_STEPS {
+            let mid = half * (lo + hi);
+            run &= !(le(mid, lo) | ge(mid, hi) | le(hi - lo, tol));
             if bits(run) == 0 {
                 break;
             }
+            let m = if i % 4 == 3 {
+                mid
+            } else {
+                select(lt(lo, x) & lt(x, hi), x, mid)
+            };
+            let fm = self.at(m);
             // Inside at `m` as the low end is: the low end moves.
-            let low = !(le(self.at(m), zero) ^ lo_inside);
+            let low = !(le(fm, zero) ^ lo_inside);
             lo = select(run & low, m, lo);
             hi = select(run & !low, m, hi);
+            x = select(run, m - fm / self.slope(m), x);
+            let mid = half * (lo + hi);
+            let y = select(low, (x + tol).fast_min(mid), (x - tol).fast_max(mid));
+            let probe = run & lt(lo, y) & lt(y, hi) & lt(tol, hi - lo);
+            if bits(probe) != 0 {
+                let low = !(le(self.at(y), zero) ^ lo_inside);
+                lo = select(probe & low, y, lo);
+                hi = select(probe & !low, y, hi);
+            }
         }
         select(lo_inside, lo, hi)
     }
@@ -133,13 +158,32 @@ pub fn exact_x8(
     b: F8,
     want: u32,
 ) -> PacketHits {
+    // Working arrays sized to the cell's slots, so that no call clears more than it uses.
+    match cells.cell_slots(cell).len() {
+        1 => walk::<1>(cells, cell, rays, a, b, want),
+        2 => walk::<2>(cells, cell, rays, a, b, want),
+        3 | 4 => walk::<4>(cells, cell, rays, a, b, want),
+        _ => walk::<SLOTS>(cells, cell, rays, a, b, want),
+    }
+}
+
+/// [`exact_x8`] for cells of at most `N` slots.
+#[inline(always)]
+fn walk<const N: usize>(
+    cells: &CellGrid,
+    cell: u32,
+    rays: &RayPacket,
+    a: F8,
+    b: F8,
+    want: u32,
+) -> PacketHits {
     let c = cell as usize;
     let slots = cells.cell_slots(cell);
     let prog = cells.program(cell);
     let n = slots.len();
-    debug_assert!(n <= SLOTS && !prog.is_empty());
+    debug_assert!(n <= N && !prog.is_empty());
     let side = cells.side;
-    let mut blocks: [&[f32]; SLOTS] = [&[]; SLOTS];
+    let mut blocks: [&[f32]; N] = [&[]; N];
     for (bl, &s) in blocks.iter_mut().zip(slots) {
         *bl = cells.block(s);
     }
@@ -157,7 +201,7 @@ pub fn exact_x8(
     // The segment's start, as `CellSampler::value` takes it.
     let (base0, f0) = locate8(rays, t0, &lo, &ext, &last, splat(side as f32));
     let idx0: [u32; LANES] = bytemuck::cast(base0.fast_trunc_int());
-    let mut vals = [zero; SLOTS];
+    let mut vals = [zero; N];
     for (v, bl) in vals.iter_mut().zip(blocks) {
         *v = interpolate8(&gather_corners(bl, &idx0, side), f0);
     }
@@ -196,9 +240,9 @@ pub fn exact_x8(
     let side_f = splat(side as f32);
     let mut ta = t0;
     let mut t_hit = t0;
-    let mut corners = [[zero; 8]; SLOTS];
-    let (mut clo, mut chi) = ([zero; SLOTS], [zero; SLOTS]);
-    let mut cubics = [Cubic8([zero; 4]); SLOTS];
+    let cell_f = splat(cells.grid.cell as f32);
+    let open_bits = cells.open_bits(cell);
+    let mut cubics = [Cubic8([zero; 4]); N];
     let lone = match prog {
         [Op(s)] => Some(*s as usize),
         _ => None,
@@ -209,27 +253,24 @@ pub fn exact_x8(
             .fast_min(next[2])
             .fast_min(t1)
             .fast_max(ta);
-        let base = vox[0] + side_f * (vox[1] + side_f * vox[2]);
-        let idx: [u32; LANES] = bytemuck::cast(base.fast_trunc_int());
-        for k in 0..n {
-            let cs = gather_corners(blocks[k], &idx, side);
-            let (mut l, mut h) = (cs[0], cs[0]);
-            for &x in &cs[1..] {
-                l = l.fast_min(x);
-                h = h.fast_max(x);
-            }
-            corners[k] = cs;
-            (clo[k], chi[k]) = (l, h);
+        // Lanes whose voxel may hold surface (its open bit is set); the others step over it
+        // unread.
+        let bit = vox[0] + cell_f * (vox[1] + cell_f * vox[2]);
+        let bit: [u32; LANES] = bytemuck::cast(bit.fast_trunc_int());
+        let mut open = 0u32;
+        for (l, &v) in bit.iter().enumerate() {
+            open |= (((open_bits[v as usize / 64] >> (v % 64)) & 1) as u32) << l;
         }
-        // Lanes whose voxel may hold surface.
-        let open = bits(le(run_lower8(prog, &clo[..n], &chi[..n]), zero)) & walking;
+        open &= walking;
         if open != 0 {
+            let base = vox[0] + side_f * (vox[1] + side_f * vox[2]);
+            let idx: [u32; LANES] = bytemuck::cast(base.fast_trunc_int());
             let p: [F8; 3] = std::array::from_fn(|k| o[k] + d[k] * ta - vox[k]);
-            for (cubic, cs) in cubics.iter_mut().zip(&corners[..n]) {
-                *cubic = Cubic8::along(cs, p, d);
+            for (cubic, bl) in cubics.iter_mut().zip(blocks) {
+                *cubic = Cubic8::along(&gather_corners(bl, &idx, side), p, d);
             }
             let len = tb - ta;
-            let (found, s) = first_root_inside(prog, lone, &cubics[..n], len, open);
+            let (found, s) = first_root_inside::<N>(prog, lone, &cubics[..n], len, open);
             if found != 0 {
                 let t = ta + s;
                 let t = select(lt(t, t0), t0, t);
@@ -240,25 +281,33 @@ pub fn exact_x8(
             }
         }
         // Lanes at their segment's end miss.
-        walking &= !bits(crate::simd::ge(tb, t1));
+        walking &= !bits(ge(tb, t1));
         if walking == 0 {
             break;
         }
         // One step along the axis of the nearest face.
         let x = le(next[0], next[1]) & le(next[0], next[2]);
         let y = !x & le(next[1], next[2]);
-        let z = !x & !y;
         let wmask = mask(walking);
-        for (k, axis) in [x, y, z].into_iter().enumerate() {
-            let m = axis & wmask;
+        let axes = [x, y, !x & !y];
+        let mut moved = [zero; 3];
+        let (mut num, mut den) = (zero, one);
+        for k in 0..3 {
+            let m = axes[k] & wmask;
             let v = vox[k] + step[k];
             // Lanes leaving the cell miss; their voxel stays a valid one to gather.
             let left = m & (lt(v, zero) | lt(last[k], v));
             walking &= !bits(left);
-            let m = m & !left;
-            vox[k] = select(m, v, vox[k]);
+            moved[k] = m & !left;
+            vox[k] = select(moved[k], v, vox[k]);
             let face = select(lt(zero, step[k]), v + one, v);
-            next[k] = select(m, (face - o[k]) / d[k], next[k]);
+            // The next face of the axis each lane moves along, divided once for all axes.
+            num = select(moved[k], face - o[k], num);
+            den = select(moved[k], d[k], den);
+        }
+        let q = num / den;
+        for k in 0..3 {
+            next[k] = select(moved[k], q, next[k]);
         }
         ta = select(wmask, tb, ta);
     }
@@ -269,7 +318,7 @@ pub fn exact_x8(
 /// The twin of `CellSampler::first_root_inside` for the lanes of `open`: the lanes with a
 /// root where the program is `<= 0`, and that root per lane.
 #[inline(always)]
-fn first_root_inside(
+fn first_root_inside<const N: usize>(
     prog: &[Op],
     lone: Option<usize>,
     cubics: &[Cubic8],
@@ -277,7 +326,7 @@ fn first_root_inside(
     open: u32,
 ) -> (u32, F8) {
     let zero = splat(0.0);
-    let mut vals = [zero; SLOTS];
+    let mut vals = [zero; N];
     let n = cubics.len();
     for (v, c) in vals.iter_mut().zip(cubics) {
         *v = c.0[0];
@@ -291,7 +340,7 @@ fn first_root_inside(
         return (found, best);
     }
     if let Some(k) = lone {
-        // The first piece that changes sign, per lane, bisected once.
+        // The first piece that changes sign, per lane, narrowed once.
         let c = &cubics[k];
         let (q, f) = c.pieces(len);
         let (c0, c1, c2) = (changes(&f, 0), changes(&f, 1), changes(&f, 2));
@@ -300,7 +349,8 @@ fn first_root_inside(
             let lo = select(c0, q[0], select(c1, q[1], q[2]));
             let flo = select(c0, f[0], select(c1, f[1], f[2]));
             let hi = select(c0, q[1], select(c1, q[2], q[3]));
-            let s = c.bisect(lo, flo, hi, mask(any));
+            let fhi = select(c0, f[1], select(c1, f[2], f[3]));
+            let s = c.root(lo, flo, hi, fhi, mask(any));
             best = select(mask(any), s, best);
             found |= any;
         }
@@ -314,7 +364,7 @@ fn first_root_inside(
             if bits(run) == 0 {
                 continue;
             }
-            let s = c.bisect(q[j], f[j], q[j + 1], run);
+            let s = c.root(q[j], f[j], q[j + 1], f[j + 1], run);
             let better = run & lt(s, best);
             if bits(better) == 0 {
                 continue;

@@ -25,6 +25,13 @@ use super::CellSampler;
 use crate::ray::{GridRay, Hit};
 use crate::trilinear;
 
+/// Steps of [`Cubic::root`] at most: a fourth of them bisect.
+pub const ROOT_STEPS: u32 = 80;
+
+/// [`Cubic::root`] stops when its bracket is this fraction of the piece it started from (or
+/// when no float lies inside): a millionth of a voxel or less.
+pub const ROOT_TOL: f32 = 1.0 / (1 << 20) as f32;
+
 /// Cells with more fields than this are solved with a heap-allocated scratch.
 const INLINE_SLOTS: usize = 8;
 
@@ -128,29 +135,62 @@ impl Cubic {
         (f[j] <= 0.0) != (f[j + 1] <= 0.0)
     }
 
-    /// The first sign change on `[0, len]`: the inside end of the bisected bracket of the
+    /// The first sign change on `[0, len]`: the inside end of the narrowed bracket of the
     /// first piece whose ends differ in sign.
     pub fn first_sign_change(&self, len: f32) -> Option<f32> {
         let (q, f) = self.pieces(len);
         (0..3)
             .find(|&j| Self::changes(&f, j))
-            .map(|j| self.bisect(q[j], f[j], q[j + 1]))
+            .map(|j| self.root(q[j], f[j], q[j + 1], f[j + 1]))
     }
 
-    /// Bisects `[lo, hi]`, whose ends differ in sign, until no float lies between its ends;
-    /// returns the end that is inside.
-    pub fn bisect(&self, mut lo: f32, flo: f32, mut hi: f32) -> f32 {
+    /// The derivative at `s`.
+    #[inline]
+    pub fn slope(&self, s: f32) -> f32 {
+        let k = &self.0;
+        (3.0 * k[3] * s + 2.0 * k[2]) * s + k[1]
+    }
+
+    /// Narrows `[lo, hi]`, whose ends differ in sign (`flo` and `fhi` the values there),
+    /// until it is at most [`ROOT_TOL`] of its first width or no float lies between its ends;
+    /// returns the end that is inside. Each step evaluates a Newton estimate (the secant at
+    /// first), then probes just past the next estimate on the far side, which closes the
+    /// bracket around a simple root in a step or two; every fourth step bisects instead, so
+    /// that within [`ROOT_STEPS`] the bracket has halved at least 20 times whatever the shape.
+    pub fn root(&self, mut lo: f32, flo: f32, mut hi: f32, fhi: f32) -> f32 {
         let lo_inside = flo <= 0.0;
-        // 2^-40 of a voxel is far below f32 resolution: the loop ends by the midpoint test.
-        for _ in 0..40 {
-            let m = 0.5 * (lo + hi);
-            if m <= lo || m >= hi {
+        let tol = (hi - lo) * ROOT_TOL;
+        let mut x = lo + (hi - lo) * (flo / (flo - fhi));
+        for i in 0..ROOT_STEPS {
+            let mid = 0.5 * (lo + hi);
+            if mid <= lo || mid >= hi || hi - lo <= tol {
                 break;
             }
-            if (self.at(m) <= 0.0) == lo_inside {
+            let m = if i % 4 == 3 || !(x > lo && x < hi) {
+                mid
+            } else {
+                x
+            };
+            let fm = self.at(m);
+            let low = (fm <= 0.0) == lo_inside;
+            if low {
                 lo = m;
             } else {
                 hi = m;
+            }
+            x = m - fm / self.slope(m);
+            let half = 0.5 * (lo + hi);
+            let y = if low {
+                min_ps(x + tol, half)
+            } else {
+                max_ps(x - tol, half)
+            };
+            if y > lo && y < hi && hi - lo > tol {
+                if (self.at(y) <= 0.0) == lo_inside {
+                    lo = y;
+                } else {
+                    hi = y;
+                }
             }
         }
         if lo_inside { lo } else { hi }
@@ -170,8 +210,8 @@ pub(crate) fn max_ps(a: f32, b: f32) -> f32 {
     if a > b { a } else { b }
 }
 
-/// The smallest and largest of a voxel's 8 corner values, folded in the lanes' order: the
-/// trilinear field stays between them in the whole voxel.
+/// The smallest and largest of a voxel's 8 corner values: the trilinear field stays between
+/// them in the whole voxel (the cells' open-voxel bits are made from these).
 #[inline(always)]
 pub(crate) fn corner_range(c: &[f32; 8]) -> (f32, f32) {
     let (mut lo, mut hi) = (c[0], c[0]);
@@ -182,12 +222,8 @@ pub(crate) fn corner_range(c: &[f32; 8]) -> (f32, f32) {
     (lo, hi)
 }
 
-/// Working memory of one walk, a slot each: the voxel's corners, their range, the cubics and
-/// the fields' values at a point.
+/// Working memory of one walk, a slot each: the cubics and the fields' values at a point.
 struct Work<'w> {
-    corners: &'w mut [[f32; 8]],
-    lo: &'w mut [f32],
-    hi: &'w mut [f32],
     cubics: &'w mut [Cubic],
     vals: &'w mut [f32],
 }
@@ -204,34 +240,16 @@ impl CellSampler<'_> {
         }
         let n = self.slots.len();
         if n > INLINE_SLOTS {
-            let (mut c, mut lo, mut hi, mut k, mut v) = (
-                vec![[0.0; 8]; n],
-                vec![0.0; n],
-                vec![0.0; n],
-                vec![Cubic([0.0; 4]); n],
-                vec![0.0; n],
-            );
+            let (mut k, mut v) = (vec![Cubic([0.0; 4]); n], vec![0.0; n]);
             let w = Work {
-                corners: &mut c,
-                lo: &mut lo,
-                hi: &mut hi,
                 cubics: &mut k,
                 vals: &mut v,
             };
             return self.exact_walk(ray, t0, t1, w);
         }
         // Working memory on the stack for the usual few fields.
-        let mut c = [[0.0; 8]; INLINE_SLOTS];
-        let (mut lo, mut hi, mut v) = (
-            [0.0; INLINE_SLOTS],
-            [0.0; INLINE_SLOTS],
-            [0.0; INLINE_SLOTS],
-        );
-        let mut k = [Cubic([0.0; 4]); INLINE_SLOTS];
+        let (mut k, mut v) = ([Cubic([0.0; 4]); INLINE_SLOTS], [0.0; INLINE_SLOTS]);
         let w = Work {
-            corners: &mut c[..n],
-            lo: &mut lo[..n],
-            hi: &mut hi[..n],
             cubics: &mut k[..n],
             vals: &mut v[..n],
         };
@@ -263,21 +281,21 @@ impl CellSampler<'_> {
             }
         }
         let side = self.cells.side;
+        let cell = self.cells.grid.cell as usize;
+        let open = self.cells.open_bits(self.cell);
         let mut ta = t0;
         loop {
             let tb = max_ps(min_ps(min_ps(min_ps(next[0], next[1]), next[2]), t1), ta);
-            let base = vox[0] as usize + side * (vox[1] as usize + side * vox[2] as usize);
-            for (k, &slot) in self.slots.iter().enumerate() {
-                w.corners[k] = trilinear::corners(self.cells.block(slot), base, side);
-                (w.lo[k], w.hi[k]) = corner_range(&w.corners[k]);
-            }
             // A voxel whose corner ranges prove the program positive everywhere in it holds no
-            // surface: it is stepped over without its cubics.
-            if csg::run_lower(self.prog, w.lo, w.hi) <= 0.0 {
+            // surface (its open bit is clear): it is stepped over unread.
+            let bit = vox[0] as usize + cell * (vox[1] as usize + cell * vox[2] as usize);
+            if open[bit / 64] & (1 << (bit % 64)) != 0 {
+                let base = vox[0] as usize + side * (vox[1] as usize + side * vox[2] as usize);
                 let v = glam::Vec3::new(vox[0] as f32, vox[1] as f32, vox[2] as f32);
                 let p = o + d * ta - v;
-                for (cubic, c) in w.cubics.iter_mut().zip(w.corners.iter()) {
-                    *cubic = Cubic::along(c, p, d);
+                for (cubic, &slot) in w.cubics.iter_mut().zip(self.slots) {
+                    let c = trilinear::corners(self.cells.block(slot), base, side);
+                    *cubic = Cubic::along(&c, p, d);
                 }
                 if let Some(s) = self.first_root_inside(w.cubics, w.vals, tb - ta) {
                     return Some(Hit {
@@ -330,7 +348,7 @@ impl CellSampler<'_> {
                 if !Cubic::changes(&f, j) || q[j] >= best {
                     continue;
                 }
-                let s = c.bisect(q[j], f[j], q[j + 1]);
+                let s = c.root(q[j], f[j], q[j + 1], f[j + 1]);
                 if s >= best {
                     continue;
                 }
