@@ -326,6 +326,14 @@ impl Skip {
         }
     }
 
+    /// How far past a point of value `v > 0` the ray is proven outside, in units of `step`
+    /// (0 where nothing is proven; NaN or infinite inputs prove nothing).
+    #[inline]
+    pub fn reach(&self, v: f32) -> f32 {
+        let q = (v - v * SKIP_SLACK - self.slack) * self.inv;
+        if q > 0.0 { q } else { 0.0 }
+    }
+
     /// How many samples after one of value `v > 0` are proven outside (at most `n`). NaN or
     /// infinite inputs prove nothing.
     #[inline]

@@ -229,14 +229,21 @@ struct Sampler8<'a> {
 }
 
 /// The lane twin of [`super::Skip`], in its operation order.
-struct Skip8 {
+pub(super) struct Skip8 {
     slack: F8,
     inv: F8,
 }
 
 impl Skip8 {
     #[inline]
-    fn new(bound: glam::Vec3, rays: &RayPacket, a: F8, b: F8, step: F8, hi: f32) -> Skip8 {
+    pub(super) fn new(
+        bound: glam::Vec3,
+        rays: &RayPacket,
+        a: F8,
+        b: F8,
+        step: F8,
+        hi: f32,
+    ) -> Skip8 {
         let (o, d) = (rays.origin.map(|x| x.abs()), rays.dir.map(|x| x.abs()));
         let rate = splat(bound.x) * d[0] + splat(bound.y) * d[1] + splat(bound.z) * d[2];
         let reach = splat(1.0)
@@ -247,6 +254,13 @@ impl Skip8 {
             slack: splat(bound.x + bound.y + bound.z) * reach * splat(SKIP_SLACK),
             inv: splat(1.0) / (rate * step.abs() * splat(1.0 + 4.0 * SKIP_SLACK)),
         }
+    }
+
+    /// The twin of [`super::Skip::reach`].
+    #[inline]
+    pub(super) fn reach(&self, v: F8) -> F8 {
+        let q = (v - v * splat(SKIP_SLACK) - self.slack) * self.inv;
+        select(lt(splat(0.0), q), q, splat(0.0))
     }
 
     /// Per lane, how many samples after one of value `v` are proven outside (at most `n`).

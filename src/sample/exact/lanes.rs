@@ -15,6 +15,7 @@ use crate::csg::lanes::run8;
 use crate::ray::{PacketHits, RayPacket};
 use crate::sample::corners::locate8;
 use crate::sample::lanes::interpolate8;
+use crate::sample::packet::Skip8;
 use crate::simd::{F8, LANES, arr, bits, eq, gather_corners, ge, le, lt, mask, select, splat};
 
 /// Cells with more slots than this are searched lane by lane with the scalar search.
@@ -205,7 +206,8 @@ fn walk<const N: usize>(
     for (v, bl) in vals.iter_mut().zip(blocks) {
         *v = interpolate8(&gather_corners(bl, &idx0, side), f0);
     }
-    let entered = bits(le(run8(prog, &vals[..n]), zero)) & want;
+    let value = run8(prog, &vals[..n]);
+    let entered = bits(le(value, zero)) & want;
     let mut out = PacketHits {
         t: arr(t0),
         hit: entered,
@@ -214,7 +216,19 @@ fn walk<const N: usize>(
         graded: 0,
         grad: [zero; 3],
     };
-    let mut walking = want & !entered;
+    // The cell's gradient bound proves each lane outside for a while: its walk starts there.
+    let skip = Skip8::new(
+        cells.gradient_bound[c],
+        rays,
+        t0,
+        t1,
+        one,
+        cells.hi[c].max_element(),
+    );
+    let reach = skip.reach(value);
+    let t0 = t0 + reach;
+    let past = bits(ge(t0, t1) & lt(zero, reach));
+    let mut walking = want & !entered & !past;
     if walking == 0 {
         return out;
     }

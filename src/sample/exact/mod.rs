@@ -21,7 +21,7 @@ use glam::Vec3;
 
 use crate::csg::{self, Op};
 
-use super::CellSampler;
+use super::{CellSampler, Skip};
 use crate::ray::{GridRay, Hit};
 use crate::trilinear;
 
@@ -231,12 +231,28 @@ struct Work<'w> {
 impl CellSampler<'_> {
     /// The exact first hit on `[t0, t1]`.
     pub(super) fn exact_hit(&self, ray: &GridRay, t0: f32, t1: f32) -> Option<Hit> {
-        if self.value(ray.origin + ray.dir * t0) <= 0.0 {
+        let v0 = self.value(ray.origin + ray.dir * t0);
+        if v0 <= 0.0 {
             return Some(Hit {
                 t: t0,
                 cell: self.cell,
                 entered_inside: true,
             });
+        }
+        // The cell's gradient bound proves the ray outside for a while: the walk starts there.
+        let c = self.cell as usize;
+        let skip = Skip::new(
+            self.cells.gradient_bound[c],
+            ray.origin.to_array(),
+            ray.dir.to_array(),
+            t0,
+            t1,
+            1.0,
+            self.cells.hi[c].max_element(),
+        );
+        let t0 = t0 + skip.reach(v0);
+        if t0 >= t1 && skip.reach(v0) > 0.0 {
+            return None;
         }
         let n = self.slots.len();
         if n > INLINE_SLOTS {
