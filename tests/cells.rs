@@ -6,6 +6,7 @@ mod support;
 
 use glam::{UVec3, Vec3};
 use isocast::cells::CellGrid;
+use isocast::csg::Op;
 use isocast::scene::Scene;
 use isocast::trilinear;
 use support::*;
@@ -224,4 +225,97 @@ fn validate_catches_broken_trees() {
         .rposition(|n| n.is_leaf() && !t.leaf_run(*n).is_empty());
     t.bounds[leaf.unwrap()][0].y += 0.5;
     assert!(t.validate(&cells).is_err(), "a leaf box short of its cells");
+}
+
+/// A cell program in float64 on float64 slot values.
+fn run_f64(prog: &[Op], vals: &[f64]) -> f64 {
+    let mut stack = vec![];
+    for &op in prog {
+        match op {
+            Op::MIN | Op::MAX => {
+                let (b, a) = (stack.pop().unwrap(), stack.pop().unwrap());
+                stack.push(if op == Op::MIN {
+                    f64::min(a, b)
+                } else {
+                    f64::max(a, b)
+                });
+            }
+            Op::NEG => {
+                let a: f64 = stack.pop().unwrap();
+                stack.push(-a);
+            }
+            Op(s) => stack.push(vals[s as usize]),
+        }
+    }
+    stack[0]
+}
+
+/// A voxel whose open bit is clear holds no surface: the cell's program over the trilinear
+/// fields, in float64 on the stored nodes, is positive at every point of it (its corners and
+/// random points inside). And the bits are not all set: on every scene some voxels of stored
+/// cells are closed.
+#[test]
+fn closed_voxels_hold_no_surface() {
+    let mut rng = Rng::new(0x0be7);
+    for scene in scenes() {
+        let cells = CellGrid::build(&scene);
+        let (cell, side) = (cells.grid.cell, cells.side);
+        let (mut open, mut closed) = (0usize, 0usize);
+        for c in 0..cells.len() as u32 {
+            let prog = cells.program(c);
+            if prog.is_empty() {
+                continue;
+            }
+            let i = c as usize;
+            let ext = (cells.hi[i] - cells.lo[i]).as_uvec3();
+            let bits = cells.open_bits(c);
+            for z in 0..ext.z {
+                for y in 0..ext.y {
+                    for x in 0..ext.x {
+                        let v = (x + cell * (y + cell * z)) as usize;
+                        if bits[v / 64] & (1 << (v % 64)) != 0 {
+                            open += 1;
+                            continue;
+                        }
+                        closed += 1;
+                        let base = x as usize + side * (y as usize + side * z as usize);
+                        let corners: Vec<[f32; 8]> = cells
+                            .cell_slots(c)
+                            .iter()
+                            .map(|&s| trilinear::corners(cells.block(s), base, side))
+                            .collect();
+                        let at_corners = (0..8)
+                            .map(|k| [(k & 1) as f64, ((k >> 1) & 1) as f64, (k >> 2) as f64]);
+                        let inner = (0..4).map(|_| [rng.f64(), rng.f64(), rng.f64()]);
+                        for f in at_corners.chain(inner) {
+                            let vals: Vec<f64> = corners
+                                .iter()
+                                .map(|cs| {
+                                    let c = cs.map(f64::from);
+                                    let lerp = |a: f64, b: f64, t: f64| a + (b - a) * t;
+                                    let y0 =
+                                        lerp(lerp(c[0], c[1], f[0]), lerp(c[2], c[3], f[0]), f[1]);
+                                    let y1 =
+                                        lerp(lerp(c[4], c[5], f[0]), lerp(c[6], c[7], f[0]), f[1]);
+                                    lerp(y0, y1, f[2])
+                                })
+                                .collect();
+                            let value = run_f64(prog, &vals);
+                            assert!(
+                                value > 0.0,
+                                "{}: cell {c} voxel ({x}, {y}, {z}) is closed but the program \
+                                 is {value} at {f:?} in it",
+                                scene.name
+                            );
+                        }
+                    }
+                }
+            }
+        }
+        assert!(
+            open > 0 && closed > 0,
+            "{}: {open} open, {closed} closed",
+            scene.name
+        );
+    }
 }

@@ -23,6 +23,8 @@ use isocast::csg::{Expr, Op, run, run_value};
 use isocast::ray::packet::{clip_box8, non_empty};
 use isocast::ray::{GridRay, Hit, PacketHits, Ray, RayPacket, clip_box};
 use isocast::sample::corners::Corners8;
+use isocast::sample::exact::Cubic;
+use isocast::sample::exact::lanes::Cubic8;
 use isocast::sample::lanes::{gradient8, interpolate8};
 use isocast::sample::packet::first_hit_x8;
 use isocast::sample::{CellSampler, Refine, SampleSettings};
@@ -581,6 +583,115 @@ fn clip_box8_matches_clip_box() {
             check_clip(&format!("box {b} packet {k}"), rays, lo, hi);
         }
     }
+}
+
+// ---------------------------------------------------------------------------------------------
+// The exact search's cubics
+
+/// `Cubic8::pieces` and `Cubic8::root` against `Cubic::pieces` and `Cubic::root`, bit for bit,
+/// on the shapes their branches take (constant, linear, quadratic, a double turning point, a
+/// zero `q`, turning points on the ends, ±0 and huge coefficients, empty and tiny pieces) and
+/// on random cubics; and every root is within `ROOT_TOL` of its piece of the float64 root, on
+/// its inside.
+#[test]
+fn exact_cubics_match_scalar() {
+    let mut rng = Rng::new(0xc0b1c);
+    let mut cases: Vec<([f32; 4], f32)> = vec![
+        ([1.0, -1.0, 0.0, 0.0], 2.0),
+        ([-0.5, 1.0, 0.0, 0.0], 1.0),
+        ([0.0, 0.0, 0.0, 0.0], 1.0),
+        ([-0.0, -0.0, 0.0, -0.0], 1.0),
+        ([2.0, 0.0, 0.0, 0.0], 1.0),
+        // a == 0, b != 0: one turning point.
+        ([0.1, -1.0, 1.0, 0.0], 1.0),
+        // A double turning point (disc == 0): (s - 0.5)^3 - 0.01.
+        ([-0.135, 0.75, -1.5, 1.0], 1.0),
+        // b == 0 and c == 0: q == 0.
+        ([0.25, 0.0, 0.0, -1.0], 1.0),
+        // Two turning points inside, three roots: (s-0.2)(s-0.5)(s-0.8).
+        ([-0.08, 0.66, -1.5, 1.0], 1.0),
+        // A turning point on the end.
+        ([0.5, 0.0, -1.0, 0.0], 1.0),
+        ([1e30, -3e30, 1e30, 1e29], 1.0),
+        ([1e-38, -1e-38, 0.0, 0.0], 1.0),
+        ([0.3, -1.0, 0.0, 0.0], 0.0),
+        ([1e-7, -1.0, 0.0, 0.0], 1e-6),
+        ([1.0, -2.0, 0.0, 0.0], 0.5),
+    ];
+    for _ in 0..4000 {
+        let k = std::array::from_fn(|i| rng.range_f32(-1.0, 1.0) * [1.0, 2.0, 1.0, 0.5][i]);
+        cases.push((k, rng.range_f32(0.0, 1.8)));
+    }
+    let (mut roots, mut changes) = (0, 0);
+    for (n, chunk) in cases.chunks(LANES).enumerate() {
+        let case = |l: usize| chunk[if l < chunk.len() { l } else { 0 }];
+        let c8 = Cubic8(std::array::from_fn(|i| lanes(|l| case(l).0[i])));
+        let len8 = lanes(|l| case(l).1);
+        let (q8, f8) = c8.pieces(len8);
+        for j in 0..3 {
+            let change = lanes(|l| {
+                let f = arr(f8[j])[l] <= 0.0;
+                let g = arr(f8[j + 1])[l] <= 0.0;
+                if f != g {
+                    f32::from_bits(u32::MAX)
+                } else {
+                    0.0
+                }
+            });
+            let got = arr(c8.root(q8[j], f8[j], q8[j + 1], f8[j + 1], change));
+            for l in 0..chunk.len() {
+                let (k, len) = case(l);
+                let c = Cubic(k);
+                let (q, f) = c.pieces(len);
+                for i in 0..4 {
+                    assert!(
+                        same_bits(arr(q8[i])[l], q[i]) && same_bits(arr(f8[i])[l], f[i]),
+                        "case {}: {k:?} on [0, {len}]: pieces {:?} {:?} vs {q:?} {f:?}",
+                        n * LANES + l,
+                        q8.map(|x| arr(x)[l]),
+                        f8.map(|x| arr(x)[l])
+                    );
+                }
+                if !Cubic::changes(&f, j) {
+                    continue;
+                }
+                changes += 1;
+                let want = c.root(q[j], f[j], q[j + 1], f[j + 1]);
+                assert!(
+                    same_bits(got[l], want),
+                    "case {}: {k:?} piece {j}: root {} vs {want}",
+                    n * LANES + l,
+                    got[l]
+                );
+                // The inside end, close to the float64 root of the piece.
+                assert!(c.at(want) <= 0.0, "{k:?} piece {j}: {want} is outside");
+                let k64 = k.map(f64::from);
+                let at = |s: f64| ((k64[3] * s + k64[2]) * s + k64[1]) * s + k64[0];
+                let (mut a, mut b) = (q[j] as f64, q[j + 1] as f64);
+                let fa = at(a) <= 0.0;
+                for _ in 0..200 {
+                    let m = 0.5 * (a + b);
+                    if (at(m) <= 0.0) == fa { a = m } else { b = m }
+                }
+                let width = (q[j + 1] - q[j]) as f64;
+                let err = (want as f64 - a).abs();
+                // Float rounding of the cubic's value bounds how close any f32 search gets.
+                let noise = 1e-5 * k64.iter().map(|x| x.abs()).sum::<f64>().max(1e-30);
+                assert!(
+                    err <= width * isocast::sample::exact::ROOT_TOL as f64 * 1.01
+                        + 4.0 * f32::EPSILON as f64 * (a.abs() + width)
+                        || at(want as f64).abs() <= noise,
+                    "case {}: {k:?} piece {j}: root {want} vs float64 {a} (piece width {width})",
+                    n * LANES + l
+                );
+                roots += 1;
+            }
+        }
+    }
+    assert!(
+        roots > 1000 && changes == roots,
+        "{roots} roots of {changes} sign changes"
+    );
 }
 
 // ---------------------------------------------------------------------------------------------
