@@ -639,8 +639,7 @@ fn exact_cubics_match_scalar() {
                 }
             });
             let got = arr(c8.root(q8[j], f8[j], q8[j + 1], f8[j + 1], change));
-            for l in 0..chunk.len() {
-                let (k, len) = case(l);
+            for (l, &(k, len)) in chunk.iter().enumerate() {
                 let c = Cubic(k);
                 let (q, f) = c.pieces(len);
                 for i in 0..4 {
