@@ -253,31 +253,61 @@ impl<'a> Renderer<'a> {
         out
     }
 
-    fn lit(&self, p: DVec3, n: Vec3, to_light: DVec3, dist: f64, scratch: &mut Scratch) -> bool {
-        if !self.opts.shadows {
-            return true;
-        }
+    /// Per light, the lanes of `lanes` (hits of block `b`) that the light reaches: one shadow
+    /// packet per light, from each hit point (moved off the surface along its normal, so that
+    /// the ray does not find its own start) towards the light, each lane lit unless it meets
+    /// the surface before the light. The packets go through the frame's traversal mode, which
+    /// gives every lane the hit its single ray would have.
+    fn shadow_lit(&self, b: &BlockHits, lanes: u32, scratch: &mut Scratch) -> Vec<u32> {
         let g = &self.iso.cells.grid;
-        // Leave the surface along the normal so the shadow ray does not find its own start.
         let offset = 1e-2 * g.frame.min_voxel();
-        let ray = Ray {
-            origin: p + n.as_dvec3() * offset,
-            dir: to_light,
+        let max = g.grid_max().as_vec3();
+        let q = self.iso.query(&self.opts.settings);
+        let point = |l: usize| {
+            let dir = DVec3::from_array(b.dir.map(|d| d.as_array()[l] as f64));
+            self.camera.eye + dir * b.t[l] as f64
         };
-        match self.first_hit(&ray.to_grid(&g.frame), scratch) {
-            Some((hit, _)) => hit.t as f64 >= dist,
-            None => true,
-        }
-    }
-
-    /// The Phong colour of the point at `t` along a primary ray, with its unit `normal`, each
-    /// light tested by a shadow ray.
-    fn shade_pixel(&self, ray: &Ray, t: f32, normal: Vec3, scratch: &mut Scratch) -> Vec3 {
-        let p = ray.origin + ray.dir * t as f64;
-        let view = ray.dir.as_vec3();
-        self.phong.shade(p, normal, view, |_, to_light, dist| {
-            self.lit(p, normal, to_light, dist, scratch)
-        })
+        self.phong
+            .lights
+            .iter()
+            .map(|light| {
+                let idle = GridRay {
+                    origin: Vec3::ZERO,
+                    dir: Vec3::X,
+                };
+                let (mut rays, mut t0, mut t1) = ([idle; LANES], [0.0; LANES], [0.0; LANES]);
+                let (mut dist, mut valid, mut lit) = ([0.0f64; LANES], 0u32, 0u32);
+                for l in (0..LANES).filter(|&l| lanes & (1 << l) != 0) {
+                    let p = point(l);
+                    let n = Vec3::from_array(b.normal.map(|n| n[l]));
+                    let to = light.position - p;
+                    dist[l] = to.length();
+                    let ray = Ray {
+                        origin: p + n.as_dvec3() * offset,
+                        dir: to / dist[l],
+                    }
+                    .to_grid(&g.frame);
+                    match clip_box(ray.origin, ray.dir, Vec3::ZERO, max) {
+                        Some((enter, exit, _)) if enter.max(0.0) <= exit => {
+                            (rays[l], t0[l], t1[l]) = (ray, enter.max(0.0), exit);
+                            valid |= 1 << l;
+                        }
+                        // Outside the grid box all the way: nothing is in the way.
+                        _ => lit |= 1 << l,
+                    }
+                }
+                if valid != 0 {
+                    let packet = RayPacket::with_ranges(&rays, t0, t1, valid);
+                    let found = (self.opts.traversal.trace)(&*self.iso.accel, q, &packet, scratch);
+                    for l in (0..LANES).filter(|&l| valid & (1 << l) != 0) {
+                        if found.lane(l).is_none_or(|h| h.t as f64 >= dist[l]) {
+                            lit |= 1 << l;
+                        }
+                    }
+                }
+                lit
+            })
+            .collect()
     }
 
     pub fn render(&self) -> Result<Frame> {
@@ -423,7 +453,8 @@ impl<'a> Renderer<'a> {
                         break 'block;
                     }
                     if self.opts.shadows {
-                        // Shadow rays go one by one.
+                        // Shadow rays go in packets, one a light; shading goes pixel by pixel.
+                        let lit = self.shadow_lit(&b, b.hit, scratch);
                         for l in hit_lanes() {
                             let dir = Vec3::from_array(b.dir.map(|d| d.as_array()[l]));
                             let ray = Ray {
@@ -431,7 +462,10 @@ impl<'a> Renderer<'a> {
                                 dir: dir.as_dvec3(),
                             };
                             let n = Vec3::from_array(b.normal.map(|n| n[l]));
-                            let c = self.shade_pixel(&ray, b.t[l], n, scratch);
+                            let p = ray.origin + ray.dir * b.t[l] as f64;
+                            let c = self
+                                .phong
+                                .shade(p, n, dir, |i, _, _| lit[i] & (1 << l) != 0);
                             out.rgb[index(l)] = to_srgb8(c);
                         }
                     } else {
