@@ -2,8 +2,9 @@
 //! the structure, shaded, in 16×2 tiles. Every hit is in a stored cell (but for an eye inside
 //! the solid, which sees the surface everywhere), so pixels outside the image rectangle of the
 //! cells' box (`Accel::bounds`, `Camera::box_pixels`) keep the background without a ray, and
-//! packets whose rays all miss that box end before the walk. A packet's gradient normals and (without shadows) its Phong
-//! shading run on lanes, bit for bit the per-pixel versions, which take the rest. A band of
+//! packets whose rays all miss that box end before the walk. A packet's gradient normals and
+//! (without shadows) its Phong shading run on lanes, bit for bit the per-pixel versions, which
+//! take the rest; with shadows, each light's shadow rays from a packet's hits go as one packet. A band of
 //! two image rows (one row of packets) is one task on rayon's threads, which are started once
 //! per thread count and kept; the frame's buffers are filled on those threads too (the depth
 //! and normal maps, and the packets' times, only where the options keep them), and each band

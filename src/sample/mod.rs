@@ -36,9 +36,9 @@ pub enum Refine {
     /// Steps by the largest distance the cell's gradient bound proves free of surface, then
     /// refines the bracket by secant steps. `samples` is not used.
     Adaptive,
-    /// Voxel by voxel, the trilinear cubic along the ray split into monotone pieces and
-    /// solved to float precision (Marmitt et al. 2004), CSG resolved at the fields' roots.
-    /// `samples` is not used.
+    /// Voxel by voxel, the trilinear cubic along the ray split into monotone pieces and its
+    /// roots narrowed to 2^-20 of their piece (Marmitt et al. 2004), CSG resolved at the
+    /// fields' roots; voxels proven empty are skipped. `samples` is not used.
     Exact,
 }
 
@@ -77,7 +77,7 @@ pub static REFINE: &[RefineInfo] = &[
     RefineInfo {
         refine: Refine::Exact,
         name: "exact",
-        about: "voxel walk, cubic split into monotone pieces, roots to float precision; misses nothing",
+        about: "voxel walk over the voxels that can hold surface, cubic split into monotone pieces, roots to 2^-20 of their piece; misses nothing",
     },
 ];
 

@@ -1,16 +1,21 @@
 //! The exact search (Marmitt et al. 2004, "Fast and accurate ray-voxel intersection
-//! techniques for iso-surface ray tracing"), extended to CSG.
+//! techniques for iso-surface ray tracing"), extended to CSG; its 8-lane twin is [`lanes`].
 //!
 //! The ray walks the cell voxel by voxel (a 3D DDA). Inside a voxel each field is trilinear,
 //! so along the ray it is a cubic in `t`. Each field's cubic is split at the roots of its
-//! derivative into monotone pieces, and every piece that changes sign gives one root, solved
-//! by bisection to float precision. Between consecutive roots of all the fields no field
-//! changes sign, so neither does the CSG value: the first point where the CSG value is `<= 0`
-//! is the segment's start or one of those roots. Each root is tested in order with its field
-//! set to exactly 0 and the others evaluated there; the first root where the program gives
+//! derivative into monotone pieces, and every piece that changes sign gives one root, narrowed
+//! by [`Cubic::root`] to `ROOT_TOL` of the piece. Between consecutive roots of all the fields
+//! no field changes sign, so neither does the CSG value: the first point where the CSG value is
+//! `<= 0` is the segment's start or one of those roots. Each root is tested with its field set
+//! to exactly 0 and the others evaluated there; the smallest root where the program gives
 //! `<= 0` is the hit (each voxel's start is tested too, since rounding can make neighbouring
-//! voxels' cubics disagree in sign on their shared face). A sheet thinner than a voxel, made by CSG of two planes, is therefore
-//! never stepped over, and two crossings of one field in a voxel are both seen.
+//! voxels' cubics disagree in sign on their shared face). A sheet thinner than a voxel, made by
+//! CSG of two planes, is therefore never stepped over, and two crossings of one field in a
+//! voxel are both seen.
+//!
+//! What cannot hold a root is skipped: the walk starts where the cell's gradient bound stops
+//! proving the ray outside ([`super::Skip::reach`]), and voxels whose open bit is clear
+//! (`CellGrid::open`: their corner ranges prove the program positive) are stepped over unread.
 //!
 //! What it cannot see: a field that only touches zero (a double root) where float rounding
 //! leaves its minimum a hair above zero.
