@@ -214,22 +214,30 @@ fn sample_type(code: i16) -> std::result::Result<(Sample, &'static str), String>
     })
 }
 
+/// Checks a header's magic: `single` is a `.nii` file's (its first three bytes name the
+/// version, as the message says), `pair` that of a `.hdr`/`.img` pair, which is refused.
+fn check_magic(
+    magic: &[u8],
+    single: &[u8],
+    pair: &[u8],
+    version: &str,
+) -> std::result::Result<(), String> {
+    if magic == single {
+        Ok(())
+    } else if magic == pair {
+        Err("is the header of a .hdr/.img pair, which is not read yet (a .nii file is)".into())
+    } else {
+        Err(format!(
+            "has the magic {:?}, expected {:?} (a {version} .nii file)",
+            String::from_utf8_lossy(&magic[..3]),
+            String::from_utf8_lossy(&single[..3])
+        ))
+    }
+}
+
 /// The NIfTI-1 header the crate parsed, checked for a `.nii` file.
 fn header_1(h: &NiftiHeader) -> std::result::Result<Header, String> {
-    match &h.magic {
-        b"n+1\0" => {}
-        b"ni1\0" => {
-            return Err(
-                "is the header of a .hdr/.img pair, which is not read yet (a .nii file is)".into(),
-            );
-        }
-        m => {
-            return Err(format!(
-                "has the magic {:?}, expected \"n+1\" (a NIfTI-1 .nii file)",
-                String::from_utf8_lossy(&m[..3])
-            ));
-        }
-    }
+    check_magic(&h.magic, b"n+1\0", b"ni1\0", "NIfTI-1")?;
     let dim = h.dim().map_err(|e| format!("dim: {e}"))?;
     let f = |v: f32| f64::from(v);
     Ok(Header {
@@ -284,20 +292,7 @@ fn header_2(b: &[u8; HEADER_2 as usize], big: bool) -> std::result::Result<Heade
             i16::from_le_bytes(v)
         }
     };
-    match &b[4..12] {
-        b"n+2\0\r\n\x1a\n" => {}
-        b"ni2\0\r\n\x1a\n" => {
-            return Err(
-                "is the header of a .hdr/.img pair, which is not read yet (a .nii file is)".into(),
-            );
-        }
-        m => {
-            return Err(format!(
-                "has the magic {:?}, expected \"n+2\" (a NIfTI-2 .nii file)",
-                String::from_utf8_lossy(&m[..3])
-            ));
-        }
-    }
+    check_magic(&b[4..12], b"n+2\0\r\n\x1a\n", b"ni2\0\r\n\x1a\n", "NIfTI-2")?;
     let all: [i64; 8] = std::array::from_fn(|i| i64_at(16 + 8 * i));
     let n = all[0];
     if !(1..=7).contains(&n) {
