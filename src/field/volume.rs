@@ -156,40 +156,28 @@ pub(crate) fn regular_file(path: &Path, what: &str) -> Result<std::fs::Metadata>
 fn decode(body: &[u8], sample: SampleType, big: bool) -> Vec<f32> {
     match sample {
         SampleType::U8 => body.iter().map(|&b| b as f32).collect(),
-        SampleType::U16 => body
-            .chunks_exact(2)
-            .map(|c| {
-                let a = [c[0], c[1]];
-                (if big {
-                    u16::from_be_bytes(a)
-                } else {
-                    u16::from_le_bytes(a)
-                }) as f32
-            })
-            .collect(),
-        SampleType::I16 => body
-            .chunks_exact(2)
-            .map(|c| {
-                let a = [c[0], c[1]];
-                (if big {
-                    i16::from_be_bytes(a)
-                } else {
-                    i16::from_le_bytes(a)
-                }) as f32
-            })
-            .collect(),
-        SampleType::F32 => body
-            .chunks_exact(4)
-            .map(|c| {
-                let a = [c[0], c[1], c[2], c[3]];
-                if big {
-                    f32::from_be_bytes(a)
-                } else {
-                    f32::from_le_bytes(a)
-                }
-            })
-            .collect(),
+        SampleType::U16 => decode_as(body, big, u16::from_le_bytes),
+        SampleType::I16 => decode_as(body, big, i16::from_le_bytes),
+        SampleType::F32 => decode_as(body, big, f32::from_le_bytes),
     }
+}
+
+/// `body` as samples of `N` bytes each, read by `from_le` after reversing each sample's bytes
+/// where the file is big-endian.
+fn decode_as<T: Into<f32>, const N: usize>(
+    body: &[u8],
+    big: bool,
+    from_le: fn([u8; N]) -> T,
+) -> Vec<f32> {
+    body.chunks_exact(N)
+        .map(|c| {
+            let mut a: [u8; N] = c.try_into().expect("N bytes");
+            if big {
+                a.reverse();
+            }
+            from_le(a).into()
+        })
+        .collect()
 }
 
 /// Largest INRIMAGE header read: headers are a multiple of 256 bytes and end with `##}\n`.
