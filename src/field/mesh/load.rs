@@ -191,6 +191,16 @@ fn budget(vertices: u64, faces: u64, max_bytes: u64) -> std::result::Result<(), 
     Ok(())
 }
 
+/// The next three words of `words` as a point (the text formats' `x y z`); `None` where one is
+/// missing or not a number.
+fn three_numbers<'a>(words: &mut impl Iterator<Item = &'a str>) -> Option<DVec3> {
+    let mut v = [0.0; 3];
+    for c in &mut v {
+        *c = words.next()?.parse().ok()?;
+    }
+    Some(DVec3::from_array(v))
+}
+
 /// Appends the fan triangulation of a polygon.
 fn fan(poly: &[u32], out: &mut Vec<[u32; 3]>) {
     for i in 1..poly.len().saturating_sub(1) {
@@ -278,20 +288,14 @@ fn read_off(bytes: &[u8], max_bytes: u64) -> std::result::Result<TriMesh, String
         let (n, l) = lines
             .next()
             .ok_or_else(|| format!("ends after {i} of {nv} vertices (truncated?)"))?;
-        let mut it = l.split_whitespace();
-        let mut v = [0.0; 3];
-        for c in &mut v {
-            *c = it
-                .next()
-                .and_then(|s| s.parse::<f64>().ok())
-                .ok_or_else(|| format!("line {n}: expected a vertex \"x y z\", found \"{l}\""))?;
-        }
-        if !v.iter().all(|c| c.is_finite()) {
+        let v = three_numbers(&mut l.split_whitespace())
+            .ok_or_else(|| format!("line {n}: expected a vertex \"x y z\", found \"{l}\""))?;
+        if !v.is_finite() {
             return Err(format!(
                 "line {n}: vertex {i} has a coordinate that is not a finite number"
             ));
         }
-        vertices.push(DVec3::from_array(v));
+        vertices.push(v);
     }
     let mut triangles = Vec::with_capacity(nf as usize);
     for f in 0..nf as usize {
@@ -584,19 +588,14 @@ fn read_stl(bytes: &[u8], max_bytes: u64) -> std::result::Result<TriMesh, String
                 if !in_facet {
                     return Err(format!("line {n}: vertex outside a facet"));
                 }
-                let mut v = [0.0; 3];
-                for c in &mut v {
-                    *c = it
-                        .next()
-                        .and_then(|s| s.parse::<f64>().ok())
-                        .ok_or_else(|| format!("line {n}: expected \"vertex x y z\""))?;
-                }
-                if !v.iter().all(|c| c.is_finite()) {
+                let v = three_numbers(&mut it)
+                    .ok_or_else(|| format!("line {n}: expected \"vertex x y z\""))?;
+                if !v.is_finite() {
                     return Err(format!(
                         "line {n}: a vertex coordinate is not a finite number"
                     ));
                 }
-                mesh.vertices.push(DVec3::from_array(v));
+                mesh.vertices.push(v);
                 facet.push(mesh.vertices.len() as u32 - 1);
             }
             Some("endfacet") => {
