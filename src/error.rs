@@ -47,6 +47,11 @@ impl Error {
     }
 }
 
+/// The names a registry knows, for the message about a name it does not: "a, b, c".
+pub fn known<'a>(names: impl IntoIterator<Item = &'a str>) -> String {
+    names.into_iter().collect::<Vec<_>>().join(", ")
+}
+
 /// Fails now, not after a long run, where the output file `path` cannot be written. A file
 /// that is there is left as it is until the run writes it; one the check makes is removed
 /// again, so that a run failing later leaves nothing behind.

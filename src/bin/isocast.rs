@@ -9,7 +9,7 @@ use clap::{Args, Parser, Subcommand};
 use glam::DVec3;
 
 use isocast::accel::{ACCELS, AccelInfo, AccelOptions, DEFAULT_ACCEL, DEFAULT_LEAF_CELLS};
-use isocast::error::{Error, Result};
+use isocast::error::{Error, Result, known};
 use isocast::field::MAX_CELL;
 use isocast::field::nrrd::Encoding;
 use isocast::ray::Camera;
@@ -327,16 +327,20 @@ fn load(a: &SceneArgs) -> Result<(Scene, f64)> {
 /// `--refine`: a name from the registry.
 fn refine_arg(name: &str) -> std::result::Result<Refine, String> {
     Refine::from_name(name).ok_or_else(|| {
-        let names: Vec<_> = REFINE.iter().map(|r| r.name).collect();
-        format!("unknown '{name}' (known: {})", names.join(", "))
+        format!(
+            "unknown '{name}' (known: {})",
+            known(REFINE.iter().map(|r| r.name))
+        )
     })
 }
 
 /// `--normal-method`: a name from the registry.
 fn normal_arg(name: &str) -> std::result::Result<NormalMethod, String> {
     NormalMethod::from_name(name).ok_or_else(|| {
-        let names: Vec<_> = NORMALS.iter().map(|n| n.name).collect();
-        format!("unknown '{name}' (known: {})", names.join(", "))
+        format!(
+            "unknown '{name}' (known: {})",
+            known(NORMALS.iter().map(|n| n.name))
+        )
     })
 }
 

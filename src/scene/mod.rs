@@ -18,7 +18,7 @@ use std::path::Path;
 use glam::{DVec3, Vec3};
 
 use crate::csg::Expr;
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, known};
 use crate::field::{Field, Grid};
 
 pub use builtin::{BUILTIN, Builtin, DEFAULT_SCENE};
@@ -102,14 +102,10 @@ impl Scene {
         }
         let path = Path::new(spec);
         if !spec.ends_with(".toml") && !path.exists() {
-            let names: Vec<_> = BUILTIN
-                .iter()
-                .map(|b| b.name)
-                .chain(DATA_SCENES.iter().map(|d| d.name))
-                .collect();
+            let names = BUILTIN.iter().map(|b| b.name);
             return Err(Error::Usage(format!(
                 "'{spec}' is neither a scene file nor a built-in scene ({})",
-                names.join(", ")
+                known(names.chain(DATA_SCENES.iter().map(|d| d.name)))
             )));
         }
         if path.is_dir() {

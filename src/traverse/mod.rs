@@ -16,7 +16,7 @@ mod packet;
 mod single;
 
 use crate::accel::{self, Accel, AccelInfo, Query, Scratch};
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, known};
 use crate::ray::{PacketHits, RayPacket};
 
 /// What a mode is: how it traces a packet through a structure, returning the first hits of the
@@ -76,10 +76,9 @@ pub fn resolve(
 ) -> Result<(&'static AccelInfo, &'static TraversalInfo)> {
     let find_accel = |name: &str| {
         accel::find(name).ok_or_else(|| {
-            let names: Vec<_> = accel::ACCELS.iter().map(|a| a.name).collect();
             Error::Usage(format!(
                 "--accel: unknown '{name}' (known: {})",
-                names.join(", ")
+                known(accel::ACCELS.iter().map(|a| a.name))
             ))
         })
     };
@@ -87,14 +86,10 @@ pub fn resolve(
         return Ok((find_accel(accel.unwrap_or(accel::DEFAULT_ACCEL))?, t));
     }
     let Some(alias) = ALIASES.iter().find(|a| a.name == traversal) else {
-        let names: Vec<_> = TRAVERSALS
-            .iter()
-            .map(|t| t.name)
-            .chain(ALIASES.iter().map(|a| a.name))
-            .collect();
+        let names = TRAVERSALS.iter().map(|t| t.name);
         return Err(Error::Usage(format!(
             "--traversal: unknown '{traversal}' (known: {})",
-            names.join(", ")
+            known(names.chain(ALIASES.iter().map(|a| a.name)))
         )));
     };
     if let Some(a) = accel
