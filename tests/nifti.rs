@@ -46,148 +46,143 @@ enum Frame {
     Pixdim([f32; 3]),
 }
 
-/// A NIfTI-1 header (348 bytes, the extension flag, data at 352) in either byte order.
-fn header(
-    dims: [u32; 3],
-    datatype: i16,
-    bitpix: i16,
-    frame: &Frame,
-    scale: (f32, f32),
-    big: bool,
-) -> Vec<u8> {
-    let mut h = vec![0u8; 352];
-    let put = |h: &mut Vec<u8>, at: usize, b: &[u8]| h[at..at + b.len()].copy_from_slice(b);
-    let i32b = |v: i32| {
-        if big {
-            v.to_be_bytes()
-        } else {
-            v.to_le_bytes()
-        }
-    };
-    let i16b = |v: i16| {
-        if big {
-            v.to_be_bytes()
-        } else {
-            v.to_le_bytes()
-        }
-    };
-    let f32b = |v: f32| {
-        if big {
-            v.to_be_bytes()
-        } else {
-            v.to_le_bytes()
-        }
-    };
-    put(&mut h, 0, &i32b(348));
-    let dim = [
-        3,
-        dims[0] as i16,
-        dims[1] as i16,
-        dims[2] as i16,
-        1,
-        1,
-        1,
-        1,
-    ];
-    for (n, d) in dim.iter().enumerate() {
-        put(&mut h, 40 + 2 * n, &i16b(*d));
-    }
-    put(&mut h, 70, &i16b(datatype));
-    put(&mut h, 72, &i16b(bitpix));
-    let (pixdim, qfac) = match frame {
-        Frame::Sform(_) => ([1.0; 3], 1.0),
-        Frame::Qform(_, _, p, q) => (*p, *q),
-        Frame::Pixdim(p) => (*p, 1.0),
-    };
-    put(&mut h, 76, &f32b(qfac));
-    for (n, p) in pixdim.iter().enumerate() {
-        put(&mut h, 80 + 4 * n, &f32b(*p));
-    }
-    put(&mut h, 108, &f32b(352.0));
-    put(&mut h, 112, &f32b(scale.0));
-    put(&mut h, 116, &f32b(scale.1));
-    match frame {
-        Frame::Sform(rows) => {
-            put(&mut h, 254, &i16b(1));
-            for (r, row) in rows.iter().enumerate() {
-                for (c, v) in row.iter().enumerate() {
-                    put(&mut h, 280 + 16 * r + 4 * c, &f32b(*v));
-                }
-            }
-        }
-        Frame::Qform(q, o, _, _) => {
-            put(&mut h, 252, &i16b(1));
-            for (n, v) in q.iter().chain(o).enumerate() {
-                put(&mut h, 256 + 4 * n, &f32b(*v));
-            }
-        }
-        Frame::Pixdim(_) => {}
-    }
-    put(&mut h, 344, b"n+1\0");
-    h
+/// Where a NIfTI version keeps the fields the tests write, and how wide it stores them.
+struct Version {
+    /// Bytes up to the data: the header and the extension flag.
+    size: usize,
+    magic: (usize, &'static [u8]),
+    /// Where `datatype` (with `bitpix` after it), `dim`, `pixdim` (with `qfac` before it), `vox_offset`, `scl_slope`, `qform_code`,
+    /// `sform_code`, `quatern` (then the offsets) and `srow_x` are.
+    datatype: usize,
+    dim: usize,
+    pixdim: usize,
+    vox_offset: usize,
+    scl_slope: usize,
+    qform_code: usize,
+    sform_code: usize,
+    quatern: usize,
+    srow: usize,
+    /// Bytes of a `dim` entry, of a float, of a form code.
+    int: usize,
+    float: usize,
+    code: usize,
+    /// Whether `vox_offset` is a float (NIfTI-1) or an integer.
+    float_offset: bool,
 }
 
-/// The same header as NIfTI-2 (540 bytes, the extension flag, data at 544): `nifti2.h`'s
-/// layout, every field widened to 64 bits.
-fn header_2(
+/// NIfTI-1: 348 bytes, the extension flag, data at 352.
+const NIFTI_1: Version = Version {
+    size: 352,
+    magic: (344, b"n+1\0"),
+    datatype: 70,
+    dim: 40,
+    pixdim: 76,
+    vox_offset: 108,
+    scl_slope: 112,
+    qform_code: 252,
+    sform_code: 254,
+    quatern: 256,
+    srow: 280,
+    int: 2,
+    float: 4,
+    code: 2,
+    float_offset: true,
+};
+
+/// NIfTI-2 (540 bytes, the extension flag, data at 544): `nifti2.h`'s layout, the fields
+/// widened to 64 bits and reordered.
+const NIFTI_2: Version = Version {
+    size: 544,
+    magic: (4, b"n+2\0\r\n\x1a\n"),
+    datatype: 12,
+    dim: 16,
+    pixdim: 104,
+    vox_offset: 168,
+    scl_slope: 176,
+    qform_code: 344,
+    sform_code: 348,
+    quatern: 352,
+    srow: 400,
+    int: 8,
+    float: 8,
+    code: 4,
+    float_offset: false,
+};
+
+/// A header of version `v` in either byte order, data type and bits per sample
+/// `(datatype, bitpix)`: each number is written as its low `width` little-endian bytes,
+/// reversed for a big-endian file.
+fn header(
+    v: &Version,
     dims: [u32; 3],
-    datatype: i16,
-    bitpix: i16,
+    (datatype, bitpix): (i16, i16),
     frame: &Frame,
     scale: (f32, f32),
     big: bool,
 ) -> Vec<u8> {
-    let mut h = vec![0u8; 544];
-    let put = |h: &mut Vec<u8>, at: usize, b: &[u8]| {
-        let mut b = b.to_vec();
+    let mut h = vec![0u8; v.size];
+    let put = |h: &mut Vec<u8>, at: usize, value: i64, width: usize| {
+        let mut b = value.to_le_bytes()[..width].to_vec();
         if big {
             b.reverse();
         }
-        h[at..at + b.len()].copy_from_slice(&b);
+        h[at..at + width].copy_from_slice(&b);
     };
-    put(&mut h, 0, &540i32.to_le_bytes());
-    h[4..12].copy_from_slice(b"n+2\0\r\n\x1a\n");
-    put(&mut h, 12, &datatype.to_le_bytes());
-    put(&mut h, 14, &bitpix.to_le_bytes());
+    let float = |x: f32| {
+        if v.float == 4 {
+            i64::from(x.to_bits())
+        } else {
+            f64::from(x).to_bits() as i64
+        }
+    };
+    put(&mut h, 0, v.size as i64 - 4, 4);
+    h[v.magic.0..v.magic.0 + v.magic.1.len()].copy_from_slice(v.magic.1);
+    put(&mut h, v.datatype, datatype.into(), 2);
+    put(&mut h, v.datatype + 2, bitpix.into(), 2);
     let dim = [
         3,
-        dims[0] as i64,
-        dims[1] as i64,
-        dims[2] as i64,
+        dims[0].into(),
+        dims[1].into(),
+        dims[2].into(),
         1,
         1,
         1,
         1,
     ];
-    for (n, d) in dim.iter().enumerate() {
-        put(&mut h, 16 + 8 * n, &d.to_le_bytes());
+    for (n, d) in dim.into_iter().enumerate() {
+        put(&mut h, v.dim + v.int * n, d, v.int);
     }
     let (pixdim, qfac) = match frame {
         Frame::Sform(_) => ([1.0; 3], 1.0),
         Frame::Qform(_, _, p, q) => (*p, *q),
         Frame::Pixdim(p) => (*p, 1.0),
     };
-    let f = |v: f32| f64::from(v).to_le_bytes();
-    put(&mut h, 104, &f(qfac));
+    put(&mut h, v.pixdim, float(qfac), v.float);
     for (n, p) in pixdim.iter().enumerate() {
-        put(&mut h, 112 + 8 * n, &f(*p));
+        put(&mut h, v.pixdim + v.float * (n + 1), float(*p), v.float);
     }
-    put(&mut h, 168, &544i64.to_le_bytes());
-    put(&mut h, 176, &f(scale.0));
-    put(&mut h, 184, &f(scale.1));
+    let offset = if v.float_offset {
+        float(v.size as f32)
+    } else {
+        v.size as i64
+    };
+    put(&mut h, v.vox_offset, offset, v.float);
+    put(&mut h, v.scl_slope, float(scale.0), v.float);
+    put(&mut h, v.scl_slope + v.float, float(scale.1), v.float);
     match frame {
         Frame::Sform(rows) => {
-            put(&mut h, 348, &1i32.to_le_bytes());
+            put(&mut h, v.sform_code, 1, v.code);
             for (r, row) in rows.iter().enumerate() {
-                for (c, v) in row.iter().enumerate() {
-                    put(&mut h, 400 + 32 * r + 8 * c, &f(*v));
+                for (c, x) in row.iter().enumerate() {
+                    let at = v.srow + v.float * (4 * r + c);
+                    put(&mut h, at, float(*x), v.float);
                 }
             }
         }
         Frame::Qform(q, o, _, _) => {
-            put(&mut h, 344, &1i32.to_le_bytes());
-            for (n, v) in q.iter().chain(o).enumerate() {
-                put(&mut h, 352 + 8 * n, &f(*v));
+            put(&mut h, v.qform_code, 1, v.code);
+            for (n, x) in q.iter().chain(o).enumerate() {
+                put(&mut h, v.quatern + v.float * n, float(*x), v.float);
             }
         }
         Frame::Pixdim(_) => {}
@@ -203,8 +198,8 @@ fn read_nifti_bytes(d: &std::path::Path, name: &str, bytes: &[u8]) -> isocast::R
 
 /// The sphere as a float NIfTI file (`version` 1 or 2) laid out as `l` says.
 fn sphere_file(l: &Layout, big: bool, version: u8) -> Vec<u8> {
-    let write = if version == 2 { header_2 } else { header };
-    let mut f = write(l.dims, 16, 32, &l.frame, (0.0, 0.0), big);
+    let v = if version == 2 { &NIFTI_2 } else { &NIFTI_1 };
+    let mut f = header(v, l.dims, (16, 32), &l.frame, (0.0, 0.0), big);
     for c in 0..l.dims[2] {
         for b in 0..l.dims[1] {
             for a in 0..l.dims[0] {
@@ -348,8 +343,15 @@ fn samples_are_scaled_as_the_header_says() {
             .into_iter()
             .flat_map(|s| [(s, 1), (s, 2)])
         {
-            let write = if version == 2 { header_2 } else { header };
-            let mut f = write([2, 2, 2], datatype, bitpix, &frame, (slope, inter), false);
+            let v = if version == 2 { &NIFTI_2 } else { &NIFTI_1 };
+            let mut f = header(
+                v,
+                [2, 2, 2],
+                (datatype, bitpix),
+                &frame,
+                (slope, inter),
+                false,
+            );
             for v in values {
                 f.extend(&v.to_le_bytes()[..bytes]);
             }
@@ -417,7 +419,7 @@ fn broken_nifti_files_exit_2_naming_the_file() {
     let d = tmp("nifti-broken");
     let frame = Frame::Pixdim([1.0; 3]);
     let good = |dims: [u32; 3]| {
-        let mut f = header(dims, 16, 32, &frame, (0.0, 0.0), false);
+        let mut f = header(&NIFTI_1, dims, (16, 32), &frame, (0.0, 0.0), false);
         f.extend(std::iter::repeat_n(
             0u8,
             4 * (dims[0] * dims[1] * dims[2]) as usize,
@@ -432,7 +434,7 @@ fn broken_nifti_files_exit_2_naming_the_file() {
     };
     let with = |patches: &[(usize, &[u8])]| patch(good([2, 2, 2]), patches);
     let good_2 = || {
-        let mut f = header_2([2, 2, 2], 16, 32, &frame, (0.0, 0.0), false);
+        let mut f = header(&NIFTI_2, [2, 2, 2], (16, 32), &frame, (0.0, 0.0), false);
         f.extend([0u8; 32]);
         f
     };
@@ -452,7 +454,7 @@ fn broken_nifti_files_exit_2_naming_the_file() {
             [1.0, 2.0, 0.0, 0.0],
             [0.0, 0.0, 1.0, 0.0],
         ]);
-        let mut f = header([2, 2, 2], 16, 32, &r, (0.0, 0.0), false);
+        let mut f = header(&NIFTI_1, [2, 2, 2], (16, 32), &r, (0.0, 0.0), false);
         f.extend([0u8; 32]);
         f
     };
@@ -584,7 +586,7 @@ fn an_oblique_frame_renders_where_the_surface_is() {
     let shift = |r: glam::DMat3| c + off - r * DVec3::splat((n - 1) as f64 / 2.0);
     // Node (i, j, k) at `origin + R (i, j, k)`, and the sphere's distance there.
     let file = |frame: &Frame, r: glam::DMat3| {
-        let mut f = header([n; 3], 16, 32, frame, (0.0, 0.0), false);
+        let mut f = header(&NIFTI_1, [n; 3], (16, 32), frame, (0.0, 0.0), false);
         let o = shift(r);
         for k in 0..n {
             for j in 0..n {
@@ -626,7 +628,7 @@ fn an_oblique_frame_renders_where_the_surface_is() {
         [0.0, 1.0, 0.0, -2.5],
         [0.0, 0.0, 1.0, 0.5],
     ]);
-    let mut f = header([n; 3], 16, 32, &aligned, (0.0, 0.0), false);
+    let mut f = header(&NIFTI_1, [n; 3], (16, 32), &aligned, (0.0, 0.0), false);
     for k in 0..n {
         for j in 0..n {
             for i in 0..n {
