@@ -157,6 +157,33 @@ impl Nearest8 {
         }
     }
 
+    /// The lanes of `lanes` live where a packet walk is, at node `index` with the lanes' ranges
+    /// `[tmin, tmax]` there (a lane is live where its range is not empty). Where none is, the
+    /// walk goes on at the next node on `stack` (its stacked nodes, each with its lanes' ranges)
+    /// where a lane could find a cell before its hit so far (a lane without one: any cell),
+    /// with each lane's range there ending at its hit cell's entry; 0 once no node is left.
+    #[inline(always)]
+    pub fn live_lanes(
+        &self,
+        stack: &mut Vec<(u32, F8, F8)>,
+        lanes: u32,
+        (index, tmin, tmax): (&mut usize, &mut F8, &mut F8),
+    ) -> u32 {
+        let live = bits(le(*tmin, *tmax)) & lanes;
+        if live != 0 {
+            return live;
+        }
+        while let Some((i, a, b)) = stack.pop() {
+            let b = b.fast_min(self.enter);
+            let live = bits(le(a, b)) & lanes;
+            if live != 0 {
+                (*index, *tmin, *tmax) = (i as usize, a, b);
+                return live;
+            }
+        }
+        0
+    }
+
     /// Samples the cells of `run` for the lanes of `live` (each over its clipped range
     /// `[p.t0, p.t1]`), keeping each lane's first hit by the rule. Cells go in order of their nearest
     /// lane entry, so that a lane that hits early skips the cells behind its hit; a cell that

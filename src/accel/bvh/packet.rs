@@ -48,23 +48,10 @@ pub(super) fn trace_packet(
     let mut index = 0usize;
     scratch.packet_stack.clear();
     loop {
-        let live = bits(le(tmin, tmax)) & p.valid;
+        let at = (&mut index, &mut tmin, &mut tmax);
+        let live = best.live_lanes(&mut scratch.packet_stack, p.valid, at);
         if live == 0 {
-            // The next stacked node with a lane that could find a cell there before its best
-            // hit (a lane without one: any cell).
-            let mut resumed = false;
-            while let Some((i, a, b)) = scratch.packet_stack.pop() {
-                let b = b.fast_min(best.enter);
-                if bits(le(a, b)) & p.valid != 0 {
-                    (index, tmin, tmax) = (i as usize, a, b);
-                    resumed = true;
-                    break;
-                }
-            }
-            if !resumed {
-                break;
-            }
-            continue;
+            break;
         }
         if (p.valid & !done).count_ones() <= single_at {
             return single_rays(bvh, q, p, (index, tmin, tmax), &best, done, scratch);

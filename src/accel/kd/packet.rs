@@ -66,24 +66,13 @@ pub(crate) fn trace_packet<T: KdLayout>(
     let mut tmin = select(valid, t0, inf);
     let mut tmax = select(valid, t1, -inf);
     loop {
-        let live = bits(le(tmin, tmax)) & p.valid;
+        // Where nothing is left here, the walk goes on at the next stack entry with a live
+        // lane: a lane is live there while it has no hit, or where the entry starts no later
+        // than its hit cell's entry (a cell there could come first by the rule).
+        let at = (&mut index, &mut tmin, &mut tmax);
+        let live = best.live_lanes(&mut scratch.packet_stack, p.valid, at);
         if live == 0 {
-            // Nothing left here: the next stack entry with a live lane, a lane being live there
-            // while it has no hit, or where the entry starts no later than its hit cell's entry
-            // (a cell there could come first by the rule).
-            let mut resumed = false;
-            while let Some((i, a, b)) = scratch.packet_stack.pop() {
-                let b = b.fast_min(best.enter);
-                if bits(le(a, b)) & p.valid != 0 {
-                    (index, tmin, tmax) = (i as usize, a, b);
-                    resumed = true;
-                    break;
-                }
-            }
-            if !resumed {
-                break;
-            }
-            continue;
+            break;
         }
         let alive = p.valid & !done;
         if alive.count_ones() <= single_at {
