@@ -15,7 +15,7 @@ pub mod layout;
 pub mod node;
 pub(crate) mod packet;
 pub(crate) mod single;
-mod validate;
+pub(crate) mod validate;
 
 pub use layout::{KdLayout, TaggedNode};
 pub use node::KdNode;

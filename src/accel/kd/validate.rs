@@ -43,24 +43,11 @@ impl KdTree {
                 ));
             }
             let split = node.split();
-            let plane = split as f32;
-            if plane < lo[axis] || plane > hi[axis] {
-                return Err(format!(
-                    "node {index}'s plane {split} is outside its region"
-                ));
-            }
-            if split % cells.grid.cell != 0 && split != cells.grid.dims[axis] - 1 {
-                return Err(format!(
-                    "node {index}'s plane {split} is not on a cell boundary"
-                ));
-            }
-            let mut hi_below = hi;
-            hi_below[axis] = plane;
-            let mut lo_above = lo;
-            lo_above[axis] = plane;
+            let on_boundary = split % cells.grid.cell == 0 || split == cells.grid.dims[axis] - 1;
+            let [below, above] = split_region(index, axis, split, on_boundary, [lo, hi])?;
             let child = KdNode::below(index);
-            stack.push((child, d + 1, lo, hi_below));
-            stack.push((child + 1, d + 1, lo_above, hi));
+            stack.push((child, d + 1, below[0], below[1]));
+            stack.push((child + 1, d + 1, above[0], above[1]));
         }
         if let Some(c) = seen.iter().position(|s| !s) {
             return Err(format!("cell {c} is in no leaf"));
@@ -106,4 +93,31 @@ impl KdTree {
         }
         Ok(b)
     }
+}
+
+/// Checks inner node `index`'s plane `split` on `axis` against the node's region `[lo, hi]`: it
+/// lies in the region, and on a cell boundary where `on_boundary` (the trees differ in which
+/// planes count as one). Returns the regions below and above the plane.
+pub(crate) fn split_region(
+    index: usize,
+    axis: usize,
+    split: u32,
+    on_boundary: bool,
+    [lo, hi]: [Vec3; 2],
+) -> Result<[[Vec3; 2]; 2], String> {
+    let plane = split as f32;
+    if plane < lo[axis] || plane > hi[axis] {
+        return Err(format!(
+            "node {index}'s plane {split} is outside its region"
+        ));
+    }
+    if !on_boundary {
+        return Err(format!(
+            "node {index}'s plane {split} is not on a cell boundary"
+        ));
+    }
+    let (mut hi_below, mut lo_above) = (hi, lo);
+    hi_below[axis] = plane;
+    lo_above[axis] = plane;
+    Ok([[lo, hi_below], [lo_above, hi]])
 }

@@ -4,6 +4,7 @@ use glam::Vec3;
 
 use super::KdSahTree;
 use super::build::MAX_DEPTH;
+use crate::accel::kd::validate::split_region;
 use crate::accel::{EMPTY_BOX, check_leaf_run};
 use crate::cells::CellGrid;
 
@@ -52,29 +53,16 @@ impl KdSahTree {
             }
             let axis = node.axis();
             let split = self.aux[index];
-            let plane = split as f32;
-            if plane < lo[axis] || plane > hi[axis] {
-                return Err(format!(
-                    "node {index}'s plane {split} is outside its region"
-                ));
-            }
-            if !split.is_multiple_of(cells.grid.cell) {
-                return Err(format!(
-                    "node {index}'s plane {split} is not on a cell boundary"
-                ));
-            }
+            let on_boundary = split.is_multiple_of(cells.grid.cell);
+            let [below, above_region] = split_region(index, axis, split, on_boundary, [lo, hi])?;
             let above = node.payload() as usize;
             if above <= index + 1 {
                 return Err(format!(
                     "node {index}'s child above is {above}, not after the one below"
                 ));
             }
-            let mut hi_below = hi;
-            hi_below[axis] = plane;
-            let mut lo_above = lo;
-            lo_above[axis] = plane;
-            stack.push((above, d + 1, lo_above, hi));
-            stack.push((index + 1, d + 1, lo, hi_below));
+            stack.push((above, d + 1, above_region[0], above_region[1]));
+            stack.push((index + 1, d + 1, below[0], below[1]));
         }
         if let Some(i) = reached.iter().position(|r| !r) {
             return Err(format!("node {i} is not reached from the root"));
