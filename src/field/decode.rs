@@ -139,6 +139,15 @@ impl<'a> HeaderKeys<'a> {
         })
     }
 
+    /// Refuses `key` where the header gives it a value other than `only`; `why` says what is
+    /// read.
+    pub fn only(&self, key: &str, only: &str, why: &str) -> Result<()> {
+        match self.get(key) {
+            Some((l, v)) if v != only => Err(self.bad(l, key, format!("'{}': {why}", clip(v)))),
+            _ => Ok(()),
+        }
+    }
+
     /// What is wrong with `key` on `line`.
     pub fn bad(&self, line: usize, key: &str, msg: String) -> Error {
         Error::Usage(format!(

@@ -215,15 +215,11 @@ impl Header {
             Ok(found.map(|(l, _, x)| (l, x)))
         };
 
-        if let Some((l, v)) = keys.get("ObjectType")
-            && v != "Image"
-        {
-            return Err(keys.bad(
-                l,
-                "ObjectType",
-                format!("'{}': only images are read (ObjectType = Image)", clip(v)),
-            ));
-        }
+        keys.only(
+            "ObjectType",
+            "Image",
+            "only images are read (ObjectType = Image)",
+        )?;
 
         let (l, v) = keys.need("NDims")?;
         let ndims = three_or_four(v, "NDims = 3, or 4 with a last DimSize of 1")
@@ -241,15 +237,11 @@ impl Header {
         }
         let dims = [sizes[0], sizes[1], sizes[2]];
 
-        if let Some((l, v)) = keys.get("ElementNumberOfChannels")
-            && v != "1"
-        {
-            return Err(keys.bad(
-                l,
-                "ElementNumberOfChannels",
-                format!("'{}': only images of one channel are read", clip(v)),
-            ));
-        }
+        keys.only(
+            "ElementNumberOfChannels",
+            "1",
+            "only images of one channel are read",
+        )?;
 
         let (l, v) = keys.need("ElementType")?;
         let sample = parse_type(v).ok_or_else(|| {

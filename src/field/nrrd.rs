@@ -370,15 +370,7 @@ impl Header {
             })?,
         };
 
-        if let Some((l, v)) = fields.get("space dimension")
-            && v != "3"
-        {
-            return Err(fields.bad(
-                l,
-                "space dimension",
-                format!("'{}': only 3D spaces are read", clip(v)),
-            ));
-        }
+        fields.only("space dimension", "3", "only 3D spaces are read")?;
         if let Some((l, v)) = fields.get("space")
             && !SPACES_3D.contains(&v.to_ascii_lowercase().as_str())
         {
