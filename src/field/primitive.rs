@@ -53,9 +53,8 @@ impl Primitive {
                 radius,
                 height,
             } => {
-                let v = p - center;
-                let h = v.dot(axis);
-                let radial = (v - axis * h).length() - radius;
+                let (h, r) = along_axis(p, center, axis);
+                let radial = r - radius;
                 match height {
                     None => radial,
                     Some(height) => {
@@ -72,9 +71,7 @@ impl Primitive {
                 major,
                 minor,
             } => {
-                let v = p - center;
-                let h = v.dot(axis);
-                let radial = (v - axis * h).length();
+                let (h, radial) = along_axis(p, center, axis);
                 glam::DVec2::new(radial - major, h).length() - minor
             }
         }
@@ -89,4 +86,12 @@ impl Primitive {
             Primitive::Torus { .. } => "torus",
         }
     }
+}
+
+/// Where `p` is against the unit `axis` through `center`: its signed height along the axis and
+/// its distance from it (the cylinder's and the torus's two coordinates).
+fn along_axis(p: DVec3, center: DVec3, axis: DVec3) -> (f64, f64) {
+    let v = p - center;
+    let h = v.dot(axis);
+    (h, (v - axis * h).length())
 }
