@@ -27,16 +27,8 @@ impl RayPacket {
     /// The rays as lanes, every lane valid over the whole line (for kernels that take their
     /// segments apart).
     pub fn new(rays: &[GridRay; LANES]) -> RayPacket {
-        let get = |f: &dyn Fn(&GridRay) -> f32| {
-            F8::from(std::array::from_fn::<f32, LANES, _>(|i| f(&rays[i])))
-        };
-        RayPacket::from_lanes(
-            [
-                get(&|r| r.origin.x),
-                get(&|r| r.origin.y),
-                get(&|r| r.origin.z),
-            ],
-            [get(&|r| r.dir.x), get(&|r| r.dir.y), get(&|r| r.dir.z)],
+        RayPacket::with_ranges(
+            rays,
             [f32::NEG_INFINITY; LANES],
             [f32::INFINITY; LANES],
             (1 << LANES) - 1,
@@ -50,12 +42,16 @@ impl RayPacket {
         t1: [f32; LANES],
         valid: u32,
     ) -> RayPacket {
-        RayPacket {
-            t0,
-            t1,
-            valid,
-            ..RayPacket::new(rays)
-        }
+        let get = |f: &dyn Fn(&GridRay) -> f32| {
+            F8::from(std::array::from_fn::<f32, LANES, _>(|i| f(&rays[i])))
+        };
+        let origin = [
+            get(&|r| r.origin.x),
+            get(&|r| r.origin.y),
+            get(&|r| r.origin.z),
+        ];
+        let dir = [get(&|r| r.dir.x), get(&|r| r.dir.y), get(&|r| r.dir.z)];
+        RayPacket::from_lanes(origin, dir, t0, t1, valid)
     }
 
     /// A packet from lanes.
