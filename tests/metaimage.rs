@@ -10,10 +10,11 @@ use std::io::Write;
 
 use glam::DVec3;
 use isocast::field::metaimage::{read_metaimage, write_metaimage};
-use support::ball::{CAMERA, DIMS, PRIMITIVE, every_integer_type_reads_back, gzip, le_f32, sphere};
-use support::{
-    broken_files_are_refused, depth_bits, isocast, one_field_scene, scene_is_refused, tmp,
+use support::ball::{
+    DIMS, assert_same_volume, be_f64, each_renders, every_integer_type_reads_back, gzip, le_f32,
+    primitive_depth, sphere, turned,
 };
+use support::{broken_files_are_refused, isocast, one_field_scene, scene_is_refused, tmp};
 
 fn zlib(bytes: &[u8]) -> Vec<u8> {
     let mut z = flate2::write::ZlibEncoder::new(vec![], flate2::Compression::fast());
@@ -38,16 +39,7 @@ fn write_then_read_gives_the_volume_back() {
     ] {
         let path = d.join(name);
         write_metaimage(&path, &vol, compressed).unwrap();
-        let back = read_metaimage(&path, 1 << 30).unwrap();
-        assert_eq!(back.dims, vol.dims, "{name}");
-        assert_eq!(back.frame, vol.frame, "{name}");
-        assert!(
-            back.data
-                .iter()
-                .zip(&vol.data)
-                .all(|(a, b)| a.to_bits() == b.to_bits()),
-            "{name}: samples bit for bit"
-        );
+        assert_same_volume(&read_metaimage(&path, 1 << 30).unwrap(), &vol, name);
     }
     let len = |f: &str| std::fs::metadata(d.join(f)).unwrap().len();
     assert!(len("raw.raw") == 4 * vol.data.len() as u64 && len("z.zraw") < len("raw.raw"));
@@ -64,12 +56,7 @@ fn write_then_read_gives_the_volume_back() {
 fn every_layout_renders_what_the_primitive_renders() {
     let d = tmp("mha-layouts");
     let vol = sphere();
-    std::fs::write(d.join("prim.toml"), PRIMITIVE).unwrap();
-    let want = depth_bits(&d, "prim.toml", CAMERA);
-    assert!(
-        want.iter().any(|&b| f32::from_bits(b).is_finite()),
-        "the sphere is seen"
-    );
+    let want = primitive_depth(&d);
 
     write_metaimage(&d.join("written.mha"), &vol, false).unwrap();
     write_metaimage(&d.join("written-z.mha"), &vol, true).unwrap();
@@ -87,11 +74,7 @@ fn every_layout_renders_what_the_primitive_renders() {
 
     // As ITK writes a header, with CRLF line ends and the keys the reader passes over; the
     // samples as big-endian doubles, the geometry under the keys' other names.
-    let be_f64: Vec<u8> = vol
-        .data
-        .iter()
-        .flat_map(|&x| (x as f64).to_be_bytes())
-        .collect();
+    let be_f64 = be_f64(&vol.data);
     let itk = "ObjectType = Image\nNDims = 3\nBinaryData = True\nBinaryDataByteOrderMSB = True\nElementByteOrderMSB = True\nCompressedData = False\nComment = by hand\nRotation = 1 0 0 0 1 0 0 0 1\nPosition = 5 -2 1\nOrigin = 5.0 -2.0 1.0\nCenterOfRotation = 0 0 0\nAnatomicalOrientation = RAI\nElementSize = 1 1.25 0.8\nDimSize = 24 22 20\nModality = MET_MOD_CT\nITK_InputFilterName = MetaImageIO\nElementNumberOfChannels = 1\nElementType = MET_DOUBLE\nElementDataFile = LOCAL\n";
     files.push(("itk-crlf.mha", local(&itk.replace('\n', "\r\n"), &be_f64)));
 
@@ -163,14 +146,6 @@ fn every_layout_renders_what_the_primitive_renders() {
     // +x (each three numbers of TransformMatrix are one index axis's direction). Reordered
     // on load, every node lands where it was, so the picture is the same.
     let (nx, ny, nz) = (DIMS[0], DIMS[1], DIMS[2]);
-    let mut turned = vec![];
-    for k in 0..nz {
-        for i in 0..nx {
-            for a in 0..ny {
-                turned.push(vol.value(i, ny - 1 - a, k));
-            }
-        }
-    }
     files.push((
         "flipped-permuted.mha",
         local(
@@ -178,25 +153,17 @@ fn every_layout_renders_what_the_primitive_renders() {
                 "ObjectType = Image\nNDims = 3\nBinaryData = True\nBinaryDataByteOrderMSB = False\nCompressedData = False\nTransformMatrix = 0 -1 0 1 0 0 0 0 1\nOffset = 5 {} 1\nAnatomicalOrientation = ???\nElementSpacing = 1.25 1 0.8\nDimSize = {ny} {nx} {nz}\nElementType = MET_FLOAT\nElementDataFile = LOCAL\n",
                 -2.0 + 1.25 * (ny - 1) as f64
             ),
-            &le_f32(&turned),
+            &le_f32(&turned(&vol)),
         ),
     ));
 
-    for (name, bytes) in &files {
-        std::fs::write(d.join(name), bytes).unwrap();
-    }
-    let names = [
+    let written = [
         "written.mha",
         "written-z.mha",
         "written.mhd",
         "written-z.mhd",
-    ]
-    .into_iter()
-    .chain(files.iter().map(|(n, _)| *n));
-    for name in names {
-        let scene = one_field_scene(&d, "file", name);
-        assert_eq!(depth_bits(&d, &scene, CAMERA), want, "{name}");
-    }
+    ];
+    each_renders(&d, &written, &files, &want);
 }
 
 /// Each element type decodes to its value, in either byte order.

@@ -10,7 +10,10 @@ use std::io::Write;
 use glam::DVec3;
 use isocast::field::Volume;
 use isocast::field::nrrd::{Encoding, read_nrrd, write_nrrd, write_nrrd_with};
-use support::ball::{CAMERA, DIMS, PRIMITIVE, every_integer_type_reads_back, gzip, le_f32, sphere};
+use support::ball::{
+    DIMS, assert_same_volume, be_f64, each_renders, every_integer_type_reads_back, gzip, le_f32,
+    primitive_depth, sphere, turned,
+};
 use support::{data_file, depth_bits, isocast, one_field_scene, scene_is_refused, tmp};
 
 #[test]
@@ -24,16 +27,7 @@ fn write_then_read_gives_the_volume_back() {
     ] {
         let path = d.join(name);
         write_nrrd_with(&path, &vol, enc).unwrap();
-        let back = read_nrrd(&path, 1 << 30).unwrap();
-        assert_eq!(back.dims, vol.dims, "{name}");
-        assert_eq!(back.frame, vol.frame, "{name}");
-        assert!(
-            back.data
-                .iter()
-                .zip(&vol.data)
-                .all(|(a, b)| a.to_bits() == b.to_bits()),
-            "{name}: samples bit for bit"
-        );
+        assert_same_volume(&read_nrrd(&path, 1 << 30).unwrap(), &vol, name);
     }
     let raw = std::fs::metadata(d.join("raw.nrrd")).unwrap().len();
     let gz = std::fs::metadata(d.join("gz.nrrd")).unwrap().len();
@@ -53,23 +47,14 @@ fn write_then_read_gives_the_volume_back() {
 fn every_layout_renders_what_the_primitive_renders() {
     let d = tmp("nrrd-layouts");
     let vol = sphere();
-    std::fs::write(d.join("prim.toml"), PRIMITIVE).unwrap();
-    let want = depth_bits(&d, "prim.toml", CAMERA);
-    assert!(
-        want.iter().any(|&b| f32::from_bits(b).is_finite()),
-        "the sphere is seen"
-    );
+    let want = primitive_depth(&d);
 
     write_nrrd(&d.join("written.nrrd"), &vol).unwrap();
     write_nrrd_with(&d.join("written-gz.nrrd"), &vol, Encoding::Gzip).unwrap();
 
     let geometry = "space: right-anterior-superior\nspace directions: (1,0,0) (0,1.25,0) (0,0,0.8)\nspace origin: (5,-2,1)\n";
     let le = le_f32(&vol.data);
-    let be_f64: Vec<u8> = vol
-        .data
-        .iter()
-        .flat_map(|&x| (x as f64).to_be_bytes())
-        .collect();
+    let be_f64 = be_f64(&vol.data);
     let mut files: Vec<(&str, Vec<u8>)> = vec![];
 
     // Attached gzip, written by hand, with comments, key/value lines and CRLF line ends.
@@ -125,32 +110,15 @@ fn every_layout_renders_what_the_primitive_renders() {
     // The frame LPS-style writers use: the first index axis runs along −y, the second along
     // +x. Reordered on load, every node lands where it was, so the picture is the same.
     let (nx, ny, nz) = (DIMS[0], DIMS[1], DIMS[2]);
-    let mut turned = vec![];
-    for k in 0..nz {
-        for i in 0..nx {
-            for a in 0..ny {
-                turned.push(vol.value(i, ny - 1 - a, k));
-            }
-        }
-    }
     let mut h = format!(
         "NRRD0004\ntype: float\ndimension: 3\nsizes: {ny} {nx} {nz}\nspace: left-posterior-superior\nspace directions: (0,-1.25,0) (1,0,0) (0,0,0.8)\nspace origin: (5,{},1)\nendian: little\nencoding: raw\n\n",
         -2.0 + 1.25 * (ny - 1) as f64
     )
     .into_bytes();
-    h.extend(le_f32(&turned));
+    h.extend(le_f32(&turned(&vol)));
     files.push(("flipped-permuted.nrrd", h));
 
-    for (name, bytes) in &files {
-        std::fs::write(d.join(name), bytes).unwrap();
-    }
-    let names = ["written.nrrd", "written-gz.nrrd"]
-        .into_iter()
-        .chain(files.iter().map(|(n, _)| *n));
-    for name in names {
-        let scene = one_field_scene(&d, "file", name);
-        assert_eq!(depth_bits(&d, &scene, CAMERA), want, "{name}");
-    }
+    each_renders(&d, &["written.nrrd", "written-gz.nrrd"], &files, &want);
 }
 
 /// Each integer type decodes to its value, in either byte order.

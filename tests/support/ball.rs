@@ -1,8 +1,10 @@
 //! The sphere both header formats' tests sample (NRRD, MetaImage): a grid with a non-unit
 //! spacing and origin, the volume of its distances, the same field as a primitive scene, a
-//! camera that sees it, byte helpers, and the check every reader of integer samples passes.
+//! camera that sees it, byte helpers, the checks a written file read back and every layout of
+//! it rendered pass, and the check every reader of integer samples passes.
 
 use std::io::Write;
+use std::path::Path;
 
 use glam::{DVec3, UVec3};
 use isocast::field::{Frame, Volume};
@@ -49,6 +51,64 @@ pub fn gzip(bytes: &[u8]) -> Vec<u8> {
 
 pub fn le_f32(v: &[f32]) -> Vec<u8> {
     v.iter().flat_map(|x| x.to_le_bytes()).collect()
+}
+
+pub fn be_f64(v: &[f32]) -> Vec<u8> {
+    v.iter().flat_map(|&x| (x as f64).to_be_bytes()).collect()
+}
+
+/// `vol`'s samples as the LPS-style writers lay them out: the first index axis runs along −y,
+/// the second along +x.
+pub fn turned(vol: &Volume) -> Vec<f32> {
+    let (nx, ny, nz) = (DIMS[0], DIMS[1], DIMS[2]);
+    let mut turned = vec![];
+    for k in 0..nz {
+        for i in 0..nx {
+            for a in 0..ny {
+                turned.push(vol.value(i, ny - 1 - a, k));
+            }
+        }
+    }
+    turned
+}
+
+/// `back`, the volume file `name` read back, is `vol`: its dims, its frame and its samples bit
+/// for bit.
+pub fn assert_same_volume(back: &Volume, vol: &Volume, name: &str) {
+    assert_eq!(back.dims, vol.dims, "{name}");
+    assert_eq!(back.frame, vol.frame, "{name}");
+    assert!(
+        back.data
+            .iter()
+            .zip(&vol.data)
+            .all(|(a, b)| a.to_bits() == b.to_bits()),
+        "{name}: samples bit for bit"
+    );
+}
+
+/// The depth map of `PRIMITIVE` under `CAMERA`, rendered in `d`: what every layout of the
+/// sphere must render.
+pub fn primitive_depth(d: &Path) -> Vec<u32> {
+    std::fs::write(d.join("prim.toml"), PRIMITIVE).unwrap();
+    let want = super::depth_bits(d, "prim.toml", CAMERA);
+    assert!(
+        want.iter().any(|&b| f32::from_bits(b).is_finite()),
+        "the sphere is seen"
+    );
+    want
+}
+
+/// Writes `files` in `d`; then each of them and each of `written` (files already there)
+/// renders `want` as the one field of a scene, bit for bit.
+pub fn each_renders(d: &Path, written: &[&str], files: &[(&str, Vec<u8>)], want: &[u32]) {
+    for (name, bytes) in files {
+        std::fs::write(d.join(name), bytes).unwrap();
+    }
+    let names = written.iter().copied().chain(files.iter().map(|(n, _)| *n));
+    for name in names {
+        let scene = super::one_field_scene(d, "file", name);
+        assert_eq!(super::depth_bits(d, &scene, CAMERA), want, "{name}");
+    }
 }
 
 /// Values each integer sample type is tested with, for unsigned and for signed types: a
