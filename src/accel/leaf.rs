@@ -14,6 +14,10 @@
 //! A walk may hand over a cell entered before the best one so far after that best one was
 //! found (a hierarchy's far child that starts where the best cell is entered): each walk keeps
 //! the best (entry, index) so far and goes on while a node could hold a cell before it.
+//!
+//! Two more pieces the trees' walks share live here: a leaf's run where runs are stored as a
+//! count and its cells ([`counted_run`]), and a packet walk's step to the next stacked node
+//! with a live lane ([`Nearest8::live_lanes`]).
 
 use super::{Query, Scratch};
 use crate::cells::CellGrid;
@@ -111,6 +115,14 @@ pub fn consider(
             out.push((enter, exit, cell));
         }
     }
+}
+
+/// The run at `offset` of `leaves`, where runs are stored as a count, then that many cell
+/// indices (as the kd-tree and the hierarchy store them).
+#[inline(always)]
+pub fn counted_run(leaves: &[u32], offset: usize) -> &[u32] {
+    let n = leaves[offset] as usize;
+    &leaves[offset + 1..offset + 1 + n]
 }
 
 /// The nearest hit of each lane of a packet so far, as a walk collects it over leaves.

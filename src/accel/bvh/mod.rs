@@ -27,6 +27,7 @@ mod validate;
 
 use glam::Vec3;
 
+use super::leaf::counted_run;
 use super::{Accel, AccelInfo, Query, Scratch, Shape};
 use crate::cells::CellGrid;
 use crate::ray::{GridRay, Hit, PacketHits, RayPacket};
@@ -115,13 +116,7 @@ impl Bvh {
     /// The cell indices of a leaf.
     #[inline]
     pub fn leaf_run(&self, node: BvhNode) -> &[u32] {
-        let o = node.leaf_offset();
-        let n = self.leaves[o] as usize;
-        &self.leaves[o + 1..o + 1 + n]
-    }
-
-    pub fn memory_bytes(&self) -> usize {
-        (self.nodes.len() + self.leaves.len()) * 4 + self.bounds.len() * 24
+        counted_run(&self.leaves, node.leaf_offset())
     }
 }
 
@@ -135,7 +130,7 @@ impl Accel for Bvh {
     }
 
     fn memory_bytes(&self) -> usize {
-        Bvh::memory_bytes(self)
+        (self.nodes.len() + self.leaves.len()) * 4 + self.bounds.len() * 24
     }
 
     fn shape(&self) -> Shape {

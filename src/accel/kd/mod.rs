@@ -8,7 +8,8 @@
 //! exactly the box of the cells below it.
 //!
 //! Walks: `single.rs` for one ray, `packet.rs` for eight with one shared stack, both generic
-//! over [`KdLayout`] (`layout.rs`), so that a tree of another layout (`kdsah`) shares them.
+//! over [`KdLayout`] (`layout.rs`), so that a tree of another layout (`kdsah`) shares them;
+//! [`KdAccel`] makes a tree of any layout an [`Accel`] over those walks.
 
 pub mod build;
 pub mod layout;
@@ -20,6 +21,9 @@ pub(crate) mod validate;
 pub use layout::{KdLayout, TaggedNode};
 pub use node::KdNode;
 
+use glam::Vec3;
+
+use super::leaf::counted_run;
 use super::{Accel, AccelInfo, Query, Scratch, Shape};
 use crate::cells::CellGrid;
 use crate::ray::{GridRay, Hit, PacketHits, RayPacket};
@@ -51,27 +55,30 @@ impl KdTree {
     /// The cell indices of a leaf.
     #[inline]
     pub fn leaf_run(&self, node: KdNode) -> &[u32] {
-        let o = node.leaf_offset() as usize;
-        let n = self.leaves[o] as usize;
-        &self.leaves[o + 1..o + 1 + n]
-    }
-
-    pub fn memory_bytes(&self) -> usize {
-        (self.nodes.len() + self.leaves.len()) * 4 + self.bounds.len() * 24
+        counted_run(&self.leaves, node.leaf_offset() as usize)
     }
 }
 
-impl Accel for KdTree {
-    fn info(&self) -> &'static AccelInfo {
-        &INFO
-    }
+/// A kd-tree of any layout as the registry sees it: the [`Accel`] methods each layout answers
+/// in its own way. Every one is an [`Accel`] through the one impl below, which adds its entry,
+/// its root's box and the shared walks.
+pub trait KdAccel: KdLayout + Send + Sync {
+    const INFO: &'static AccelInfo;
 
-    fn bounds(&self) -> [glam::Vec3; 2] {
-        self.bounds[0]
-    }
+    fn memory_bytes(&self) -> usize;
+
+    fn shape(&self) -> Shape;
+
+    fn describe(&self) -> String;
+
+    fn validate(&self, cells: &CellGrid) -> std::result::Result<(), String>;
+}
+
+impl KdAccel for KdTree {
+    const INFO: &'static AccelInfo = &INFO;
 
     fn memory_bytes(&self) -> usize {
-        KdTree::memory_bytes(self)
+        (self.nodes.len() + self.leaves.len()) * 4 + self.bounds.len() * 24
     }
 
     fn shape(&self) -> Shape {
@@ -94,6 +101,32 @@ impl Accel for KdTree {
 
     fn validate(&self, cells: &CellGrid) -> std::result::Result<(), String> {
         KdTree::validate(self, cells)
+    }
+}
+
+impl<T: KdAccel> Accel for T {
+    fn info(&self) -> &'static AccelInfo {
+        T::INFO
+    }
+
+    fn bounds(&self) -> [Vec3; 2] {
+        self.node_bounds(0)
+    }
+
+    fn memory_bytes(&self) -> usize {
+        KdAccel::memory_bytes(self)
+    }
+
+    fn shape(&self) -> Shape {
+        KdAccel::shape(self)
+    }
+
+    fn describe(&self) -> String {
+        KdAccel::describe(self)
+    }
+
+    fn validate(&self, cells: &CellGrid) -> std::result::Result<(), String> {
+        KdAccel::validate(self, cells)
     }
 
     fn trace(&self, q: Query, ray: &GridRay, t0: f32, t1: f32, s: &mut Scratch) -> Option<Hit> {

@@ -37,10 +37,9 @@ mod validate;
 
 use glam::Vec3;
 
-use super::kd::{KdLayout, KdNode, packet, single};
-use super::{Accel, AccelInfo, Query, Scratch, Shape};
+use super::kd::{KdAccel, KdLayout, KdNode};
+use super::{AccelInfo, Shape};
 use crate::cells::CellGrid;
-use crate::ray::{GridRay, Hit, PacketHits, RayPacket};
 
 pub const INFO: AccelInfo = AccelInfo {
     name: "kd-sah",
@@ -68,10 +67,6 @@ pub struct KdSahTree {
 }
 
 impl KdSahTree {
-    pub fn memory_bytes(&self) -> usize {
-        (self.nodes.len() + self.aux.len() + self.runs.len()) * 4 + self.bounds.len() * 24
-    }
-
     /// Leaves, and how many of them hold more than `leaf_cells` cells (at the depth limit).
     pub fn leaves(&self) -> (usize, usize) {
         let leaves = self
@@ -118,17 +113,11 @@ impl KdLayout for KdSahTree {
     }
 }
 
-impl Accel for KdSahTree {
-    fn info(&self) -> &'static AccelInfo {
-        &INFO
-    }
-
-    fn bounds(&self) -> [Vec3; 2] {
-        self.bounds[0]
-    }
+impl KdAccel for KdSahTree {
+    const INFO: &'static AccelInfo = &INFO;
 
     fn memory_bytes(&self) -> usize {
-        KdSahTree::memory_bytes(self)
+        (self.nodes.len() + self.aux.len() + self.runs.len()) * 4 + self.bounds.len() * 24
     }
 
     fn shape(&self) -> Shape {
@@ -154,14 +143,5 @@ impl Accel for KdSahTree {
 
     fn validate(&self, cells: &CellGrid) -> std::result::Result<(), String> {
         KdSahTree::validate(self, cells)
-    }
-
-    fn trace(&self, q: Query, ray: &GridRay, t0: f32, t1: f32, s: &mut Scratch) -> Option<Hit> {
-        crate::count!(s.counters.rays += 1);
-        single::trace_range(self, q, ray, [t0, t1], [t0, t1], None, s).map(|r| r.hit)
-    }
-
-    fn trace_packet(&self, q: Query, p: &RayPacket, single_at: u32, s: &mut Scratch) -> PacketHits {
-        packet::trace_packet(self, q, p, single_at, s)
     }
 }

@@ -5,6 +5,7 @@ use glam::{DVec3, UVec3, Vec3};
 
 use super::KdSahTree;
 use super::build::{COST_CELL, COST_STEP, EMPTY_BONUS, split_cost, surface_area};
+use crate::accel::Accel;
 use crate::accel::kd::KdNode;
 use crate::cells::CellGrid;
 use crate::field::{Frame, Grid};
