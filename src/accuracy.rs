@@ -16,7 +16,7 @@ use crate::error::{Error, Result};
 use crate::field::Frame as GridFrame;
 use crate::ray::Camera;
 use crate::reference::{self, RefFrame};
-use crate::render::{Frame, RenderOptions, Renderer, ShadeMode};
+use crate::render::{Frame, RenderOptions, Renderer};
 use crate::sample::{Refine, SampleSettings};
 use crate::scene::LoadLimits;
 use crate::shade::NormalMethod;
@@ -182,23 +182,17 @@ impl Sweep {
             let truth = reference::render(&scene, &camera);
             for (refine, samples) in self.methods() {
                 for &normals in &self.normals {
+                    let settings = SampleSettings {
+                        samples: samples.unwrap_or(SampleSettings::default().samples),
+                        refine,
+                    };
                     let opts = RenderOptions {
-                        width: self.width,
-                        height: self.height,
-                        traversal: self.traversal,
-                        settings: SampleSettings {
-                            samples: samples.unwrap_or(SampleSettings::default().samples),
-                            refine,
-                        },
                         normals,
                         threads: self.threads,
-                        shade: ShadeMode::Phong,
-                        shadows: false,
-                        background: glam::Vec3::ZERO,
                         // The errors are read off both maps.
                         keep_depth: true,
                         keep_normals: true,
-                        keep_time: false,
+                        ..RenderOptions::new(self.width, self.height, self.traversal, settings)
                     };
                     let r = Renderer::new(&iso, &camera, &lights, &scene.material, &opts);
                     let t = time_render(&r, self.repeat)?;

@@ -14,10 +14,9 @@ use serde::Serialize;
 use crate::accel::{AccelInfo, AccelOptions};
 use crate::error::{Error, Result};
 use crate::ray::Camera;
-use crate::render::{RenderOptions, Renderer, ShadeMode};
+use crate::render::{RenderOptions, Renderer};
 use crate::sample::{Refine, SampleSettings};
 use crate::scene::{LoadLimits, Scene};
-use crate::shade::NormalMethod;
 use crate::traverse::TraversalInfo;
 
 /// What to sweep.
@@ -155,20 +154,16 @@ impl Sweep {
                             for &refine in &self.refines {
                                 combos.push((
                                     accel,
+                                    // The image alone, as `render` makes it without map
+                                    // files.
                                     RenderOptions {
-                                        width: self.width,
-                                        height: self.height,
-                                        traversal,
-                                        settings: SampleSettings { samples, refine },
-                                        normals: NormalMethod::Gradient,
                                         threads,
-                                        shade: ShadeMode::Phong,
-                                        shadows: false,
-                                        background: glam::Vec3::ZERO,
-                                        // The image alone, as `render` makes it without map files.
-                                        keep_depth: false,
-                                        keep_normals: false,
-                                        keep_time: false,
+                                        ..RenderOptions::new(
+                                            self.width,
+                                            self.height,
+                                            traversal,
+                                            SampleSettings { samples, refine },
+                                        )
                                     },
                                 ));
                             }

@@ -61,6 +61,7 @@ pub struct RenderOptions {
     pub traversal: &'static TraversalInfo,
     pub settings: SampleSettings,
     pub normals: NormalMethod,
+    /// Threads of the frame's pool; 0 for one per core.
     pub threads: usize,
     pub shade: ShadeMode,
     pub shadows: bool,
@@ -74,6 +75,33 @@ pub struct RenderOptions {
     /// Time each packet and keep the times in the frame (`Frame::time`); without it no
     /// packet is timed.
     pub keep_time: bool,
+}
+
+impl RenderOptions {
+    /// A `width × height` frame through `traversal` with `settings`, as the sweeps and tests
+    /// start from: gradient normals, Phong shading without shadows on black, all cores, no
+    /// depth, normal or time map kept.
+    pub fn new(
+        width: u32,
+        height: u32,
+        traversal: &'static TraversalInfo,
+        settings: SampleSettings,
+    ) -> RenderOptions {
+        RenderOptions {
+            width,
+            height,
+            traversal,
+            settings,
+            normals: NormalMethod::Gradient,
+            threads: 0,
+            shade: ShadeMode::Phong,
+            shadows: false,
+            background: Vec3::ZERO,
+            keep_depth: false,
+            keep_normals: false,
+            keep_time: false,
+        }
+    }
 }
 
 /// What a frame produced; `depth` is `+inf` and the normal zero where a ray misses. A map the

@@ -15,10 +15,9 @@ use isocast::accel::{AccelInfo, AccelOptions, DEFAULT_LEAF_CELLS, Isosurface};
 use isocast::csg::Expr;
 use isocast::field::{Primitive, Source};
 use isocast::ray::Camera;
-use isocast::render::{Frame, RenderOptions, Renderer, ShadeMode};
+use isocast::render::{Frame, RenderOptions, Renderer};
 use isocast::sample::SampleSettings;
 use isocast::scene::{CameraSpec, LoadLimits, Scene};
-use isocast::shade::NormalMethod;
 use isocast::traverse;
 
 fn v3(v: DVec3) -> String {
@@ -173,19 +172,12 @@ fn csg_to_exact(e: &Expr) -> exact::Csg {
 }
 
 pub fn options(width: u32, height: u32, traversal: &str) -> RenderOptions {
+    let traversal = traverse::find(traversal).expect("known traversal mode");
     RenderOptions {
-        width,
-        height,
-        traversal: traverse::find(traversal).expect("known traversal mode"),
-        settings: SampleSettings::default(),
-        normals: NormalMethod::Gradient,
         threads: 2,
-        shade: ShadeMode::Phong,
-        shadows: false,
-        background: glam::Vec3::ZERO,
         keep_depth: true,
         keep_normals: true,
-        keep_time: false,
+        ..RenderOptions::new(width, height, traversal, SampleSettings::default())
     }
 }
 

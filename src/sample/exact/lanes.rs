@@ -8,7 +8,7 @@
 //! (no fused multiply-adds; `fast_min`/`fast_max` against `min_ps`/`max_ps`), and each lane's
 //! control flow is the scalar one's, so the results agree to the bit.
 
-use super::{ROOT_STEPS, ROOT_TOL};
+use super::{ROOT_STEPS, ROOT_TOL, cubic_along, horner};
 use crate::cells::CellGrid;
 use crate::csg::Op;
 use crate::csg::lanes::run8;
@@ -26,46 +26,15 @@ pub const SLOTS: usize = 8;
 pub struct Cubic8(pub [F8; 4]);
 
 impl Cubic8 {
-    /// The twin of [`super::Cubic::along`], in its operation order.
+    /// The twin of [`super::Cubic::along`]: the same definition on lanes.
     #[inline(always)]
     pub fn along(c: &[F8; 8], p: [F8; 3], d: [F8; 3]) -> Cubic8 {
-        let a = c[0];
-        let b = c[1] - c[0];
-        let cc = c[2] - c[0];
-        let dd = c[4] - c[0];
-        let e = c[3] - c[2] - c[1] + c[0];
-        let f = c[5] - c[4] - c[1] + c[0];
-        let g = c[6] - c[4] - c[2] + c[0];
-        let h = c[7] - c[6] - c[5] - c[3] + c[1] + c[2] + c[4] - c[0];
-        let [pu, pv, pw] = p;
-        let [du, dv, dw] = d;
-        let k0 = a
-            + b * pu
-            + cc * pv
-            + dd * pw
-            + e * pu * pv
-            + f * pu * pw
-            + g * pv * pw
-            + h * pu * pv * pw;
-        let k1 = b * du
-            + cc * dv
-            + dd * dw
-            + e * (pu * dv + pv * du)
-            + f * (pu * dw + pw * du)
-            + g * (pv * dw + pw * dv)
-            + h * (pu * pv * dw + pu * pw * dv + pv * pw * du);
-        let k2 = e * du * dv
-            + f * du * dw
-            + g * dv * dw
-            + h * (pu * dv * dw + pv * du * dw + pw * du * dv);
-        let k3 = h * du * dv * dw;
-        Cubic8([k0, k1, k2, k3])
+        Cubic8(cubic_along(c, p, d))
     }
 
     #[inline(always)]
     pub fn at(&self, s: F8) -> F8 {
-        let k = &self.0;
-        ((k[3] * s + k[2]) * s + k[1]) * s + k[0]
+        horner(&self.0, s)
     }
 
     /// The twin of [`super::Cubic::pieces`]: breakpoints and values.

@@ -22,6 +22,8 @@
 
 pub mod lanes;
 
+use std::ops::{Add, Mul, Sub};
+
 use glam::Vec3;
 
 use crate::csg::{self, Op};
@@ -40,6 +42,48 @@ pub const ROOT_TOL: f32 = 1.0 / (1 << 20) as f32;
 /// Cells with more fields than this are solved with a heap-allocated scratch.
 const INLINE_SLOTS: usize = 8;
 
+/// The coefficients in `s` of the trilinear field of corners `c` along `p + s d`, for `f32`
+/// and for lanes alike: the scalar search and its lane twin share this one definition, and so
+/// its operation order.
+#[inline(always)]
+pub(crate) fn cubic_along<T>(c: &[T; 8], p: [T; 3], d: [T; 3]) -> [T; 4]
+where
+    T: Copy + Add<Output = T> + Sub<Output = T> + Mul<Output = T>,
+{
+    let a = c[0];
+    let b = c[1] - c[0];
+    let cc = c[2] - c[0];
+    let dd = c[4] - c[0];
+    let e = c[3] - c[2] - c[1] + c[0];
+    let f = c[5] - c[4] - c[1] + c[0];
+    let g = c[6] - c[4] - c[2] + c[0];
+    let h = c[7] - c[6] - c[5] - c[3] + c[1] + c[2] + c[4] - c[0];
+    let [pu, pv, pw] = p;
+    let [du, dv, dw] = d;
+    let k0 =
+        a + b * pu + cc * pv + dd * pw + e * pu * pv + f * pu * pw + g * pv * pw + h * pu * pv * pw;
+    let k1 = b * du
+        + cc * dv
+        + dd * dw
+        + e * (pu * dv + pv * du)
+        + f * (pu * dw + pw * du)
+        + g * (pv * dw + pw * dv)
+        + h * (pu * pv * dw + pu * pw * dv + pv * pw * du);
+    let k2 =
+        e * du * dv + f * du * dw + g * dv * dw + h * (pu * dv * dw + pv * du * dw + pw * du * dv);
+    let k3 = h * du * dv * dw;
+    [k0, k1, k2, k3]
+}
+
+/// The cubic `k` at `s` by Horner's rule, for `f32` and lanes alike.
+#[inline(always)]
+pub(crate) fn horner<T>(k: &[T; 4], s: T) -> T
+where
+    T: Copy + Add<Output = T> + Mul<Output = T>,
+{
+    ((k[3] * s + k[2]) * s + k[1]) * s + k[0]
+}
+
 /// A cubic `k[0] + k[1] s + k[2] s² + k[3] s³` in the voxel-local ray parameter `s`.
 #[derive(Clone, Copy, Debug)]
 pub struct Cubic(pub [f32; 4]);
@@ -48,43 +92,12 @@ impl Cubic {
     /// The trilinear field of `corners` (order 000, 100, 010, 110, 001, 101, 011, 111) along
     /// `p + s d`, with `p` in voxel-local coordinates.
     pub fn along(c: &[f32; 8], p: Vec3, d: Vec3) -> Cubic {
-        let a = c[0];
-        let b = c[1] - c[0];
-        let cc = c[2] - c[0];
-        let dd = c[4] - c[0];
-        let e = c[3] - c[2] - c[1] + c[0];
-        let f = c[5] - c[4] - c[1] + c[0];
-        let g = c[6] - c[4] - c[2] + c[0];
-        let h = c[7] - c[6] - c[5] - c[3] + c[1] + c[2] + c[4] - c[0];
-        let (pu, pv, pw) = (p.x, p.y, p.z);
-        let (du, dv, dw) = (d.x, d.y, d.z);
-        let k0 = a
-            + b * pu
-            + cc * pv
-            + dd * pw
-            + e * pu * pv
-            + f * pu * pw
-            + g * pv * pw
-            + h * pu * pv * pw;
-        let k1 = b * du
-            + cc * dv
-            + dd * dw
-            + e * (pu * dv + pv * du)
-            + f * (pu * dw + pw * du)
-            + g * (pv * dw + pw * dv)
-            + h * (pu * pv * dw + pu * pw * dv + pv * pw * du);
-        let k2 = e * du * dv
-            + f * du * dw
-            + g * dv * dw
-            + h * (pu * dv * dw + pv * du * dw + pw * du * dv);
-        let k3 = h * du * dv * dw;
-        Cubic([k0, k1, k2, k3])
+        Cubic(cubic_along(c, p.to_array(), d.to_array()))
     }
 
     #[inline]
     pub fn at(&self, s: f32) -> f32 {
-        let k = &self.0;
-        ((k[3] * s + k[2]) * s + k[1]) * s + k[0]
+        horner(&self.0, s)
     }
 
     /// The roots of the derivative strictly inside `(0, len)`, ascending.
