@@ -17,7 +17,7 @@ use isocast::ray::RayPacket;
 use isocast::sample::corners::Corners8;
 use isocast::sample::lanes::interpolate8;
 use isocast::sample::packet::first_hit_x8;
-use isocast::sample::{CellSampler, SampleSettings};
+use isocast::sample::{CellSampler, Refine, SampleSettings};
 use isocast::scene::BUILTIN;
 use isocast::simd::{F8, LANES};
 use isocast::trilinear::interpolate;
@@ -69,40 +69,46 @@ fn csg(c: &mut Criterion) {
     group.finish();
 }
 
-/// Eight rays through the default scene's busiest cell, default settings (10 samples, bisect).
+/// Eight rays through the default scene's busiest cell, scalar and on lanes, with bisection
+/// after 10 fixed samples and with the exact search.
 fn cell_sample(c: &mut Criterion) {
     let scene = support::scene("sphere-minus-cylinders");
     let iso = support::isosurface(&scene, &isocast::accel::kd::INFO);
     let fx = support::busiest_cell_rays(&iso, 3);
-    let settings = SampleSettings::default();
     let rays8 = RayPacket::new(&fx.rays);
     let (a, b) = (F8::from(fx.a), F8::from(fx.b));
     let mut group = c.benchmark_group("cell-sample");
-    group.bench_function("scalar", |bench| {
-        bench.iter(|| {
-            let smp = CellSampler::new(&iso.cells, fx.cell);
-            std::array::from_fn::<_, LANES, _>(|l| {
-                (fx.want & (1 << l) != 0)
-                    .then(|| smp.first_hit(black_box(&fx.rays[l]), fx.a[l], fx.b[l], &settings))
-                    .flatten()
+    for refine in [Refine::Bisect, Refine::Exact] {
+        let settings = SampleSettings {
+            samples: 10,
+            refine,
+        };
+        group.bench_function(format!("scalar/{}", refine.name()), |bench| {
+            bench.iter(|| {
+                let smp = CellSampler::new(&iso.cells, fx.cell);
+                std::array::from_fn::<_, LANES, _>(|l| {
+                    (fx.want & (1 << l) != 0)
+                        .then(|| smp.first_hit(black_box(&fx.rays[l]), fx.a[l], fx.b[l], &settings))
+                        .flatten()
+                })
             })
-        })
-    });
-    let mut room = Corners8::default();
-    group.bench_function("x8", |bench| {
-        bench.iter(|| {
-            first_hit_x8(
-                &iso.cells,
-                fx.cell,
-                black_box(&rays8),
-                a,
-                b,
-                fx.want,
-                &settings,
-                &mut room,
-            )
-        })
-    });
+        });
+        let mut room = Corners8::default();
+        group.bench_function(format!("x8/{}", refine.name()), |bench| {
+            bench.iter(|| {
+                first_hit_x8(
+                    &iso.cells,
+                    fx.cell,
+                    black_box(&rays8),
+                    a,
+                    b,
+                    fx.want,
+                    &settings,
+                    &mut room,
+                )
+            })
+        });
+    }
     group.finish();
 }
 

@@ -1156,9 +1156,12 @@ fn inside_camera(rng: &mut Rng) -> CameraSpec {
 
 #[test]
 fn packet_samplers_hand_over_the_renderers_gradients() {
-    // With the default settings the packet sampler keeps its cells' corners, so it grades
-    // most hits; each graded normal must be the one found from scratch.
-    let settings = SampleSettings::default();
+    // With the fixed samples the packet sampler keeps its cells' corners, so it grades most
+    // hits; each graded normal must be the one found from scratch.
+    let settings = SampleSettings {
+        samples: 10,
+        refine: Refine::Bisect,
+    };
     for b in BUILTIN {
         let scene = builtin(b.name);
         let iso = build_with(&scene, 4);

@@ -112,14 +112,14 @@ pub struct SampleSettings {
     pub refine: Refine,
 }
 
-/// The defaults come from the speed-against-accuracy front (docs/ACCURACY.md): bisection costs
-/// as much as the secant steps within measurement noise, and unlike them it is not slowed by
-/// the kinks CSG puts in the field, so its worst-case depth error is thousands of times smaller.
+/// The defaults come from the speed-against-accuracy front (docs/ACCURACY.md): `exact` misses
+/// nothing and renders about as fast as bisection after 10 fixed samples, which steps over
+/// what is thinner than a step. `samples` is what the fixed-step methods take when named.
 impl Default for SampleSettings {
     fn default() -> Self {
         SampleSettings {
             samples: 10,
-            refine: Refine::Bisect,
+            refine: Refine::Exact,
         }
     }
 }
