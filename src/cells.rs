@@ -20,12 +20,13 @@
 //!   voxel's corner ranges is not positive. The exact search steps over the others unread.
 //! - `interior`: one bit per grid cell, set where an unstored cell is wholly inside the solid,
 //!   so that an eye there knows it is inside.
-//! - `map`: cell coordinate → cell index, for neighbours (central differences across cells).
+//! - `map`: cell coordinate → cell index, for neighbours (central differences across cells,
+//!   node samples outside a cell's own block: `node_value`).
 //!
 //! Invariant: every slot of a cell is read by its program; every program is non-constant
 //! unless its cell is a solid boundary cell.
 
-use glam::{UVec3, Vec3};
+use glam::{IVec3, UVec3, Vec3};
 use rayon::prelude::*;
 use rustc_hash::FxHashMap;
 
@@ -295,6 +296,45 @@ impl CellGrid {
             + self.ops.len();
         let map = self.map.capacity() * (8 + 4 + 1);
         samples + records + map + (self.interior.len() + self.open.len()) * 8
+    }
+
+    /// The sample of field `field` at grid node `node`, from a stored cell whose block holds
+    /// that node and keeps that field, or `None` where no stored cell does (outside the grid,
+    /// in unstored cells, or where every cell around the node simplified the field away). A
+    /// node on a face, edge or corner between cells is in the blocks of each of them, all
+    /// sampled from the same node, so the answer depends on the node and field alone.
+    pub fn node_value(&self, field: u32, node: IVec3) -> Option<f32> {
+        if node.cmplt(IVec3::ZERO).any() || node.cmpge(self.grid.dims.as_ivec3()).any() {
+            return None;
+        }
+        let node = node.as_uvec3();
+        let size = self.grid.cell;
+        let home = (node / size).min(self.cells_per_axis - UVec3::ONE);
+        // The cell whose low corner is at or below the node, then those below it along each
+        // axis where the node lies on their shared face.
+        for below in 0..8u32 {
+            let mut c = home;
+            let mut holds = true;
+            for a in 0..3 {
+                if below >> a & 1 == 1 {
+                    holds &= home[a] > 0 && node[a] == home[a] * size;
+                    c[a] = c[a].wrapping_sub(1);
+                }
+            }
+            if !holds {
+                continue;
+            }
+            let Some(&cell) = self.map.get(&self.key(c)) else {
+                continue;
+            };
+            let Some(&slot) = self.cell_slots(cell).iter().find(|s| s.field == field) else {
+                continue;
+            };
+            let l = node - c * size;
+            let i = l.x as usize + self.side * (l.y as usize + self.side * l.z as usize);
+            return Some(self.block(slot)[i]);
+        }
+        None
     }
 
     /// The CSG value at grid point `p` in cell `cell` (clamped into the cell), with the

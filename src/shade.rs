@@ -5,10 +5,14 @@
 //! trilinear interpolant of the field that decides the CSG result at the hit (negated where
 //! the CSG negates it); `central` takes central differences of the interpolated CSG field,
 //! reaching into neighbour cells through the cell map; `central-cell` does the same with the
-//! points clamped into the hit's cell. A hit on a face of the grid box, where
-//! the solid is cut (SPEC 1), has that face's outward normal.
+//! points clamped into the hit's cell; `smooth` interpolates trilinearly, between the 8 nodes
+//! of the hit's voxel, node gradients of the deciding field taken by central differences of its
+//! node samples (Hansson-Söderlund, Evans and Akenine-Möller, "Ray Tracing of Signed Distance
+//! Function Grids", JCGT 2022), which makes it continuous across voxel faces where the other
+//! methods jump. A hit on a face of the grid box, where the solid is cut (SPEC 1), has that
+//! face's outward normal.
 
-use glam::{DVec3, Vec3};
+use glam::{DVec3, IVec3, Vec3};
 
 use crate::cells::CellGrid;
 use crate::csg::Op;
@@ -27,6 +31,7 @@ pub enum NormalMethod {
     Gradient,
     Central,
     CentralCell,
+    Smooth,
 }
 
 pub struct NormalInfo {
@@ -50,6 +55,11 @@ pub static NORMALS: &[NormalInfo] = &[
         method: NormalMethod::CentralCell,
         name: "central-cell",
         about: "central differences clamped inside the hit's cell (the thesis's; seams at cell borders)",
+    },
+    NormalInfo {
+        method: NormalMethod::Smooth,
+        name: "smooth",
+        about: "node gradients by central differences, interpolated trilinearly (no jumps at voxel faces)",
     },
 ];
 
@@ -89,6 +99,7 @@ pub fn normal(
         NormalMethod::CentralCell => {
             central(cells, hit.cell, p, |cells, home, p| cells.eval(home, p).0)
         }
+        NormalMethod::Smooth => smooth(cells, hit.cell, p),
     };
     let frame = &cells.grid.frame;
     let g = frame.gradient_to_world(grad_grid);
@@ -213,6 +224,62 @@ fn central(
         g[a] = (value(cells, cell, p + e) - value(cells, cell, p - e)) / (2.0 * CENTRAL_STEP);
     }
     g
+}
+
+/// The `smooth` gradient at grid point `p` of cell `cell`, in grid units: the deciding field's
+/// gradient at each node of the voxel holding `p`, by central differences of the node samples,
+/// interpolated trilinearly (negated where the CSG negates the field).
+///
+/// A node's difference along an axis is one-sided where the node beyond it is not stored:
+/// past the grid box, in an unstored cell, or in cells whose program dropped the field
+/// (`CellGrid::node_value`). The other node of the voxel along that axis is always in the
+/// hit's cell, so every node has at least the one-sided difference. Each node gradient depends
+/// on the node and field alone, whichever cell asks, so the normal is continuous across voxel
+/// and cell faces wherever one field decides.
+fn smooth(cells: &CellGrid, cell: u32, p: Vec3) -> Vec3 {
+    let (_, decider) = cells.eval(cell, p);
+    let Some((slot, negated)) = decider else {
+        return Vec3::ZERO;
+    };
+    let c = cell as usize;
+    let slot = cells.cell_slots(cell)[slot as usize];
+    let block = cells.block(slot);
+    let side = cells.side;
+    let ext = (cells.hi[c] - cells.lo[c]).as_uvec3();
+    let local = (p - cells.lo[c]).clamp(Vec3::ZERO, ext.as_vec3());
+    let (base, f) = trilinear::locate(local, ext, side);
+    // The voxel's low node, in the cell's own node coordinates.
+    let voxel = IVec3::new(
+        (base % side) as i32,
+        (base / side % side) as i32,
+        (base / (side * side)) as i32,
+    );
+    let (lo, ext) = (cells.lo[c].as_ivec3(), ext.as_ivec3());
+    let own = |n: IVec3| block[n.x as usize + side * (n.y as usize + side * n.z as usize)];
+    let value = |n: IVec3| {
+        if n.cmpge(IVec3::ZERO).all() && n.cmple(ext).all() {
+            Some(own(n))
+        } else {
+            cells.node_value(slot.field, lo + n)
+        }
+    };
+    // Per axis, the 8 corners' gradient component, in `trilinear::corners` order.
+    let mut g = [[0.0f32; 8]; 3];
+    for k in 0..8 {
+        let n = voxel + IVec3::new(k & 1, k >> 1 & 1, k >> 2 & 1);
+        let here = own(n);
+        for (a, ga) in g.iter_mut().enumerate() {
+            let e = IVec3::AXES[a];
+            ga[k as usize] = match (value(n - e), value(n + e)) {
+                (Some(below), Some(above)) => (above - below) * 0.5,
+                (None, Some(above)) => above - here,
+                (Some(below), None) => here - below,
+                (None, None) => 0.0,
+            };
+        }
+    }
+    let grad = Vec3::from_array(g.map(|ga| trilinear::interpolate(&ga, f)));
+    if negated { -grad } else { grad }
 }
 
 /// Phong with distance attenuation relative to each light's distance to the scene centre.
@@ -549,6 +616,63 @@ mod tests {
             }
         }
         assert!(checked > 1000, "{checked} points");
+    }
+
+    #[test]
+    fn smooth_gradient_is_exact_on_a_linear_field() {
+        // The plane's distance is linear, so central and one-sided node differences alike are
+        // its gradient, and so is their interpolation: at cell borders, grid box faces and
+        // unstored neighbours too.
+        use crate::scene::{LoadLimits, Scene};
+        let scene = Scene::load("diagonal", &LoadLimits::default()).expect("built-in scene");
+        let cells = CellGrid::build(&scene);
+        let want = Vec3::ONE / 3f32.sqrt();
+        let mut checked = 0;
+        // Solid boundary cells have no field and no gradient.
+        for cell in (0..cells.len() as u32).filter(|&c| !cells.program(c).is_empty()) {
+            let c = cell as usize;
+            for k in 0..27u32 {
+                let w = Vec3::new((k % 3) as f32, (k / 3 % 3) as f32, (k / 9) as f32) * 0.5;
+                let p = cells.lo[c] + (cells.hi[c] - cells.lo[c]) * w;
+                checked += 1;
+                let g = smooth(&cells, cell, p);
+                assert!((g - want).length() < 1e-5, "cell {cell} at {p}: {g}");
+            }
+        }
+        assert!(checked > 1000, "{checked} points");
+    }
+
+    #[test]
+    fn node_values_match_every_block_that_holds_the_node() {
+        use crate::scene::{BUILTIN, LoadLimits, Scene};
+        for b in BUILTIN {
+            let scene = Scene::load(b.name, &LoadLimits::default()).expect("built-in scenes load");
+            let cells = CellGrid::build(&scene);
+            for cell in (0..cells.len() as u32).step_by(5) {
+                let c = cell as usize;
+                let (lo, ext) = (
+                    cells.lo[c].as_ivec3(),
+                    (cells.hi[c] - cells.lo[c]).as_ivec3(),
+                );
+                for &slot in cells.cell_slots(cell) {
+                    let block = cells.block(slot);
+                    for n in [IVec3::ZERO, ext, IVec3::new(ext.x, 0, ext.z), ext / 2] {
+                        let i =
+                            n.x as usize + cells.side * (n.y as usize + cells.side * n.z as usize);
+                        let got = cells.node_value(slot.field, lo + n);
+                        assert_eq!(
+                            got.map(f32::to_bits),
+                            Some(block[i].to_bits()),
+                            "{}",
+                            b.name
+                        );
+                    }
+                }
+            }
+            let outside = cells.grid.dims.as_ivec3();
+            assert_eq!(cells.node_value(0, outside), None);
+            assert_eq!(cells.node_value(0, IVec3::new(-1, 0, 0)), None);
+        }
     }
 
     #[test]

@@ -237,6 +237,7 @@ fn listing_commands_work() {
         ("traversal", "hybrid"),
         ("refine", "exact"),
         ("normal-method", "gradient"),
+        ("normal-method", "smooth"),
     ] {
         assert!(pairs.contains(&want), "variants lists {want:?}: {s}");
     }
