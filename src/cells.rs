@@ -253,6 +253,14 @@ impl CellGrid {
         )
     }
 
+    /// The stored cell at cell coordinate `c`, if `c` is in the grid and that cell is stored.
+    pub fn stored(&self, c: IVec3) -> Option<u32> {
+        let inside = c.cmpge(IVec3::ZERO).all() && c.cmplt(self.cells_per_axis.as_ivec3()).all();
+        inside
+            .then(|| self.map.get(&self.key(c.as_uvec3())).copied())
+            .flatten()
+    }
+
     /// Whether grid point `p` lies in an unstored cell that is wholly inside the solid.
     pub fn in_interior(&self, p: Vec3) -> bool {
         self.coord_of(p).is_some_and(|c| {
@@ -313,24 +321,21 @@ impl CellGrid {
         // The cell whose low corner is at or below the node, then those below it along each
         // axis where the node lies on their shared face.
         for below in 0..8u32 {
-            let mut c = home;
+            let mut c = home.as_ivec3();
             let mut holds = true;
             for a in 0..3 {
                 if below >> a & 1 == 1 {
-                    holds &= home[a] > 0 && node[a] == home[a] * size;
-                    c[a] = c[a].wrapping_sub(1);
+                    holds &= node[a] == home[a] * size;
+                    c[a] -= 1;
                 }
             }
-            if !holds {
-                continue;
-            }
-            let Some(&cell) = self.map.get(&self.key(c)) else {
+            let Some(cell) = holds.then(|| self.stored(c)).flatten() else {
                 continue;
             };
             let Some(&slot) = self.cell_slots(cell).iter().find(|s| s.field == field) else {
                 continue;
             };
-            let l = node - c * size;
+            let l = node - c.as_uvec3() * size;
             let i = l.x as usize + self.side * (l.y as usize + self.side * l.z as usize);
             return Some(self.block(slot)[i]);
         }

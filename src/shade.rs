@@ -237,44 +237,66 @@ fn central(
 /// on the node and field alone, whichever cell asks, so the normal is continuous across voxel
 /// and cell faces wherever one field decides.
 fn smooth(cells: &CellGrid, cell: u32, p: Vec3) -> Vec3 {
-    let (_, decider) = cells.eval(cell, p);
-    let Some((slot, negated)) = decider else {
-        return Vec3::ZERO;
+    let (slot, negated) = match cells.program(cell) {
+        // One field decides alone (the most common cell): no program to run.
+        [Op(0)] => (0, false),
+        _ => match cells.eval(cell, p).1 {
+            Some(decider) => decider,
+            None => return Vec3::ZERO,
+        },
     };
     let c = cell as usize;
     let slot = cells.cell_slots(cell)[slot as usize];
-    let block = cells.block(slot);
     let side = cells.side;
     let ext = (cells.hi[c] - cells.lo[c]).as_uvec3();
     let local = (p - cells.lo[c]).clamp(Vec3::ZERO, ext.as_vec3());
     let (base, f) = trilinear::locate(local, ext, side);
-    // The voxel's low node, in the cell's own node coordinates.
-    let voxel = IVec3::new(
-        (base % side) as i32,
-        (base / side % side) as i32,
-        (base / (side * side)) as i32,
-    );
-    let (lo, ext) = (cells.lo[c].as_ivec3(), ext.as_ivec3());
-    let own = |n: IVec3| block[n.x as usize + side * (n.y as usize + side * n.z as usize)];
-    let value = |n: IVec3| {
-        if n.cmpge(IVec3::ZERO).all() && n.cmple(ext).all() {
-            Some(own(n))
-        } else {
-            cells.node_value(slot.field, lo + n)
+    let block = cells.block(slot);
+    let corner = trilinear::corners(block, base, side);
+    // The voxel's low node, in the cell's own node coordinates (as `locate` finds it).
+    let voxel = (local - f).as_ivec3();
+    let at = |n: IVec3| n.x as usize + side * (n.y as usize + side * n.z as usize);
+    let offset = |k: usize| IVec3::new(k as i32 & 1, k as i32 >> 1 & 1, k as i32 >> 2 & 1);
+    // Per axis and corner, the node one step past the voxel from that corner: 4 nodes on each
+    // of the voxel's 6 sides. A side's nodes are in the hit cell's block, or all in the
+    // neighbour cell across that face (found once), or else wherever a stored cell has them.
+    let mut beyond = [[None::<f32>; 8]; 3];
+    for (a, nodes) in beyond.iter_mut().enumerate() {
+        for up in [false, true] {
+            let e = if up { IVec3::AXES[a] } else { -IVec3::AXES[a] };
+            let face = (0..8).filter(|&k| (k >> a & 1 == 1) == up);
+            if (0..=ext[a] as i32).contains(&(voxel[a] + if up { 2 } else { -1 })) {
+                for k in face {
+                    nodes[k] = Some(block[at(voxel + offset(k) + e)]);
+                }
+                continue;
+            }
+            let across = cells.stored(cells.coord[c].as_ivec3() + e).and_then(|n| {
+                let s = *cells.cell_slots(n).iter().find(|s| s.field == slot.field)?;
+                Some(cells.block(s))
+            });
+            // The neighbour's block starts `cell` nodes along `e` from this one's.
+            let shift = e * cells.grid.cell as i32;
+            for k in face {
+                let n = voxel + offset(k) + e;
+                nodes[k] = match across {
+                    Some(b) => Some(b[at(n - shift)]),
+                    None => cells.node_value(slot.field, cells.lo[c].as_ivec3() + n),
+                };
+            }
         }
-    };
-    // Per axis, the 8 corners' gradient component, in `trilinear::corners` order.
+    }
+    // Per axis, the 8 corners' gradient component, in `trilinear::corners` order: central
+    // where the node beyond is stored, one-sided over the voxel's own edge where it is not.
     let mut g = [[0.0f32; 8]; 3];
-    for k in 0..8 {
-        let n = voxel + IVec3::new(k & 1, k >> 1 & 1, k >> 2 & 1);
-        let here = own(n);
-        for (a, ga) in g.iter_mut().enumerate() {
-            let e = IVec3::AXES[a];
-            ga[k as usize] = match (value(n - e), value(n + e)) {
-                (Some(below), Some(above)) => (above - below) * 0.5,
-                (None, Some(above)) => above - here,
-                (Some(below), None) => here - below,
-                (None, None) => 0.0,
+    for (a, ga) in g.iter_mut().enumerate() {
+        for k in 0..8 {
+            let (here, other) = (corner[k], corner[k ^ 1 << a]);
+            ga[k] = match (k >> a & 1 == 1, beyond[a][k]) {
+                (false, Some(below)) => (other - below) * 0.5,
+                (false, None) => other - here,
+                (true, Some(above)) => (above - other) * 0.5,
+                (true, None) => here - other,
             };
         }
     }
@@ -640,6 +662,63 @@ mod tests {
             }
         }
         assert!(checked > 1000, "{checked} points");
+    }
+
+    /// [`smooth`] node by node, every neighbour through `CellGrid::node_value`: the plain
+    /// version the face-at-a-time one must equal.
+    fn smooth_plain(cells: &CellGrid, cell: u32, p: Vec3) -> Vec3 {
+        let Some((slot, negated)) = cells.eval(cell, p).1 else {
+            return Vec3::ZERO;
+        };
+        let c = cell as usize;
+        let field = cells.cell_slots(cell)[slot as usize].field;
+        let ext = cells.hi[c] - cells.lo[c];
+        let local = (p - cells.lo[c]).clamp(Vec3::ZERO, ext);
+        let voxel = local.floor().max(Vec3::ZERO).min(ext - 1.0);
+        let f = local - voxel;
+        let value = |n: IVec3| cells.node_value(field, n);
+        let mut g = [[0.0f32; 8]; 3];
+        for k in 0..8 {
+            let n = (cells.lo[c] + voxel).as_ivec3() + IVec3::new(k & 1, k >> 1 & 1, k >> 2 & 1);
+            let here = value(n).expect("the voxel's nodes are in its cell");
+            for (a, ga) in g.iter_mut().enumerate() {
+                let e = IVec3::AXES[a];
+                ga[k as usize] = match (value(n - e), value(n + e)) {
+                    (Some(below), Some(above)) => (above - below) * 0.5,
+                    (None, Some(above)) => above - here,
+                    (Some(below), None) => here - below,
+                    (None, None) => panic!("the voxel's other node along an axis is stored"),
+                };
+            }
+        }
+        let grad = Vec3::from_array(g.map(|ga| trilinear::interpolate(&ga, f)));
+        if negated { -grad } else { grad }
+    }
+
+    #[test]
+    fn smooth_matches_the_plain_node_by_node_version() {
+        use crate::scene::{BUILTIN, LoadLimits, Scene};
+        let mut checked = 0;
+        for b in BUILTIN {
+            let scene = Scene::load(b.name, &LoadLimits::default()).expect("built-in scenes load");
+            let cells = CellGrid::build(&scene);
+            for cell in 0..cells.len() as u32 {
+                let c = cell as usize;
+                for k in 0..64u32 {
+                    // Voxel corners and middles all over the cell, borders and box faces too.
+                    let w = Vec3::new((k % 4) as f32, (k / 4 % 4) as f32, (k / 16) as f32) / 3.0;
+                    let p = cells.lo[c] + (cells.hi[c] - cells.lo[c]) * w + 0.37 * (k % 2) as f32;
+                    let (a, b) = (smooth(&cells, cell, p), smooth_plain(&cells, cell, p));
+                    assert_eq!(
+                        a.to_array().map(f32::to_bits),
+                        b.to_array().map(f32::to_bits),
+                        "cell {cell} at {p}"
+                    );
+                    checked += 1;
+                }
+            }
+        }
+        assert!(checked > 10_000, "{checked} points");
     }
 
     #[test]
