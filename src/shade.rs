@@ -256,18 +256,19 @@ fn smooth(cells: &CellGrid, cell: u32, p: Vec3) -> Vec3 {
     // The voxel's low node, in the cell's own node coordinates (as `locate` finds it).
     let voxel = (local - f).as_ivec3();
     let at = |n: IVec3| n.x as usize + side * (n.y as usize + side * n.z as usize);
-    let offset = |k: usize| IVec3::new(k as i32 & 1, k as i32 >> 1 & 1, k as i32 >> 2 & 1);
-    // Per axis and corner, the node one step past the voxel from that corner: 4 nodes on each
-    // of the voxel's 6 sides. A side's nodes are in the hit cell's block, or all in the
-    // neighbour cell across that face (found once), or else wherever a stored cell has them.
-    let mut beyond = [[None::<f32>; 8]; 3];
-    for (a, nodes) in beyond.iter_mut().enumerate() {
+    // Per axis and corner, the node one step past the voxel from that corner (4 nodes on each
+    // of the voxel's 6 sides), and whether it is stored. A side's nodes are in the hit cell's
+    // block, or all in the neighbour cell across that face (found once), or else wherever a
+    // stored cell has them.
+    let mut beyond = [[0.0f32; 8]; 3];
+    let mut stored = [[true; 8]; 3];
+    for a in 0..3 {
         for up in [false, true] {
             let e = if up { IVec3::AXES[a] } else { -IVec3::AXES[a] };
-            let face = (0..8).filter(|&k| (k >> a & 1 == 1) == up);
+            let face = FACE_CORNERS[a][up as usize];
             if (0..=ext[a] as i32).contains(&(voxel[a] + if up { 2 } else { -1 })) {
                 for k in face {
-                    nodes[k] = Some(block[at(voxel + offset(k) + e)]);
+                    beyond[a][k] = block[at(voxel + CORNER_OFFSET[k] + e)];
                 }
                 continue;
             }
@@ -278,11 +279,12 @@ fn smooth(cells: &CellGrid, cell: u32, p: Vec3) -> Vec3 {
             // The neighbour's block starts `cell` nodes along `e` from this one's.
             let shift = e * cells.grid.cell as i32;
             for k in face {
-                let n = voxel + offset(k) + e;
-                nodes[k] = match across {
+                let n = voxel + CORNER_OFFSET[k] + e;
+                let v = match across {
                     Some(b) => Some(b[at(n - shift)]),
                     None => cells.node_value(slot.field, cells.lo[c].as_ivec3() + n),
                 };
+                (beyond[a][k], stored[a][k]) = (v.unwrap_or(0.0), v.is_some());
             }
         }
     }
@@ -290,19 +292,39 @@ fn smooth(cells: &CellGrid, cell: u32, p: Vec3) -> Vec3 {
     // where the node beyond is stored, one-sided over the voxel's own edge where it is not.
     let mut g = [[0.0f32; 8]; 3];
     for (a, ga) in g.iter_mut().enumerate() {
-        for k in 0..8 {
-            let (here, other) = (corner[k], corner[k ^ 1 << a]);
-            ga[k] = match (k >> a & 1 == 1, beyond[a][k]) {
-                (false, Some(below)) => (other - below) * 0.5,
-                (false, None) => other - here,
-                (true, Some(above)) => (above - other) * 0.5,
-                (true, None) => here - other,
+        for (k, gk) in ga.iter_mut().enumerate() {
+            let (here, other, past) = (corner[k], corner[k ^ 1 << a], beyond[a][k]);
+            let up = k >> a & 1 == 1;
+            *gk = match (up, stored[a][k]) {
+                (false, true) => (other - past) * 0.5,
+                (false, false) => other - here,
+                (true, true) => (past - other) * 0.5,
+                (true, false) => here - other,
             };
         }
     }
     let grad = Vec3::from_array(g.map(|ga| trilinear::interpolate(&ga, f)));
     if negated { -grad } else { grad }
 }
+
+/// Corner `k` of a voxel (`trilinear::corners` order) is this far from its low node.
+const CORNER_OFFSET: [IVec3; 8] = [
+    IVec3::new(0, 0, 0),
+    IVec3::new(1, 0, 0),
+    IVec3::new(0, 1, 0),
+    IVec3::new(1, 1, 0),
+    IVec3::new(0, 0, 1),
+    IVec3::new(1, 0, 1),
+    IVec3::new(0, 1, 1),
+    IVec3::new(1, 1, 1),
+];
+
+/// Per axis, the voxel's corners on its low side (`[a][0]`) and on its high side (`[a][1]`).
+const FACE_CORNERS: [[[usize; 4]; 2]; 3] = [
+    [[0, 2, 4, 6], [1, 3, 5, 7]],
+    [[0, 1, 4, 5], [2, 3, 6, 7]],
+    [[0, 1, 2, 3], [4, 5, 6, 7]],
+];
 
 /// Phong with distance attenuation relative to each light's distance to the scene centre.
 pub struct Phong<'a> {
