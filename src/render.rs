@@ -24,7 +24,9 @@ use crate::ray::packet::{PrimaryRays, clip_box8, non_empty};
 use crate::ray::{Camera, GridRay, Hit, Ray, RayPacket, clip_box};
 use crate::sample::SampleSettings;
 use crate::scene::{Light, Material};
-use crate::shade::{NormalMethod, Phong, gradient_normals8, normal, to_srgb8, to_srgb8_x8};
+use crate::shade::{
+    NormalMethod, Phong, gradient_normals8, normal, smooth_normals8, to_srgb8, to_srgb8_x8,
+};
 use crate::simd::{F8, LANES, arr, splat};
 use crate::stats::Counters;
 use crate::traverse::TraversalInfo;
@@ -252,9 +254,10 @@ impl<'a> Renderer<'a> {
                 (t[l], cell[l], lanes) = (hit.t, hit.cell, lanes | 1 << l);
             }
         }
-        // Gradient normals on lanes; box faces and what the lanes leave go one by one.
-        let (lane_normals, done) = if self.opts.normals == NormalMethod::Gradient {
-            gradient_normals8(
+        // Gradient and smooth normals on lanes; box faces and what the lanes leave go one by
+        // one.
+        let (lane_normals, done) = match self.opts.normals {
+            NormalMethod::Gradient => gradient_normals8(
                 &self.iso.cells,
                 &p,
                 &t,
@@ -262,9 +265,9 @@ impl<'a> Renderer<'a> {
                 lanes,
                 &mut scratch.corners,
                 (found.grad, found.graded),
-            )
-        } else {
-            ([splat(0.0); 3], 0)
+            ),
+            NormalMethod::Smooth => smooth_normals8(&self.iso.cells, &p, &t, &cell, lanes),
+            _ => ([splat(0.0); 3], 0),
         };
         out.normal = lane_normals.map(arr);
         for (l, &face) in faces.iter().enumerate() {

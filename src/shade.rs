@@ -18,7 +18,7 @@ use crate::cells::CellGrid;
 use crate::csg::Op;
 use crate::ray::{GridRay, Hit, RayPacket};
 use crate::sample::corners::Corners8;
-use crate::sample::lanes::cell_gradient8;
+use crate::sample::lanes::{cell_gradient8, interpolate8};
 use crate::scene::{Light, Material};
 use crate::simd::{
     F8, LANES, arr, binned_code, binned_codes, bits, eq, finite, le, lt, mask, select, splat,
@@ -176,6 +176,12 @@ pub fn gradient_normals8(
         }
         done |= here;
     }
+    unit_world8(cells, g, done)
+}
+
+/// Lane gradients `g` in grid units to world unit normals, as [`normal`] scales them: the
+/// lanes of `done` with a gradient of finite non-zero length are returned as done.
+fn unit_world8(cells: &CellGrid, g: [F8; 3], done: u32) -> ([F8; 3], u32) {
     // In world units, then unit length where there is a gradient.
     let g = cells.grid.frame.gradient_to_world8(g);
     let len = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
@@ -237,13 +243,102 @@ fn central(
 /// on the node and field alone, whichever cell asks, so the normal is continuous across voxel
 /// and cell faces wherever one field decides.
 fn smooth(cells: &CellGrid, cell: u32, p: Vec3) -> Vec3 {
+    let Some(s) = smooth_stencil(cells, cell, p) else {
+        return Vec3::ZERO;
+    };
+    // Per axis, the 8 corners' gradient component, in `trilinear::corners` order: central
+    // where the node beyond is stored, one-sided over the voxel's own edge where it is not.
+    let mut g = [[0.0f32; 8]; 3];
+    for (a, ga) in g.iter_mut().enumerate() {
+        for (k, gk) in ga.iter_mut().enumerate() {
+            let (here, other, past) = (s.corner[k], s.corner[k ^ 1 << a], s.beyond[a][k]);
+            let up = k >> a & 1 == 1;
+            *gk = match (up, s.stored[a][k]) {
+                (false, true) => (other - past) * 0.5,
+                (false, false) => other - here,
+                (true, true) => (past - other) * 0.5,
+                (true, false) => here - other,
+            };
+        }
+    }
+    let grad = Vec3::from_array(g.map(|ga| trilinear::interpolate(&ga, s.f)));
+    if s.negated { -grad } else { grad }
+}
+
+/// The lane twin of [`normal`] with the smooth method, bit for bit: lane `l` of `lanes` hit
+/// cell `cell[l]` at `t[l]` (not on a face of the grid box). Each lane's nodes are gathered as
+/// the scalar version gathers them (they may come from any neighbour cell); the differences,
+/// the interpolation and the scaling run on lanes. Returns the normals and the lanes done; the
+/// others (a solid cell, or no gradient) are left to [`normal`].
+pub fn smooth_normals8(
+    cells: &CellGrid,
+    rays: &RayPacket,
+    t: &[f32; LANES],
+    cell: &[u32; LANES],
+    lanes: u32,
+) -> ([F8; 3], u32) {
+    let mut corner = [[0.0f32; LANES]; 8];
+    let mut beyond = [[[0.0f32; LANES]; 8]; 3];
+    let mut stored = [[0u32; 8]; 3];
+    let mut f = [[0.0f32; LANES]; 3];
+    let (mut negated, mut done) = (0u32, 0u32);
+    let mut rest = lanes;
+    while rest != 0 {
+        let l = rest.trailing_zeros() as usize;
+        rest &= rest - 1;
+        let ray = rays.lane(l);
+        let Some(s) = smooth_stencil(cells, cell[l], ray.origin + ray.dir * t[l]) else {
+            continue;
+        };
+        for k in 0..8 {
+            corner[k][l] = s.corner[k];
+            for a in 0..3 {
+                beyond[a][k][l] = s.beyond[a][k];
+                stored[a][k] |= (s.stored[a][k] as u32) << l;
+            }
+        }
+        for (fa, sf) in f.iter_mut().zip(s.f.to_array()) {
+            fa[l] = sf;
+        }
+        negated |= (s.negated as u32) << l;
+        done |= 1 << l;
+    }
+    let corner = corner.map(F8::from);
+    let f = f.map(F8::from);
+    let half = splat(0.5);
+    let g: [F8; 3] = std::array::from_fn(|a| {
+        let ga: [F8; 8] = std::array::from_fn(|k| {
+            let (here, other, past) = (corner[k], corner[k ^ 1 << a], F8::from(beyond[a][k]));
+            let (central, one_sided) = if k >> a & 1 == 1 {
+                ((past - other) * half, here - other)
+            } else {
+                ((other - past) * half, other - here)
+            };
+            select(mask(stored[a][k]), central, one_sided)
+        });
+        let d = interpolate8(&ga, f);
+        select(mask(negated), -d, d)
+    });
+    unit_world8(cells, g, done)
+}
+
+/// What [`smooth`] reads at a hit: the 8 corners of the deciding field's voxel, the node past
+/// each corner along each axis and whether it is stored, the fractions in the voxel, and
+/// whether the CSG negates the field.
+struct Stencil {
+    corner: [f32; 8],
+    beyond: [[f32; 8]; 3],
+    stored: [[bool; 8]; 3],
+    f: Vec3,
+    negated: bool,
+}
+
+/// The nodes [`smooth`] reads at grid point `p` of cell `cell`; `None` in a solid cell.
+fn smooth_stencil(cells: &CellGrid, cell: u32, p: Vec3) -> Option<Stencil> {
     let (slot, negated) = match cells.program(cell) {
         // One field decides alone (the most common cell): no program to run.
         [Op(0)] => (0, false),
-        _ => match cells.eval(cell, p).1 {
-            Some(decider) => decider,
-            None => return Vec3::ZERO,
-        },
+        _ => cells.eval(cell, p).1?,
     };
     let c = cell as usize;
     let slot = cells.cell_slots(cell)[slot as usize];
@@ -277,34 +372,28 @@ fn smooth(cells: &CellGrid, cell: u32, p: Vec3) -> Vec3 {
                 Some(cells.block(s))
             });
             // The neighbour's block starts `cell` nodes along `e` from this one's.
-            let shift = e * cells.grid.cell as i32;
+            let size = cells.grid.cell as i32;
             for k in face {
                 let n = voxel + CORNER_OFFSET[k] + e;
+                // Without the neighbour, only a node on an edge of it (or any node, with cells
+                // one voxel wide) can be in another cell's block.
+                let inner = |b: usize| b == a || (0 < n[b] && n[b] < ext[b] as i32);
                 let v = match across {
-                    Some(b) => Some(b[at(n - shift)]),
+                    Some(b) => Some(b[at(n - e * size)]),
+                    None if size > 1 && (0..3).all(inner) => None,
                     None => cells.node_value(slot.field, cells.lo[c].as_ivec3() + n),
                 };
                 (beyond[a][k], stored[a][k]) = (v.unwrap_or(0.0), v.is_some());
             }
         }
     }
-    // Per axis, the 8 corners' gradient component, in `trilinear::corners` order: central
-    // where the node beyond is stored, one-sided over the voxel's own edge where it is not.
-    let mut g = [[0.0f32; 8]; 3];
-    for (a, ga) in g.iter_mut().enumerate() {
-        for (k, gk) in ga.iter_mut().enumerate() {
-            let (here, other, past) = (corner[k], corner[k ^ 1 << a], beyond[a][k]);
-            let up = k >> a & 1 == 1;
-            *gk = match (up, stored[a][k]) {
-                (false, true) => (other - past) * 0.5,
-                (false, false) => other - here,
-                (true, true) => (past - other) * 0.5,
-                (true, false) => here - other,
-            };
-        }
-    }
-    let grad = Vec3::from_array(g.map(|ga| trilinear::interpolate(&ga, f)));
-    if negated { -grad } else { grad }
+    Some(Stencil {
+        corner,
+        beyond,
+        stored,
+        f,
+        negated,
+    })
 }
 
 /// Corner `k` of a voxel (`trilinear::corners` order) is this far from its low node.

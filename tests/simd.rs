@@ -6,8 +6,8 @@
 //! are named where they are allowed.
 //!
 //! Kernels: `interpolate8` / `trilinear::interpolate`, `gradient8` / `trilinear::gradient`,
-//! `run8` / `csg::run_value`, `decider8` / `csg::run`, `shade::gradient_normals8` /
-//! `shade::normal`,
+//! `run8` / `csg::run_value`, `decider8` / `csg::run`, `shade::gradient_normals8` and
+//! `shade::smooth_normals8` / `shade::normal`,
 //! `simd::inverse` / `1.0 / x`, `simd::gather_corners` / `trilinear::corners`,
 //! `ray::packet::clip_box8` / `ray::clip_box`, `first_hit_x8` / `CellSampler::first_hit`, and
 //! the packet walks `kd-packet` and `kd-hybrid` / the single-ray `kd`, through
@@ -29,7 +29,7 @@ use isocast::sample::lanes::{gradient8, interpolate8};
 use isocast::sample::packet::first_hit_x8;
 use isocast::sample::{CellSampler, Refine, SampleSettings};
 use isocast::scene::{BUILTIN, CameraSpec, Scene};
-use isocast::shade::gradient_normals8;
+use isocast::shade::{NormalMethod, gradient_normals8, smooth_normals8};
 use isocast::simd::{F8, LANES, arr, gather_corners, inverse};
 use isocast::traverse;
 use isocast::trilinear::{corners, gradient, interpolate};
@@ -1495,8 +1495,15 @@ fn packets_lying_in_split_planes_with_negative_zero_match_single_rays() {
 
 /// Packets whose lanes hit points of one to three cells (near and on their faces, edges and
 /// corners, where the clamp and the voxel search have their edge cases), compared lane by
-/// lane with the scalar normal. Returns how many lanes the lanes' version took.
-fn check_normals(label: &str, iso: &Isosurface, rng: &mut Rng, cells: &[u32]) -> usize {
+/// lane with the scalar normal of `method` (gradient or smooth). Returns how many lanes the
+/// lanes' version took.
+fn check_normals(
+    label: &str,
+    iso: &Isosurface,
+    rng: &mut Rng,
+    cells: &[u32],
+    method: NormalMethod,
+) -> usize {
     let mut taken = 0;
     let mut room = Corners8::default();
     for round in 0..cells.len() * 6 {
@@ -1524,15 +1531,20 @@ fn check_normals(label: &str, iso: &Isosurface, rng: &mut Rng, cells: &[u32]) ->
             GridRay { origin, dir }
         });
         let lanes_wanted = (rng.below(255) + 1) as u32;
-        let (normals, done) = gradient_normals8(
-            &iso.cells,
-            &RayPacket::new(&rays),
-            &t,
-            &cell,
-            lanes_wanted,
-            &mut room,
-            ([F8::splat(0.0); 3], 0),
-        );
+        let packet = RayPacket::new(&rays);
+        let (normals, done) = match method {
+            NormalMethod::Gradient => gradient_normals8(
+                &iso.cells,
+                &packet,
+                &t,
+                &cell,
+                lanes_wanted,
+                &mut room,
+                ([F8::splat(0.0); 3], 0),
+            ),
+            NormalMethod::Smooth => smooth_normals8(&iso.cells, &packet, &t, &cell, lanes_wanted),
+            _ => unreachable!("no lane twin"),
+        };
         assert_eq!(
             done & !lanes_wanted,
             0,
@@ -1548,13 +1560,7 @@ fn check_normals(label: &str, iso: &Isosurface, rng: &mut Rng, cells: &[u32]) ->
                 cell: cell[l],
                 entered_inside: false,
             };
-            let want = isocast::shade::normal(
-                &iso.cells,
-                &hit,
-                &rays[l],
-                None,
-                isocast::shade::NormalMethod::Gradient,
-            );
+            let want = isocast::shade::normal(&iso.cells, &hit, &rays[l], None, method);
             if done & (1 << l) == 0 {
                 // Left to the scalar normal: a cell of many fields, a solid cell, or no
                 // gradient there (the normal then faces the viewer).
@@ -1583,13 +1589,12 @@ fn check_normals(label: &str, iso: &Isosurface, rng: &mut Rng, cells: &[u32]) ->
     taken
 }
 
-#[test]
-fn gradient_normals8_match_normal() {
-    let mut rng = Rng::new(0x40a1);
+fn lane_normals_match_normal(method: NormalMethod, seed: u64) {
+    let mut rng = Rng::new(seed);
     let mut taken = 0;
     for b in BUILTIN {
         let iso = build(&builtin(b.name));
-        taken += check_normals(b.name, &iso, &mut rng, &test_cells(&iso, 40));
+        taken += check_normals(b.name, &iso, &mut rng, &test_cells(&iso, 40), method);
     }
     for k in 0..6 {
         let scene = parse(&random_scene_toml(&mut rng));
@@ -1599,11 +1604,28 @@ fn gradient_normals8_match_normal() {
             &iso,
             &mut rng,
             &test_cells(&iso, 24),
+            method,
         );
     }
     let iso = build(&nine_spheres());
-    taken += check_normals("nine spheres", &iso, &mut rng, &test_cells(&iso, 24));
+    taken += check_normals(
+        "nine spheres",
+        &iso,
+        &mut rng,
+        &test_cells(&iso, 24),
+        method,
+    );
     assert!(taken > 5000, "{taken} lanes compared");
+}
+
+#[test]
+fn gradient_normals8_match_normal() {
+    lane_normals_match_normal(NormalMethod::Gradient, 0x40a1);
+}
+
+#[test]
+fn smooth_normals8_match_normal() {
+    lane_normals_match_normal(NormalMethod::Smooth, 0x5e07);
 }
 
 // ---------------------------------------------------------------------------------------------
