@@ -1,0 +1,85 @@
+#!/usr/bin/env python3
+"""Crops the same square out of two isocast PNG images, scales each crop up by a whole factor
+(nearest neighbour, so pixels stay pixels) and writes them side by side, with a 4-pixel gap,
+as one PNG. Python's standard library only.
+
+    scripts/side-by-side.py LEFT.png RIGHT.png X Y SIZE SCALE OUT.png
+
+X, Y: the crop's top-left pixel; SIZE: its side in pixels; SCALE: the factor.
+"""
+import struct
+import sys
+import zlib
+
+
+def read_png(path):
+    """The width, height and rows (bytes, RGB) of an 8-bit RGB PNG."""
+    data = open(path, "rb").read()
+    pos, idat, head = 8, b"", None
+    while pos < len(data):
+        n, kind = struct.unpack(">I4s", data[pos:pos + 8])
+        body = data[pos + 8:pos + 8 + n]
+        if kind == b"IHDR":
+            head = body
+        elif kind == b"IDAT":
+            idat += body
+        pos += 12 + n
+    w, h, depth, colour = struct.unpack(">IIBB", head[:10])
+    if (depth, colour) != (8, 2):
+        sys.exit(f"{path}: not an 8-bit RGB PNG")
+    raw, bpp, stride = zlib.decompress(idat), 3, 3 * w
+    prev, rows = bytearray(stride), []
+    for y in range(h):
+        f = raw[y * (stride + 1)]
+        line = bytearray(raw[y * (stride + 1) + 1:(y + 1) * (stride + 1)])
+        for i in range(stride):
+            a = line[i - bpp] if i >= bpp else 0
+            b, c = prev[i], prev[i - bpp] if i >= bpp else 0
+            if f == 1:
+                line[i] = (line[i] + a) & 255
+            elif f == 2:
+                line[i] = (line[i] + b) & 255
+            elif f == 3:
+                line[i] = (line[i] + (a + b) // 2) & 255
+            elif f == 4:
+                p = a + b - c
+                pa, pb, pc = abs(p - a), abs(p - b), abs(p - c)
+                line[i] = (line[i] + (a if pa <= pb and pa <= pc else b if pb <= pc else c)) & 255
+        rows.append(bytes(line))
+        prev = line
+    return w, h, rows
+
+
+def write_png(path, w, rows):
+    def chunk(kind, body):
+        return struct.pack(">I", len(body)) + kind + body + struct.pack(
+            ">I", zlib.crc32(kind + body) & 0xFFFFFFFF)
+    raw = b"".join(b"\0" + r for r in rows)
+    head = struct.pack(">IIBBBBB", w, len(rows), 8, 2, 0, 0, 0)
+    with open(path, "wb") as f:
+        f.write(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", head)
+                + chunk(b"IDAT", zlib.compress(raw, 9)) + chunk(b"IEND", b""))
+
+
+def main():
+    if len(sys.argv) != 8:
+        sys.exit(__doc__)
+    left, right, x, y, size, scale, out = sys.argv[1:]
+    x, y, size, scale = int(x), int(y), int(size), int(scale)
+    gap = bytes([255, 255, 255] * 4)
+    crops = []
+    for path in (left, right):
+        w, h, rows = read_png(path)
+        if x + size > w or y + size > h:
+            sys.exit(f"{path}: the crop leaves the {w}x{h} image")
+        crop = []
+        for r in rows[y:y + size]:
+            line = b"".join(r[3 * i:3 * i + 3] * scale for i in range(x, x + size))
+            crop.extend([line] * scale)
+        crops.append(crop)
+    rows = [a + gap + b for a, b in zip(*crops)]
+    write_png(out, 2 * size * scale + 4, rows)
+
+
+if __name__ == "__main__":
+    main()
