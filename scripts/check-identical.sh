@@ -51,42 +51,11 @@ render() { # binary dir scene name options...
     --normals "$dir/$base.$name.normals.pfm" >/dev/null
 }
 
-# Whether two 8-bit RGB PNGs hold the same pixels (Python's standard library only: inflate the
-# image data and undo each row's filter).
+# Whether two 8-bit RGB PNGs hold the same pixels (scripts/pngread.py, Python's standard
+# library only).
 same_pixels() {
-  python3 - "$1" "$2" <<'PY'
-import struct, sys, zlib
-def pixels(path):
-    data = open(path, "rb").read()
-    pos, idat, head = 8, b"", None
-    while pos < len(data):
-        n, kind = struct.unpack(">I4s", data[pos:pos + 8])
-        body = data[pos + 8:pos + 8 + n]
-        if kind == b"IHDR":
-            head = body
-        elif kind == b"IDAT":
-            idat += body
-        pos += 12 + n
-    w, h = struct.unpack(">II", head[:8])
-    raw, bpp, stride = zlib.decompress(idat), 3, 3 * w
-    prev, rows = bytearray(stride), []
-    for y in range(h):
-        f, line = raw[y * (stride + 1)], bytearray(raw[y * (stride + 1) + 1:(y + 1) * (stride + 1)])
-        for i in range(stride):
-            a = line[i - bpp] if i >= bpp else 0
-            b, c = prev[i], prev[i - bpp] if i >= bpp else 0
-            if f == 1: line[i] = (line[i] + a) & 255
-            elif f == 2: line[i] = (line[i] + b) & 255
-            elif f == 3: line[i] = (line[i] + (a + b) // 2) & 255
-            elif f == 4:
-                p = a + b - c
-                pa, pb, pc = abs(p - a), abs(p - b), abs(p - c)
-                line[i] = (line[i] + (a if pa <= pb and pa <= pc else b if pb <= pc else c)) & 255
-        rows.append(bytes(line))
-        prev = line
-    return head, rows
-sys.exit(0 if pixels(sys.argv[1]) == pixels(sys.argv[2]) else 1)
-PY
+  PYTHONPATH="$(dirname "$0")" python3 -c 'import sys, pngread
+sys.exit(0 if pngread.read_png(sys.argv[1]) == pngread.read_png(sys.argv[2]) else 1)' "$1" "$2"
 }
 
 failed=0 files=0

@@ -49,22 +49,15 @@ fn piece_distances(prim: &Prim, p: DVec3) -> Vec<f64> {
 /// `edge` voxels from any second piece of surface (a CSG or box edge, where the deciding field
 /// changes and every method's normal turns over a voxel).
 fn angle_errors(scene: &Scene, camera: &Camera, frame: &Frame, edge: f64) -> Vec<f64> {
-    let (prims, csg) = to_exact(scene);
-    let g = &scene.grid;
-    let voxel = g.frame.min_voxel();
+    let (prims, _) = to_exact(scene);
+    let voxel = scene.grid.frame.min_voxel();
+    let hits = exact_hits(scene, camera, frame.width, frame.height);
     let mut out = vec![];
     for row in 0..frame.height {
         for col in 0..frame.width {
             let i = (row * frame.width + col) as usize;
             let ray = camera.ray(col, row);
-            let Some((t, n)) = exact::first_hit(
-                &csg,
-                &prims,
-                ray.origin,
-                ray.dir,
-                g.world_min(),
-                g.world_max(),
-            ) else {
+            let Some((t, n)) = hits[i] else {
                 continue;
             };
             if ((frame.depth[i] as f64 - t) / voxel).abs() > 0.1 {

@@ -8,6 +8,8 @@ mod support;
 
 use glam::DVec3;
 use isocast::ray::Camera;
+use isocast::render::RenderOptions;
+use isocast::sample::{Refine, SampleSettings};
 use isocast::scene::{CameraSpec, Scene};
 use support::*;
 
@@ -109,11 +111,14 @@ fn thin_sheet_is_partly_missed_by_fixed_sampling() {
     let scene = builtin("thin-sheet");
     let iso = build(&scene);
     let cam = camera_for(&scene, None, 40, 30);
-    let c = compare(
-        &scene,
-        &cam,
-        &render(&iso, &scene, &cam, &options(40, 30, "single")),
-    );
+    let fixed = RenderOptions {
+        settings: SampleSettings {
+            samples: 10,
+            refine: Refine::Bisect,
+        },
+        ..options(40, 30, "single")
+    };
+    let c = compare(&scene, &cam, &render(&iso, &scene, &cam, &fixed));
     eprintln!("thin-sheet: {c:?}");
     assert!(c.reference_hits > 200);
     assert!(

@@ -15,6 +15,7 @@ use crate::csg::{Op, Short};
 use crate::simd::{F8, LANES, arr, bits, eq, gather_corners, ge, le, lt, mask, select, splat};
 
 use super::corners::{CACHED, Corners8, load_voxels, locate8};
+use super::exact::lanes::exact_x8;
 use super::lanes::{interpolate8, slot_gradient8};
 
 use super::{
@@ -164,8 +165,15 @@ pub fn first_hit_x8(
         };
     }
     let slots = cells.cell_slots(cell);
-    if s.refine == Refine::Exact && slots.len() <= super::exact::lanes::SLOTS {
-        return super::exact::lanes::exact_x8(cells, cell, rays, a, b, want);
+    if s.refine == Refine::Exact && slots.len() <= SLOTS {
+        // Working arrays sized to the cell's slots, so that no call clears more than it uses.
+        let (c, r) = (cells, rays);
+        return match slots.len() {
+            1 => exact_x8(&CellLanes::<1>::new(c, cell), r, a, b, want),
+            2 => exact_x8(&CellLanes::<2>::new(c, cell), r, a, b, want),
+            3 | 4 => exact_x8(&CellLanes::<4>::new(c, cell), r, a, b, want),
+            _ => exact_x8(&CellLanes::<SLOTS>::new(c, cell), r, a, b, want),
+        };
     }
     // The adaptive search branches per lane (its step lengths), which lanes cannot share: its
     // lanes run the scalar search one by one, as do cells with many slots.
@@ -206,16 +214,65 @@ pub fn scalar_lanes(
     out
 }
 
-struct Sampler8<'a> {
-    blocks: [&'a [f32]; SLOTS],
-    nslots: usize,
-    side: usize,
-    /// `side` on lanes, for the block index.
-    side_f: F8,
-    lo: [F8; 3],
-    ext: [F8; 3],
+/// A cell as the lane kernels read it: its program, its slots' blocks (`N` at most) and its
+/// box on lanes.
+pub struct CellLanes<'a, const N: usize> {
+    pub cells: &'a CellGrid,
+    pub cell: u32,
+    pub prog: &'a [Op],
+    blocks: [&'a [f32]; N],
+    n: usize,
+    /// Samples along a block edge, as an integer and on lanes.
+    pub side: usize,
+    pub side_f: F8,
+    pub lo: [F8; 3],
+    pub ext: [F8; 3],
     /// The last voxel index along each axis (`ext - 1`).
-    last: [F8; 3],
+    pub last: [F8; 3],
+}
+
+impl<'a, const N: usize> CellLanes<'a, N> {
+    /// Cell `cell`, which has a program and at most `N` slots.
+    #[inline(always)]
+    pub fn new(cells: &'a CellGrid, cell: u32) -> Self {
+        let c = cell as usize;
+        let slots = cells.cell_slots(cell);
+        debug_assert!(slots.len() <= N);
+        let mut blocks: [&[f32]; N] = [&[]; N];
+        for (b, &s) in blocks.iter_mut().zip(slots) {
+            *b = cells.block(s);
+        }
+        let ext = cells.hi[c] - cells.lo[c];
+        CellLanes {
+            cells,
+            cell,
+            prog: cells.program(cell),
+            blocks,
+            n: slots.len(),
+            side: cells.side,
+            side_f: splat(cells.side as f32),
+            lo: cells.lo[c].to_array().map(splat),
+            ext: ext.to_array().map(splat),
+            last: (ext - glam::Vec3::ONE).to_array().map(splat),
+        }
+    }
+
+    /// The slots' blocks.
+    #[inline(always)]
+    pub fn blocks(&self) -> &[&'a [f32]] {
+        &self.blocks[..self.n]
+    }
+
+    /// Per lane, the block index of the voxel holding `origin + dir * t` clamped into the cell,
+    /// and the fractions inside it (`locate8`).
+    #[inline(always)]
+    pub fn locate(&self, rays: &RayPacket, t: F8) -> (F8, [F8; 3]) {
+        locate8(rays, t, &self.lo, &self.ext, &self.last, self.side_f)
+    }
+}
+
+struct Sampler8<'a> {
+    cell: CellLanes<'a, SLOTS>,
     rays: &'a RayPacket,
     /// The cell's gradient bound and largest grid coordinate, for `Skip8`.
     bound: glam::Vec3,
@@ -225,7 +282,6 @@ struct Sampler8<'a> {
     /// its corners are not loaded again; they are the same values, so nothing else changes.
     cached: F8,
     corners: &'a mut [[F8; 8]; CACHED],
-    prog: &'a [Op],
 }
 
 /// The lane twin of [`super::Skip`], in its operation order.
@@ -282,27 +338,14 @@ impl<'a> Sampler8<'a> {
         corners: &'a mut [[F8; 8]; CACHED],
     ) -> Self {
         let c = cell as usize;
-        let slots = cells.cell_slots(cell);
-        let mut blocks: [&[f32]; SLOTS] = [&[]; SLOTS];
-        for (b, &s) in blocks.iter_mut().zip(slots) {
-            *b = cells.block(s);
-        }
-        let ext = cells.hi[c] - cells.lo[c];
         Sampler8 {
-            blocks,
-            nslots: slots.len(),
-            side: cells.side,
-            side_f: splat(cells.side as f32),
-            lo: cells.lo[c].to_array().map(splat),
-            ext: ext.to_array().map(splat),
-            last: (ext - glam::Vec3::ONE).to_array().map(splat),
+            cell: CellLanes::new(cells, cell),
             rays,
             bound: cells.gradient_bound[c],
             hi: cells.hi[c].max_element(),
             // Nothing cached yet: whatever `corners` holds is never read before a load.
             cached: splat(f32::NAN),
             corners,
-            prog: cells.program(cell),
         }
     }
 
@@ -315,9 +358,9 @@ impl<'a> Sampler8<'a> {
             let c = &self.corners;
             e.run(|s| interpolate8(&c[s], f))
         } else {
-            let (base, f) = locate8(self.rays, t, &self.lo, &self.ext, &self.last, self.side_f);
+            let (base, f) = self.cell.locate(self.rays, t);
             let idx: [u32; LANES] = bytemuck::cast(base.fast_trunc_int());
-            let (blocks, side) = (&self.blocks, self.side);
+            let (blocks, side) = (self.cell.blocks(), self.cell.side);
             e.run(|s| interpolate8(&gather_corners(blocks[s], &idx, side), f))
         }
     }
@@ -326,7 +369,7 @@ impl<'a> Sampler8<'a> {
     /// another's) and returns the lanes' fractions in their voxels.
     #[inline(always)]
     fn kept_corners_at(&mut self, t: F8, care: u32) -> [F8; 3] {
-        let (base, f) = locate8(self.rays, t, &self.lo, &self.ext, &self.last, self.side_f);
+        let (base, f) = self.cell.locate(self.rays, t);
         if bits(eq(base, self.cached)) & care != care {
             self.load(base, care);
         }
@@ -337,10 +380,15 @@ impl<'a> Sampler8<'a> {
     /// of `care` whose cached voxel is another.
     #[inline]
     fn load(&mut self, base: F8, care: u32) {
-        let n = self.nslots;
+        let blocks = self.cell.blocks();
         let want = !bits(eq(base, self.cached)) & care;
-        let blocks = &self.blocks[..n];
-        let loaded = load_voxels(blocks, self.side, base, want, &mut self.corners[..n]);
+        let loaded = load_voxels(
+            blocks,
+            self.cell.side,
+            base,
+            want,
+            &mut self.corners[..blocks.len()],
+        );
         self.cached = select(mask(loaded), base, self.cached);
     }
 
@@ -443,7 +491,7 @@ impl<'a> Sampler8<'a> {
     #[inline]
     fn gradient(&mut self, t: F8, lanes: u32) -> [F8; 3] {
         let f = self.kept_corners_at(select(mask(lanes), t, splat(0.0)), lanes);
-        slot_gradient8(self.prog, &self.corners[..self.nslots], f)
+        slot_gradient8(self.cell.prog, &self.corners[..self.cell.n], f)
     }
 
     /// The lane twin of `super::refine`: the same steps, lanes frozen where the scalar loop

@@ -237,26 +237,34 @@ pub fn percentile(v: &mut [f64], p: f64) -> f64 {
     v[((v.len() - 1) as f64 * p).round() as usize]
 }
 
-/// Compares a frame with the exact first hits of the same camera's rays; depth errors are in
-/// voxels (world distance over the smallest spacing).
-pub fn compare(scene: &Scene, camera: &Camera, frame: &Frame) -> Comparison {
+/// The exact first hit in the grid box (distance and outward normal) of every pixel's ray of
+/// a `w × h` camera, row by row.
+pub fn exact_hits(scene: &Scene, camera: &Camera, w: u32, h: u32) -> Vec<Option<(f64, DVec3)>> {
     let (prims, csg) = to_exact(scene);
     let g = &scene.grid;
-    let (w, h) = (frame.width as usize, frame.height as usize);
-    let mut ref_hit = vec![None; w * h];
-    for row in 0..h {
-        for col in 0..w {
-            let ray = camera.ray(col as u32, row as u32);
-            ref_hit[row * w + col] = exact::first_hit(
+    let pixels = (0..h).flat_map(|row| (0..w).map(move |col| (col, row)));
+    pixels
+        .map(|(col, row)| {
+            let ray = camera.ray(col, row);
+            exact::first_hit(
                 &csg,
                 &prims,
                 ray.origin,
                 ray.dir,
                 g.world_min(),
                 g.world_max(),
-            );
-        }
-    }
+            )
+        })
+        .collect()
+}
+
+/// Compares a frame with the exact first hits of the same camera's rays; depth errors are in
+/// voxels (world distance over the smallest spacing).
+pub fn compare(scene: &Scene, camera: &Camera, frame: &Frame) -> Comparison {
+    let (prims, csg) = to_exact(scene);
+    let g = &scene.grid;
+    let (w, h) = (frame.width as usize, frame.height as usize);
+    let ref_hit = exact_hits(scene, camera, frame.width, frame.height);
     let voxel = g.frame.min_voxel();
     let (mut mismatched, mut off_sil) = (0, 0);
     let mut depth_err = vec![];

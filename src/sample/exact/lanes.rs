@@ -9,17 +9,12 @@
 //! control flow is the scalar one's, so the results agree to the bit.
 
 use super::{ROOT_STEPS, ROOT_TOL, cubic_along, horner};
-use crate::cells::CellGrid;
 use crate::csg::Op;
 use crate::csg::lanes::run8;
 use crate::ray::{PacketHits, RayPacket};
-use crate::sample::corners::locate8;
 use crate::sample::lanes::interpolate8;
-use crate::sample::packet::Skip8;
+use crate::sample::packet::{CellLanes, Skip8};
 use crate::simd::{F8, LANES, arr, bits, eq, gather_corners, ge, le, lt, mask, select, splat};
-
-/// Cells with more slots than this are searched lane by lane with the scalar search.
-pub const SLOTS: usize = 8;
 
 /// A cubic on lanes, the twin of [`super::Cubic`].
 #[derive(Clone, Copy)]
@@ -118,58 +113,27 @@ fn changes(f: &[F8; 4], j: usize) -> F8 {
     le(f[j], zero) ^ le(f[j + 1], zero)
 }
 
-/// The exact first hit in cell `cell` of the lanes of `want` over their segments `[a, b]`,
-/// for cells of at most [`SLOTS`] slots with a program. No gradient is handed over.
-pub fn exact_x8(
-    cells: &CellGrid,
-    cell: u32,
+/// The exact first hit in cell `c` (at most `N` slots, with a program) of the lanes of
+/// `want` over their segments `[a, b]`. No gradient is handed over.
+pub fn exact_x8<const N: usize>(
+    c: &CellLanes<N>,
     rays: &RayPacket,
     a: F8,
     b: F8,
     want: u32,
 ) -> PacketHits {
-    // Working arrays sized to the cell's slots, so that no call clears more than it uses.
-    match cells.cell_slots(cell).len() {
-        1 => walk::<1>(cells, cell, rays, a, b, want),
-        2 => walk::<2>(cells, cell, rays, a, b, want),
-        3 | 4 => walk::<4>(cells, cell, rays, a, b, want),
-        _ => walk::<SLOTS>(cells, cell, rays, a, b, want),
-    }
-}
-
-/// [`exact_x8`] for cells of at most `N` slots.
-#[inline(always)]
-fn walk<const N: usize>(
-    cells: &CellGrid,
-    cell: u32,
-    rays: &RayPacket,
-    a: F8,
-    b: F8,
-    want: u32,
-) -> PacketHits {
-    let c = cell as usize;
-    let slots = cells.cell_slots(cell);
-    let prog = cells.program(cell);
-    let n = slots.len();
-    debug_assert!(n <= N && !prog.is_empty());
-    let side = cells.side;
-    let mut blocks: [&[f32]; N] = [&[]; N];
-    for (bl, &s) in blocks.iter_mut().zip(slots) {
-        *bl = cells.block(s);
-    }
-    let blocks = &blocks[..n];
+    let (cells, cell, prog) = (c.cells, c.cell, c.prog);
+    let blocks = c.blocks();
+    let (n, side) = (blocks.len(), c.side);
     let zero = splat(0.0);
     let one = splat(1.0);
     // Lanes not wanted get the segment [0, 0], so that all their points are finite.
     let wm = mask(want);
     let (t0, t1) = (select(wm, a, zero), select(wm, b, zero));
-    let lo = cells.lo[c].to_array().map(splat);
-    let ext_v = cells.hi[c] - cells.lo[c];
-    let ext = ext_v.to_array().map(splat);
-    let last = (ext_v - glam::Vec3::ONE).to_array().map(splat);
+    let (lo, last, side_f) = (c.lo, c.last, c.side_f);
 
     // The segment's start, as `CellSampler::value` takes it.
-    let (base0, f0) = locate8(rays, t0, &lo, &ext, &last, splat(side as f32));
+    let (base0, f0) = c.locate(rays, t0);
     let idx0: [u32; LANES] = bytemuck::cast(base0.fast_trunc_int());
     let mut vals = [zero; N];
     for (v, bl) in vals.iter_mut().zip(blocks) {
@@ -187,12 +151,12 @@ fn walk<const N: usize>(
     };
     // The cell's gradient bound proves each lane outside for a while: its walk starts there.
     let skip = Skip8::new(
-        cells.gradient_bound[c],
+        cells.gradient_bound[cell as usize],
         rays,
         t0,
         t1,
         one,
-        cells.hi[c].max_element(),
+        cells.hi[cell as usize].max_element(),
     );
     let reach = skip.reach(value);
     let t0 = t0 + reach;
@@ -220,7 +184,6 @@ fn walk<const N: usize>(
         let face = select(up, v + one, v);
         next[k] = select(up | down, (face - o[k]) / d[k], next[k]);
     }
-    let side_f = splat(side as f32);
     let mut ta = t0;
     let mut t_hit = t0;
     let cell_f = splat(cells.grid.cell as f32);
