@@ -79,10 +79,7 @@ fn cell_sample(c: &mut Criterion) {
     let (a, b) = (F8::from(fx.a), F8::from(fx.b));
     let mut group = c.benchmark_group("cell-sample");
     for refine in [Refine::Bisect, Refine::Exact] {
-        let settings = SampleSettings {
-            samples: 10,
-            refine,
-        };
+        let settings = SampleSettings::new(10, refine);
         group.bench_function(format!("scalar/{}", refine.name()), |bench| {
             bench.iter(|| {
                 let smp = CellSampler::new(&iso.cells, fx.cell);

@@ -182,10 +182,8 @@ impl Sweep {
             let truth = reference::render(&scene, &camera);
             for (refine, samples) in self.methods() {
                 for &normals in &self.normals {
-                    let settings = SampleSettings {
-                        samples: samples.unwrap_or(SampleSettings::default().samples),
-                        refine,
-                    };
+                    let fixed = samples.unwrap_or(SampleSettings::default().samples);
+                    let settings = SampleSettings::new(fixed, refine);
                     let opts = RenderOptions {
                         normals,
                         threads: self.threads,

@@ -162,7 +162,7 @@ impl Sweep {
                                             self.width,
                                             self.height,
                                             traversal,
-                                            SampleSettings { samples, refine },
+                                            SampleSettings::new(samples, refine),
                                         )
                                     },
                                 ));

@@ -289,12 +289,17 @@ impl<'a> Renderer<'a> {
     /// packet per light, from each hit point (moved off the surface along its normal, so that
     /// the ray does not find its own start) towards the light, each lane lit unless it meets
     /// the surface before the light. The packets go through the frame's traversal mode, which
-    /// gives every lane the hit its single ray would have.
+    /// gives every lane the hit its single ray would have, over the range up to the light,
+    /// where any hit will do (`SampleSettings::any_hit`).
     fn shadow_lit(&self, b: &BlockHits, lanes: u32, scratch: &mut Scratch) -> Vec<u32> {
         let g = &self.iso.cells.grid;
         let offset = 1e-2 * g.frame.min_voxel();
         let max = g.grid_max().as_vec3();
-        let q = self.iso.query(&self.opts.settings);
+        let settings = SampleSettings {
+            any_hit: true,
+            ..self.opts.settings
+        };
+        let q = self.iso.query(&settings);
         let point = |l: usize| {
             let dir = DVec3::from_array(b.dir.map(|d| d.as_array()[l] as f64));
             self.camera.eye + dir * b.t[l] as f64
@@ -319,23 +324,22 @@ impl<'a> Renderer<'a> {
                         dir: to / dist[l],
                     }
                     .to_grid(&g.frame);
+                    // In grid space `t` is still the world distance: the range ends at the
+                    // light.
                     match clip_box(ray.origin, ray.dir, Vec3::ZERO, max) {
-                        Some((enter, exit, _)) if enter.max(0.0) <= exit => {
-                            (rays[l], t0[l], t1[l]) = (ray, enter.max(0.0), exit);
+                        Some((enter, exit, _)) if enter.max(0.0) <= exit.min(dist[l] as f32) => {
+                            (rays[l], t0[l], t1[l]) =
+                                (ray, enter.max(0.0), exit.min(dist[l] as f32));
                             valid |= 1 << l;
                         }
-                        // Outside the grid box all the way: nothing is in the way.
+                        // Nothing of the grid box lies between the point and the light.
                         _ => lit |= 1 << l,
                     }
                 }
                 if valid != 0 {
                     let packet = RayPacket::with_ranges(&rays, t0, t1, valid);
                     let found = (self.opts.traversal.trace)(&*self.iso.accel, q, &packet, scratch);
-                    for l in (0..LANES).filter(|&l| valid & (1 << l) != 0) {
-                        if found.lane(l).is_none_or(|h| h.t as f64 >= dist[l]) {
-                            lit |= 1 << l;
-                        }
-                    }
+                    lit |= valid & !found.hit;
                 }
                 lit
             })

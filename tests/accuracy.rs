@@ -17,7 +17,7 @@ use support::*;
 fn errors(scene: &Scene, camera: &Camera, refine: Refine, samples: u32, traversal: &str) -> Errors {
     let iso = build(scene);
     let mut opts = options(camera.width, camera.height, traversal);
-    opts.settings = SampleSettings { samples, refine };
+    opts.settings = SampleSettings::new(samples, refine);
     let frame = render(&iso, scene, camera, &opts);
     let truth = reference::render(scene, camera);
     compare(&frame, &truth, camera, &scene.grid.frame)

@@ -112,10 +112,7 @@ fn thin_sheet_is_partly_missed_by_fixed_sampling() {
     let iso = build(&scene);
     let cam = camera_for(&scene, None, 40, 30);
     let fixed = RenderOptions {
-        settings: SampleSettings {
-            samples: 10,
-            refine: Refine::Bisect,
-        },
+        settings: SampleSettings::new(10, Refine::Bisect),
         ..options(40, 30, "single")
     };
     let c = compare(&scene, &cam, &render(&iso, &scene, &cam, &fixed));

@@ -706,13 +706,18 @@ const REFINES: [Refine; 6] = [
     Refine::Exact,
 ];
 
+/// Every method at every sample count, and the exact search's any-hit mode.
 fn all_settings() -> Vec<SampleSettings> {
     let mut out = vec![];
     for samples in SETTINGS_SAMPLES {
         for refine in REFINES {
-            out.push(SampleSettings { samples, refine });
+            out.push(SampleSettings::new(samples, refine));
         }
     }
+    out.push(SampleSettings {
+        any_hit: true,
+        ..SampleSettings::new(10, Refine::Exact)
+    });
     out
 }
 
@@ -779,6 +784,24 @@ fn check_cell(
                 rays[l].origin,
                 rays[l].dir
             );
+            if s.any_hit {
+                // Any hit will do, but only where the nearest-hit search finds one.
+                let nearest =
+                    scalar.first_hit(&rays[l], t0, t1, &SampleSettings::new(10, s.refine));
+                assert_eq!(
+                    w.map(|h| (h.cell, h.entered_inside)),
+                    nearest.map(|h| (h.cell, h.entered_inside)),
+                    "{}: lane {l}: any hit {w:?} against the nearest {nearest:?}",
+                    ctx()
+                );
+                if let Some(w) = w {
+                    assert!(
+                        t0 <= w.t && w.t <= t1,
+                        "{}: lane {l}: {w:?} off [{t0}, {t1}]",
+                        ctx()
+                    );
+                }
+            }
             seen.lanes += 1;
             match w {
                 Some(w) if w.entered_inside => seen.entered += 1,
@@ -1137,10 +1160,10 @@ fn check_frame(
 }
 
 fn settings_for(k: usize) -> SampleSettings {
-    SampleSettings {
-        samples: SETTINGS_SAMPLES[(k / REFINES.len()) % SETTINGS_SAMPLES.len()],
-        refine: REFINES[k % REFINES.len()],
-    }
+    SampleSettings::new(
+        SETTINGS_SAMPLES[(k / REFINES.len()) % SETTINGS_SAMPLES.len()],
+        REFINES[k % REFINES.len()],
+    )
 }
 
 /// A camera with its eye inside the grid: every ray starts at `t = 0`.
@@ -1158,10 +1181,7 @@ fn inside_camera(rng: &mut Rng) -> CameraSpec {
 fn packet_samplers_hand_over_the_renderers_gradients() {
     // With the fixed samples the packet sampler keeps its cells' corners, so it grades most
     // hits; each graded normal must be the one found from scratch.
-    let settings = SampleSettings {
-        samples: 10,
-        refine: Refine::Bisect,
-    };
+    let settings = SampleSettings::new(10, Refine::Bisect);
     for b in BUILTIN {
         let scene = builtin(b.name);
         let iso = build_with(&scene, 4);

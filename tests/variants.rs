@@ -246,10 +246,10 @@ fn ties_at_cell_corners_and_faces_go_by_the_rule() {
                     }
                 }
                 let p = RayPacket::with_ranges(&rays, t0, t1, valid);
-                let settings = SampleSettings {
-                    samples: [4, 10][k % 2],
-                    refine: [Refine::Bisect, Refine::Exact, Refine::None][k % 3],
-                };
+                let settings = SampleSettings::new(
+                    [4, 10][k % 2],
+                    [Refine::Bisect, Refine::Exact, Refine::None][k % 3],
+                );
                 let mut scratch = Scratch::default();
                 let linear = &isos.iter().find(|(n, _)| *n == "linear").unwrap().1;
                 let single = isocast::traverse::find("single").unwrap().trace;

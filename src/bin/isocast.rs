@@ -685,10 +685,7 @@ fn render(a: RenderArgs) -> Result<()> {
         width: a.width,
         height: a.height,
         traversal,
-        settings: SampleSettings {
-            samples: a.samples,
-            refine,
-        },
+        settings: SampleSettings::new(a.samples, refine),
         normals,
         threads,
         shade,

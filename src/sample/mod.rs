@@ -110,6 +110,21 @@ pub struct SampleSettings {
     /// Samples per cell segment, ends included (at least 2).
     pub samples: u32,
     pub refine: Refine,
+    /// Whether any hit on a ray's range will do (shadow rays): the exact search then reports a
+    /// lone field's first sign change at the inside end of its monotone piece, unrefined, so
+    /// the hit lies on the range's inside part but its `t` is not the surface's.
+    pub any_hit: bool,
+}
+
+impl SampleSettings {
+    /// `refine` after `samples` fixed samples (for the methods that take them), nearest hits.
+    pub const fn new(samples: u32, refine: Refine) -> SampleSettings {
+        SampleSettings {
+            samples,
+            refine,
+            any_hit: false,
+        }
+    }
 }
 
 /// The defaults come from the speed-against-accuracy front (docs/ACCURACY.md): `exact` misses
@@ -117,10 +132,7 @@ pub struct SampleSettings {
 /// what is thinner than a step. `samples` is what the fixed-step methods take when named.
 impl Default for SampleSettings {
     fn default() -> Self {
-        SampleSettings {
-            samples: 10,
-            refine: Refine::Exact,
-        }
+        SampleSettings::new(10, Refine::Exact)
     }
 }
 
@@ -190,7 +202,7 @@ impl<'a> CellSampler<'a> {
     /// The first surface point on `[t0, t1]`, or `None`.
     pub fn first_hit(&self, ray: &GridRay, t0: f32, t1: f32, s: &SampleSettings) -> Option<Hit> {
         match s.refine {
-            Refine::Exact => return self.exact_hit(ray, t0, t1),
+            Refine::Exact => return self.exact_hit(ray, t0, t1, s.any_hit),
             Refine::Adaptive => return self.adaptive_hit(ray, t0, t1),
             _ => {}
         }

@@ -167,12 +167,12 @@ pub fn first_hit_x8(
     let slots = cells.cell_slots(cell);
     if s.refine == Refine::Exact && slots.len() <= SLOTS {
         // Working arrays sized to the cell's slots, so that no call clears more than it uses.
-        let (c, r) = (cells, rays);
+        let (c, r, any) = (cells, rays, s.any_hit);
         return match slots.len() {
-            1 => exact_x8(&CellLanes::<1>::new(c, cell), r, a, b, want),
-            2 => exact_x8(&CellLanes::<2>::new(c, cell), r, a, b, want),
-            3 | 4 => exact_x8(&CellLanes::<4>::new(c, cell), r, a, b, want),
-            _ => exact_x8(&CellLanes::<SLOTS>::new(c, cell), r, a, b, want),
+            1 => exact_x8(&CellLanes::<1>::new(c, cell), r, (a, b), want, any),
+            2 => exact_x8(&CellLanes::<2>::new(c, cell), r, (a, b), want, any),
+            3 | 4 => exact_x8(&CellLanes::<4>::new(c, cell), r, (a, b), want, any),
+            _ => exact_x8(&CellLanes::<SLOTS>::new(c, cell), r, (a, b), want, any),
         };
     }
     // The adaptive search branches per lane (its step lengths), which lanes cannot share: its

@@ -114,13 +114,14 @@ fn changes(f: &[F8; 4], j: usize) -> F8 {
 }
 
 /// The exact first hit in cell `c` (at most `N` slots, with a program) of the lanes of
-/// `want` over their segments `[a, b]`. No gradient is handed over.
+/// `want` over their segments `[a, b]` (with `any`, see `SampleSettings::any_hit`). No
+/// gradient is handed over.
 pub fn exact_x8<const N: usize>(
     c: &CellLanes<N>,
     rays: &RayPacket,
-    a: F8,
-    b: F8,
+    (a, b): (F8, F8),
     want: u32,
+    any: bool,
 ) -> PacketHits {
     let (cells, cell, prog) = (c.cells, c.cell, c.prog);
     let blocks = c.blocks();
@@ -216,7 +217,7 @@ pub fn exact_x8<const N: usize>(
                 *cubic = Cubic8::along(&gather_corners(bl, &idx, side), p, d);
             }
             let len = tb - ta;
-            let (found, s) = first_root_inside::<N>(prog, lone, &cubics[..n], len, open);
+            let (found, s) = first_root_inside::<N>(prog, lone, &cubics[..n], len, open, any);
             if found != 0 {
                 let t = ta + s;
                 let t = select(lt(t, t0), t0, t);
@@ -270,6 +271,7 @@ fn first_root_inside<const N: usize>(
     cubics: &[Cubic8],
     len: F8,
     open: u32,
+    any_hit: bool,
 ) -> (u32, F8) {
     let zero = splat(0.0);
     let mut vals = [zero; N];
@@ -296,7 +298,11 @@ fn first_root_inside<const N: usize>(
             let flo = select(c0, f[0], select(c1, f[1], f[2]));
             let hi = select(c0, q[1], select(c1, q[2], q[3]));
             let fhi = select(c0, f[1], select(c1, f[2], f[3]));
-            let s = c.root(lo, flo, hi, fhi, mask(any));
+            let s = if any_hit {
+                select(le(flo, zero), lo, hi)
+            } else {
+                c.root(lo, flo, hi, fhi, mask(any))
+            };
             best = select(mask(any), s, best);
             found |= any;
         }

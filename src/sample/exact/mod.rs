@@ -154,12 +154,15 @@ impl Cubic {
     }
 
     /// The first sign change on `[0, len]`: the inside end of the narrowed bracket of the
-    /// first piece whose ends differ in sign.
-    pub fn first_sign_change(&self, len: f32) -> Option<f32> {
+    /// first piece whose ends differ in sign, or with `any` the inside end of the piece itself.
+    pub fn first_sign_change(&self, len: f32, any: bool) -> Option<f32> {
         let (q, f) = self.pieces(len);
-        (0..3)
-            .find(|&j| Self::changes(&f, j))
-            .map(|j| self.root(q[j], f[j], q[j + 1], f[j + 1]))
+        let j = (0..3).find(|&j| Self::changes(&f, j))?;
+        Some(match (any, f[j] <= 0.0) {
+            (true, true) => q[j],
+            (true, false) => q[j + 1],
+            _ => self.root(q[j], f[j], q[j + 1], f[j + 1]),
+        })
     }
 
     /// The derivative at `s`.
@@ -247,8 +250,8 @@ struct Work<'w> {
 }
 
 impl CellSampler<'_> {
-    /// The exact first hit on `[t0, t1]`.
-    pub(super) fn exact_hit(&self, ray: &GridRay, t0: f32, t1: f32) -> Option<Hit> {
+    /// The exact first hit on `[t0, t1]` (with `any`, see `SampleSettings::any_hit`).
+    pub(super) fn exact_hit(&self, ray: &GridRay, t0: f32, t1: f32, any: bool) -> Option<Hit> {
         let v0 = self.value(ray.origin + ray.dir * t0);
         if v0 <= 0.0 {
             return Some(Hit {
@@ -279,7 +282,7 @@ impl CellSampler<'_> {
                 cubics: &mut k,
                 vals: &mut v,
             };
-            return self.exact_walk(ray, t0, t1, w);
+            return self.exact_walk(ray, t0, t1, w, any);
         }
         // Working memory on the stack for the usual few fields.
         let (mut k, mut v) = ([Cubic([0.0; 4]); INLINE_SLOTS], [0.0; INLINE_SLOTS]);
@@ -287,10 +290,10 @@ impl CellSampler<'_> {
             cubics: &mut k[..n],
             vals: &mut v[..n],
         };
-        self.exact_walk(ray, t0, t1, w)
+        self.exact_walk(ray, t0, t1, w, any)
     }
 
-    fn exact_walk(&self, ray: &GridRay, t0: f32, t1: f32, w: Work) -> Option<Hit> {
+    fn exact_walk(&self, ray: &GridRay, t0: f32, t1: f32, w: Work, any: bool) -> Option<Hit> {
         // The DDA in cell-local voxel coordinates.
         let o = ray.origin - self.lo;
         let d = ray.dir;
@@ -331,7 +334,7 @@ impl CellSampler<'_> {
                     let c = trilinear::corners(self.cells.block(slot), base, side);
                     *cubic = Cubic::along(&c, p, d);
                 }
-                if let Some(s) = self.first_root_inside(w.cubics, w.vals, tb - ta) {
+                if let Some(s) = self.first_root_inside(w.cubics, w.vals, tb - ta, any) {
                     return Some(Hit {
                         t: (ta + s).clamp(t0, t1),
                         cell: self.cell,
@@ -361,7 +364,13 @@ impl CellSampler<'_> {
 
     /// The first root of any field on `[0, len]` where the CSG program is `<= 0`: the smallest
     /// such root, which is the first in order.
-    fn first_root_inside(&self, cubics: &[Cubic], vals: &mut [f32], len: f32) -> Option<f32> {
+    fn first_root_inside(
+        &self,
+        cubics: &[Cubic],
+        vals: &mut [f32],
+        len: f32,
+        any: bool,
+    ) -> Option<f32> {
         // The voxel's start first: the previous voxel ended outside by its own cubics, but
         // rounding may put this voxel's start inside (a surface through the shared face).
         for (v, c) in vals.iter_mut().zip(cubics) {
@@ -372,7 +381,7 @@ impl CellSampler<'_> {
         }
         // A lone field: its first sign change is an entry, since the segment starts outside.
         if let [Op(s)] = self.prog {
-            return cubics[*s as usize].first_sign_change(len);
+            return cubics[*s as usize].first_sign_change(len, any);
         }
         let mut best = f32::INFINITY;
         for (k, c) in cubics.iter().enumerate() {
