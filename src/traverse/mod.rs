@@ -5,8 +5,8 @@
 //! (`[t0, t1]` per lane) and the same [`SampleSettings`](crate::sample::SampleSettings); it returns the lanes' first hits
 //! ([`PacketHits`], which may carry the gradient at each hit as well). Modes differ only in how
 //! they ask the structure: one ray at a time, eight together, or eight that finish alone, and
-//! every pair of structure and mode agrees hit for hit with `linear` and `single`. A single
-//! ray (a shadow ray) always takes the structure's single-ray walk.
+//! every pair of structure and mode agrees hit for hit with `linear` and `single`. Shadow
+//! rays go through the frame's mode too, a light's rays from a packet's hits as one packet.
 //!
 //! Adding a mode is one file here and one line in [`TRAVERSALS`]. The names of the first
 //! version, which named a structure and a mode at once, stay accepted ([`ALIASES`]).
