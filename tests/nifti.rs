@@ -1,5 +1,6 @@
 //! NIfTI-1 and NIfTI-2 volumes: every frame a scanner writes (sform, qform, voxel sizes alone; flipped and
-//! permuted axes) puts each node where the primitive puts it, so the renders agree bit for bit;
+//! permuted axes), as a `.nii` file or a `.hdr`/`.img` pair, puts each node where the primitive
+//! puts it, so the renders agree bit for bit;
 //! scaling is applied; pynrrd's NIfTI ball is its NRRD ball in its own frame; hostile files are
 //! refused with status 2 and one line.
 
@@ -304,9 +305,43 @@ fn every_frame_renders_what_the_primitive_renders() {
             names.extend([format!("{name}.gz"), name, big]);
         }
     }
+    // The same files as `.hdr`/`.img` pairs: the header with the pair's magic and the data
+    // from byte 0 of the `.img`; plain, and both files gzip-compressed.
+    for (name, l) in &layouts {
+        for (version, v) in [(1, &NIFTI_1), (2, &NIFTI_2)] {
+            let f = sphere_file(l, false, version);
+            let (mut hdr, img) = (f[..v.size].to_vec(), &f[v.size..]);
+            hdr[v.magic.0 + 1] = b'i';
+            hdr[v.vox_offset..v.vox_offset + v.float].fill(0);
+            let stem = name.replace(".nii", &format!("-v{version}-pair"));
+            std::fs::write(d.join(format!("{stem}.hdr")), &hdr).unwrap();
+            std::fs::write(d.join(format!("{stem}.img")), img).unwrap();
+            std::fs::write(d.join(format!("{stem}-gz.hdr.gz")), gzip(&hdr)).unwrap();
+            std::fs::write(d.join(format!("{stem}-gz.img.gz")), gzip(img)).unwrap();
+            names.extend([format!("{stem}.hdr"), format!("{stem}-gz.hdr.gz")]);
+        }
+    }
     for name in &names {
         let scene = one_field_scene(&d, "file", name);
         assert_eq!(depth_bits(&d, &scene, CAMERA), want, "{name}");
+    }
+    // A pair's header without its image, with a single file's magic, or with a short image.
+    let f = sphere_file(&layouts[0].1, false, 1);
+    let mut hdr = f[..NIFTI_1.size].to_vec();
+    hdr[NIFTI_1.magic.0 + 1] = b'i';
+    hdr[NIFTI_1.vox_offset..NIFTI_1.vox_offset + 4].fill(0);
+    std::fs::write(d.join("alone.hdr"), &hdr).unwrap();
+    std::fs::write(d.join("single.hdr"), &f[..NIFTI_1.size]).unwrap();
+    std::fs::write(d.join("single.img"), &f[NIFTI_1.size..]).unwrap();
+    std::fs::write(d.join("short.hdr"), &hdr).unwrap();
+    std::fs::write(d.join("short.img"), &f[NIFTI_1.size..NIFTI_1.size + 1000]).unwrap();
+    for (name, file, word) in [
+        ("alone.hdr", "alone.hdr", "no .img"),
+        ("single.hdr", "single.hdr", "single .nii file"),
+        ("short.hdr", "short.img", "truncated"),
+    ] {
+        let err = read_nifti(&d.join(name), 1 << 30).unwrap_err().to_string();
+        assert!(err.contains(file) && err.contains(word), "{name}: {err}");
     }
     // Voxel sizes alone (no sform or qform): the grid starts at the world origin.
     let l = Layout {

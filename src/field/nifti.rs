@@ -1,5 +1,6 @@
-//! NIfTI-1 and NIfTI-2 volumes (`.nii`, and `.nii.gz` or any gzip-compressed `.nii`), the
-//! neuroimaging standard. The `nifti` crate parses a NIfTI-1 header (either byte order); a
+//! NIfTI-1 and NIfTI-2 volumes (`.nii`, and `.nii.gz` or any gzip-compressed `.nii`; or the
+//! two-file form, a `.hdr` header with its samples in the `.img` beside it, either of them
+//! gzip-compressed), the neuroimaging standard. The `nifti` crate parses a NIfTI-1 header (either byte order); a
 //! NIfTI-2 header (the same fields widened to 64 bits, 540 bytes) is read here by hand. Both
 //! become one [`Header`] of the wider types, and the samples go through the chunked decoder of
 //! the other header formats (`decode`), straight into the output. This module checks what the
@@ -10,8 +11,8 @@
 //! by `orient`; a rotated (oblique) one is kept.
 //!
 //! Read: 3D scalar data (or 4D with one volume), every integer type, float and double.
-//! Refused with a message: the two-file `.hdr`/`.img` form (not read yet), complex and colour
-//! data, several volumes, fewer than 2 nodes on an axis, a volume over the memory budget
+//! Refused with a message: a header whose magic is not its form's (a pair's header in a `.nii`
+//! file, or the reverse), a `.hdr` without its `.img`, complex and colour data, several volumes, fewer than 2 nodes on an axis, a volume over the memory budget
 //! (checked on the header, before the data is read), a degenerate frame, non-finite samples.
 //! The extensions between header and data are skipped unread.
 
@@ -57,26 +58,55 @@ struct Header {
     srow: [[f64; 4]; 3],
 }
 
-pub fn read_nifti(path: &Path, max_bytes: u64) -> Result<Volume> {
-    let bad = |msg: String| Error::Usage(format!("{}: {msg}", path.display()));
+/// Whether `path` names the header of a `.hdr`/`.img` pair (`.hdr` or `.hdr.gz`).
+pub fn is_pair_header(path: &Path) -> bool {
+    let name = path
+        .file_name()
+        .and_then(|n| n.to_str())
+        .map(str::to_ascii_lowercase);
+    name.is_some_and(|n| n.ends_with(".hdr") || n.ends_with(".hdr.gz"))
+}
+
+/// The `.img` (or `.img.gz`) beside the pair's header `hdr`, with the case of its extension.
+fn image_file(hdr: &Path) -> Option<std::path::PathBuf> {
+    let name = hdr.file_name()?.to_str()?;
+    // The suffixes are ASCII, so the lower-case name has the same byte lengths.
+    let gz = name.to_ascii_lowercase().ends_with(".gz");
+    let stem = &name[..name.len() - if gz { 7 } else { 4 }];
+    ["img", "IMG"]
+        .iter()
+        .flat_map(|e| [format!("{stem}.{e}"), format!("{stem}.{e}.gz")])
+        .map(|n| hdr.with_file_name(n))
+        .find(|p| p.is_file())
+}
+
+/// A file opened for reading, through gzip where its first bytes say so; and whether they did.
+fn open(path: &Path, what: &str) -> Result<(Box<dyn Read>, bool)> {
     // A directory or a device (which could block or never end) is refused before it is opened.
-    regular_file(path, "a NIfTI file")?;
+    regular_file(path, what)?;
     let mut file = BufReader::new(File::open(path).map_err(|e| Error::io(path, e))?);
     let gz = std::io::BufRead::fill_buf(&mut file)
         .map_err(|e| Error::io(path, e))?
         .starts_with(&[0x1f, 0x8b]);
-    let mut stream: Box<dyn Read> = if gz {
+    let stream: Box<dyn Read> = if gz {
         Box::new(GzDecoder::new(file))
     } else {
         Box::new(file)
     };
-    let corrupt = |e: std::io::Error| {
-        if gz {
-            bad(format!("bad or truncated gzip data: {e}"))
+    Ok((stream, gz))
+}
+
+pub fn read_nifti(path: &Path, max_bytes: u64) -> Result<Volume> {
+    let bad = |msg: String| Error::Usage(format!("{}: {msg}", path.display()));
+    let pair = is_pair_header(path);
+    let (mut stream, gz) = open(
+        path,
+        if pair {
+            "a NIfTI header"
         } else {
-            bad(format!("cannot be read: {e}"))
-        }
-    };
+            "a NIfTI file"
+        },
+    )?;
 
     // The first four bytes say which version, in either byte order.
     let mut size = [0u8; 4];
@@ -90,11 +120,11 @@ pub fn read_nifti(path: &Path, max_bytes: u64) -> Result<Volume> {
         stream
             .read_exact(&mut b[4..])
             .map_err(|_| bad("is shorter than a NIfTI-2 header (540 bytes)".into()))?;
-        header_2(&b, sizeof_hdr[1] == HEADER_2).map_err(bad)?
+        header_2(&b, sizeof_hdr[1] == HEADER_2, pair).map_err(bad)?
     } else if sizeof_hdr.contains(&HEADER_1) {
         let h = NiftiHeader::from_reader(size.as_slice().chain(&mut stream))
             .map_err(|e| bad(format!("bad NIfTI-1 header: {e}")))?;
-        header_1(&h).map_err(bad)?
+        header_1(&h, pair).map_err(bad)?
     } else {
         return Err(bad(format!(
             "is not a NIfTI file (its header size field is {}; NIfTI-1 has 348, NIfTI-2 540)",
@@ -124,19 +154,37 @@ pub fn read_nifti(path: &Path, max_bytes: u64) -> Result<Volume> {
     }
     let frame = frame(&h).map_err(bad)?;
 
-    // The extensions (if any) lie between the header and `vox_offset`: skipped.
+    // The samples: in a pair, `vox_offset` bytes into the `.img`; in a `.nii` file, after the
+    // header and the extensions (if any) between it and `vox_offset`, skipped unread.
+    let (mut stream, gz, data_path, start, least) = if pair {
+        let img = image_file(path).ok_or_else(|| {
+            bad("is the header of a .hdr/.img pair, but no .img (or .img.gz) is beside it".into())
+        })?;
+        let (img_stream, img_gz) = open(&img, "a NIfTI image")?;
+        (img_stream, img_gz, img, 0, 0)
+    } else {
+        (stream, gz, path.to_path_buf(), h.size, h.size + 4)
+    };
+    let bad = |msg: String| Error::Usage(format!("{}: {msg}", data_path.display()));
+    let corrupt = |e: std::io::Error| {
+        if gz {
+            bad(format!("bad or truncated gzip data: {e}"))
+        } else {
+            bad(format!("cannot be read: {e}"))
+        }
+    };
     let offset = h.vox_offset;
-    let least = h.size + 4;
     if !(offset.is_finite() && offset >= least as f64 && offset.fract() == 0.0) {
         return Err(bad(format!(
             "vox_offset {offset}: expected a whole number of bytes, at least {least}"
         )));
     }
-    let skip = offset as u64 - h.size;
+    let skip = offset as u64 - start;
     if skip > MAX_EXTENSIONS {
         return Err(bad(format!(
-            "vox_offset {offset}: more than {} MiB of extensions before the data",
-            MAX_EXTENSIONS >> 20
+            "vox_offset {offset}: more than {} MiB {}before the data",
+            MAX_EXTENSIONS >> 20,
+            if pair { "" } else { "of extensions " }
         )));
     }
     let passed =
@@ -144,7 +192,7 @@ pub fn read_nifti(path: &Path, max_bytes: u64) -> Result<Volume> {
     if passed < skip {
         return Err(bad(format!(
             "ends before its data, at byte {} of vox_offset {offset} (truncated)",
-            h.size + passed
+            start + passed
         )));
     }
     // Decoded a chunk at a time straight into the output, as the other header formats are.
@@ -214,30 +262,38 @@ fn sample_type(code: i16) -> std::result::Result<(Sample, &'static str), String>
     })
 }
 
-/// Checks a header's magic: `single` is a `.nii` file's (its first three bytes name the
-/// version, as the message says), `pair` that of a `.hdr`/`.img` pair, which is refused.
+/// Checks a header's magic against its file's form: `single` is a `.nii` file's (its first
+/// three bytes name the version, as the message says), `pair` that of a `.hdr`/`.img` pair;
+/// `in_pair` says which form the file's name gives.
 fn check_magic(
     magic: &[u8],
-    single: &[u8],
-    pair: &[u8],
+    (single, pair): (&[u8], &[u8]),
+    in_pair: bool,
     version: &str,
 ) -> std::result::Result<(), String> {
-    if magic == single {
+    let (want, form) = if in_pair {
+        (pair, ".hdr/.img pair's header")
+    } else {
+        (single, ".nii file")
+    };
+    if magic == want {
         Ok(())
     } else if magic == pair {
-        Err("is the header of a .hdr/.img pair, which is not read yet (a .nii file is)".into())
+        Err("is the header of a .hdr/.img pair: name it .hdr, with its samples in the .img beside it".into())
+    } else if magic == single {
+        Err("is a single .nii file (its samples follow the header), not the header of a .hdr/.img pair".into())
     } else {
         Err(format!(
-            "has the magic {:?}, expected {:?} (a {version} .nii file)",
+            "has the magic {:?}, expected {:?} (a {version} {form})",
             String::from_utf8_lossy(&magic[..3]),
-            String::from_utf8_lossy(&single[..3])
+            String::from_utf8_lossy(&want[..3])
         ))
     }
 }
 
 /// The NIfTI-1 header the crate parsed, checked for a `.nii` file.
-fn header_1(h: &NiftiHeader) -> std::result::Result<Header, String> {
-    check_magic(&h.magic, b"n+1\0", b"ni1\0", "NIfTI-1")?;
+fn header_1(h: &NiftiHeader, pair: bool) -> std::result::Result<Header, String> {
+    check_magic(&h.magic, (b"n+1\0", b"ni1\0"), pair, "NIfTI-1")?;
     let dim = h.dim().map_err(|e| format!("dim: {e}"))?;
     let f = |v: f32| f64::from(v);
     Ok(Header {
@@ -260,7 +316,11 @@ fn header_1(h: &NiftiHeader) -> std::result::Result<Header, String> {
 
 /// A NIfTI-2 header (`nifti2.h`: the NIfTI-1 fields widened to 64 bits and reordered), read
 /// by hand from its 540 bytes.
-fn header_2(b: &[u8; HEADER_2 as usize], big: bool) -> std::result::Result<Header, String> {
+fn header_2(
+    b: &[u8; HEADER_2 as usize],
+    big: bool,
+    pair: bool,
+) -> std::result::Result<Header, String> {
     let bytes = |at: usize| -> [u8; 8] { b[at..at + 8].try_into().expect("8 bytes") };
     let i64_at = |at: usize| {
         if big {
@@ -292,7 +352,8 @@ fn header_2(b: &[u8; HEADER_2 as usize], big: bool) -> std::result::Result<Heade
             i16::from_le_bytes(v)
         }
     };
-    check_magic(&b[4..12], b"n+2\0\r\n\x1a\n", b"ni2\0\r\n\x1a\n", "NIfTI-2")?;
+    let magic: (&[u8], &[u8]) = (b"n+2\0\r\n\x1a\n", b"ni2\0\r\n\x1a\n");
+    check_magic(&b[4..12], magic, pair, "NIfTI-2")?;
     let all: [i64; 8] = std::array::from_fn(|i| i64_at(16 + 8 * i));
     let n = all[0];
     if !(1..=7).contains(&n) {

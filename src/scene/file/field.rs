@@ -316,6 +316,7 @@ fn read_file(at: &At, path: &Path, limits: &LoadLimits) -> Result<(Source, Grid)
     // A compressed NIfTI file goes by its inner extension.
     let ext = match &name {
         Some(n) if n.ends_with(".nii.gz") => Some("nii".to_string()),
+        Some(n) if n.ends_with(".hdr.gz") => Some("hdr".to_string()),
         _ => path
             .extension()
             .and_then(|e| e.to_str())
@@ -333,7 +334,7 @@ fn read_file(at: &At, path: &Path, limits: &LoadLimits) -> Result<(Source, Grid)
     let reader: Option<fn(&Path, u64) -> Result<Volume>> = match ext.as_deref() {
         Some("inr") => Some(Volume::read_inr),
         Some("nrrd" | "nhdr") => Some(nrrd::read_nrrd),
-        Some("nii") => Some(nifti::read_nifti),
+        Some("nii" | "hdr") => Some(nifti::read_nifti),
         Some("mha" | "mhd") => Some(metaimage::read_metaimage),
         _ => None,
     };
