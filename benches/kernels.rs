@@ -1,6 +1,7 @@
 //! The hot kernels, each scalar twin against its 8-lane version on the same seeded input:
 //! trilinear interpolation of 8 points, a 4-field CSG program on 8 lanes, sampling one cell for
-//! 8 rays; and the two build stages, cells and tree, per built-in scene.
+//! 8 rays (bisection and the exact search); and the build stages, the cells and each registered
+//! structure over them, per built-in scene.
 
 mod support;
 
@@ -8,8 +9,7 @@ use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use glam::Vec3;
-use isocast::accel::DEFAULT_LEAF_CELLS;
-use isocast::accel::kd::KdTree;
+use isocast::accel::{ACCELS, AccelOptions};
 use isocast::cells::CellGrid;
 use isocast::csg::lanes::run8;
 use isocast::csg::{Op, run_value};
@@ -109,7 +109,7 @@ fn cell_sample(c: &mut Criterion) {
     group.finish();
 }
 
-/// Cells (sampling every field, on rayon's pool) and the tree over them, per built-in scene.
+/// Cells (sampling every field, on rayon's pool) and each structure over them, per built-in scene.
 fn build(c: &mut Criterion) {
     let mut group = c.benchmark_group("build");
     group.sample_size(20);
@@ -119,11 +119,15 @@ fn build(c: &mut Criterion) {
         group.bench_function(format!("cells/{}", s.name), |b| {
             b.iter(|| CellGrid::build(black_box(&scene)))
         });
-        group.bench_function(format!("tree/{}", s.name), |b| {
-            b.iter(|| {
-                KdTree::build(black_box(&cells), DEFAULT_LEAF_CELLS).expect("built-in trees build")
-            })
-        });
+        // Every registered structure, by its registry entry.
+        for a in ACCELS {
+            group.bench_function(format!("{}/{}", a.name, s.name), |b| {
+                b.iter(|| {
+                    (a.build)(black_box(&cells), &AccelOptions::default())
+                        .expect("built-in structures build")
+                })
+            });
+        }
     }
     group.finish();
 }
