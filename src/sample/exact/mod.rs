@@ -271,8 +271,9 @@ impl CellSampler<'_> {
             1.0,
             self.cells.hi[c].max_element(),
         );
-        let t0 = t0 + skip.reach(v0);
-        if t0 >= t1 && skip.reach(v0) > 0.0 {
+        let reach = skip.reach(v0);
+        let t0 = t0 + reach;
+        if t0 >= t1 && reach > 0.0 {
             return None;
         }
         let n = self.slots.len();
