@@ -178,7 +178,8 @@ impl Sweep {
         let mut rows = vec![];
         for name in &self.scenes {
             let (scene, camera, lights) = view(name, limits, self.width, self.height)?;
-            let (iso, _) = crate::build(&scene, self.accel, &AccelOptions::default())?;
+            let opts = AccelOptions::default();
+            let (iso, _) = crate::build_within(&scene, self.accel, &opts, limits.max_memory)?;
             let truth = reference::render(&scene, &camera);
             for (refine, samples) in self.methods() {
                 for &normals in &self.normals {

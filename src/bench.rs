@@ -137,7 +137,8 @@ impl Sweep {
                 let mut isos: Vec<(&str, crate::accel::Isosurface)> = vec![];
                 for &(accel, _) in &self.methods {
                     if !isos.iter().any(|(n, _)| *n == accel.name) {
-                        isos.push((accel.name, crate::build(&scene, accel, &opts)?.0));
+                        let built = crate::build_within(&scene, accel, &opts, limits.max_memory)?;
+                        isos.push((accel.name, built.0));
                     }
                 }
                 let iso_of = |accel: &AccelInfo| {

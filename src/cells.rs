@@ -26,6 +26,8 @@
 //! Invariant: every slot of a cell is read by its program; every program is non-constant
 //! unless its cell is a solid boundary cell.
 
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+
 use glam::{IVec3, UVec3, Vec3};
 use rayon::prelude::*;
 use rustc_hash::FxHashMap;
@@ -78,14 +80,75 @@ struct Built {
     open: Vec<u64>,
 }
 
+/// Bytes a stored cell's record takes in the laid-out grid besides its samples and bits:
+/// `coord`, `lo`, `hi`, `gradient_bound`, `slot_start`, `prog_start` (as `memory_bytes` counts).
+const RECORD_BYTES: usize = 12 + 12 + 12 + 12 + 4 + 4;
+
+/// Bytes the neighbour map of `cells` entries takes: hashbrown's buckets (a power of two at
+/// least 8/7 of the entries) of key, value and control byte.
+fn map_bytes(cells: usize) -> usize {
+    (cells * 8 / 7 + 1).next_power_of_two() * (8 + 4 + 1)
+}
+
+impl Built {
+    /// Bytes it holds until laid out, its heap blocks and its place in a layer's list, whose
+    /// doubling may leave half of it unused.
+    fn bytes(&self) -> usize {
+        const HEAP: usize = 16; // the allocator's own header per block
+        2 * std::mem::size_of::<Built>()
+            + self.fields.len() * 8
+            + self.ops.len()
+            + self.blocks.len() * 4
+            + self.open.len() * 8
+            + 4 * HEAP
+    }
+
+    /// Bytes it takes once laid out (the map's share not counted).
+    fn laid_out_bytes(&self) -> usize {
+        RECORD_BYTES
+            + self.fields.len() * std::mem::size_of::<Slot>()
+            + self.ops.len()
+            + self.blocks.len() * 4
+            + self.open.len() * 8
+    }
+}
+
 impl CellGrid {
+    /// The cells of `scene`, with no bound on memory.
     pub fn build(scene: &Scene) -> CellGrid {
+        Self::build_within(scene, u64::MAX).expect("an unbounded build is never refused")
+    }
+
+    /// The cells of `scene`, built holding at most `max_bytes` at once: the cells found so far
+    /// (each is held twice for a moment, as found and as laid out, so both count), the
+    /// neighbour map and the interior bits. Where that would be passed, the
+    /// build goes on counting what it finds without keeping it, and the error is the peak it
+    /// would have needed.
+    pub fn build_within(scene: &Scene, max_bytes: u64) -> Result<CellGrid, u64> {
         let grid = scene.grid.clone();
         let n = grid.cells_per_axis();
         let side = grid.cell as usize + 1;
         let block_len = side * side * side;
         let open_words = (grid.cell as usize).pow(3).div_ceil(64);
         let nf = scene.fields.len();
+
+        let cells_total = n.x as usize * n.y as usize * n.z as usize;
+        let fixed = cells_total.div_ceil(64) * 8;
+        // Bytes reserved by the cells found so far; once past the budget, cells are counted
+        // and dropped.
+        let held = AtomicU64::new(fixed as u64);
+        let found = AtomicU64::new(0);
+        let dropped = AtomicBool::new(false);
+        let keep = |b: &Built| {
+            let cost = (b.bytes() + b.laid_out_bytes()) as u64;
+            found.fetch_add(1, Ordering::Relaxed);
+            let before = held.fetch_add(cost, Ordering::Relaxed);
+            let kept = before.saturating_add(cost) <= max_bytes;
+            if !kept {
+                dropped.store(true, Ordering::Relaxed);
+            }
+            kept
+        };
 
         // Each z-layer of cells is independent; layers are concatenated in order, so the cell
         // order (z, then y, then x) does not depend on the thread count.
@@ -122,13 +185,16 @@ impl CellGrid {
                             Simplified::Outside => {}
                             Simplified::Inside => {
                                 if on_boundary {
-                                    out.push(Built {
+                                    let b = Built {
                                         coord,
                                         fields: vec![],
                                         ops: vec![],
                                         blocks: vec![],
                                         open: vec![0; open_words],
-                                    });
+                                    };
+                                    if keep(&b) {
+                                        out.push(b);
+                                    }
                                 } else {
                                     interior.push(coord);
                                 }
@@ -146,13 +212,16 @@ impl CellGrid {
                                     );
                                 }
                                 let open = open_voxels(&ops, &cell_blocks, hi - lo, &grid);
-                                out.push(Built {
+                                let b = Built {
                                     coord,
                                     fields: used,
                                     ops,
                                     blocks: cell_blocks,
                                     open,
-                                });
+                                };
+                                if keep(&b) {
+                                    out.push(b);
+                                }
                             }
                         }
                     }
@@ -161,7 +230,24 @@ impl CellGrid {
             })
             .collect();
 
-        let count: usize = layers.iter().map(|l| l.0.len()).sum();
+        // The map, sized by the cells found, comes on top of them.
+        let found = found.into_inner() as usize;
+        let need = held.into_inner() + map_bytes(found) as u64;
+        if dropped.into_inner() || need > max_bytes {
+            return Err(need);
+        }
+        let count = found;
+        let mut slab_len = vec![0usize; nf];
+        let (mut slot_count, mut op_count) = (0, 0);
+        for b in layers.iter().flat_map(|l| &l.0) {
+            for &f in &b.fields {
+                slab_len[f] += block_len;
+            }
+            slot_count += b.fields.len();
+            op_count += b.ops.len();
+        }
+        // Laid out at their final sizes, so that no array doubles on the way (a doubling
+        // slab held half again its size at the peak).
         let mut cg = CellGrid {
             cells_per_axis: n,
             side,
@@ -170,15 +256,15 @@ impl CellGrid {
             lo: Vec::with_capacity(count),
             hi: Vec::with_capacity(count),
             slot_start: Vec::with_capacity(count + 1),
-            slots: vec![],
+            slots: Vec::with_capacity(slot_count),
             prog_start: Vec::with_capacity(count + 1),
-            ops: vec![],
-            slabs: vec![vec![]; nf],
+            ops: Vec::with_capacity(op_count),
+            slabs: slab_len.iter().map(|&l| Vec::with_capacity(l)).collect(),
             gradient_bound: Vec::with_capacity(count),
             open_words,
             open: Vec::with_capacity(count * open_words),
             interior: vec![0; (n.x as usize * n.y as usize * n.z as usize).div_ceil(64)],
-            map: FxHashMap::default(),
+            map: FxHashMap::with_capacity_and_hasher(count, Default::default()),
             grid,
         };
         cg.slot_start.push(0);
@@ -215,7 +301,7 @@ impl CellGrid {
             cg.slot_start.push(cg.slots.len() as u32);
             cg.prog_start.push(cg.ops.len() as u32);
         }
-        cg
+        Ok(cg)
     }
 
     pub fn len(&self) -> usize {
@@ -299,9 +385,8 @@ impl CellGrid {
     pub fn memory_bytes(&self) -> usize {
         let n = self.len();
         let samples: usize = self.slabs.iter().map(|s| s.len() * 4).sum();
-        let records = n * (12 + 12 + 12 + 12 + 4 + 4)
-            + self.slots.len() * std::mem::size_of::<Slot>()
-            + self.ops.len();
+        let records =
+            n * RECORD_BYTES + self.slots.len() * std::mem::size_of::<Slot>() + self.ops.len();
         let map = self.map.capacity() * (8 + 4 + 1);
         samples + records + map + (self.interior.len() + self.open.len()) * 8
     }

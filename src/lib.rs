@@ -41,8 +41,20 @@ use scene::Scene;
 pub const MAX_GRID_CELLS: u64 = 1 << 27;
 
 /// Builds what rays are cast against, the stored cells and the structure `accel` over them;
-/// returns it with the build time in milliseconds.
+/// returns it with the build time in milliseconds. Memory is not bounded: [`build_within`].
 pub fn build(scene: &Scene, accel: &AccelInfo, opts: &AccelOptions) -> Result<(Isosurface, f64)> {
+    build_within(scene, accel, opts, u64::MAX)
+}
+
+/// [`build`] holding at most `max_bytes` at any moment (`--max-memory`, SPEC 7): the fields as
+/// loaded, the cells and their build's own peak, then the structure and its build's peak (its
+/// bound is known before it allocates). A scene that needs more is refused with what it needs.
+pub fn build_within(
+    scene: &Scene,
+    accel: &AccelInfo,
+    opts: &AccelOptions,
+    max_bytes: u64,
+) -> Result<(Isosurface, f64)> {
     let start = Instant::now();
     let n = scene.grid.cells_per_axis().as_u64vec3();
     let total = n.x * n.y * n.z;
@@ -54,7 +66,32 @@ pub fn build(scene: &Scene, accel: &AccelInfo, opts: &AccelOptions) -> Result<(I
             scene.grid.cell
         )));
     }
-    let cells = CellGrid::build(scene);
+    let mib = |b: u64| format!("{:.1} MiB", b as f64 / (1u64 << 20) as f64);
+    let refuse = |need: u64, what: String| {
+        Error::Limit(format!(
+            "{}: the model needs {} at its peak ({what}), more than --max-memory {}",
+            scene.name,
+            mib(need),
+            mib(max_bytes)
+        ))
+    };
+    let fields: u64 = scene.fields.iter().map(|f| f.source.memory_bytes()).sum();
+    let cells = CellGrid::build_within(scene, max_bytes.saturating_sub(fields)).map_err(|c| {
+        let what = format!("fields {}, building the cells {}", mib(fields), mib(c));
+        refuse(fields + c, what)
+    })?;
+    let kept = fields + cells.memory_bytes() as u64;
+    let structure = (accel.peak_bytes)(&cells, opts);
+    if kept.saturating_add(structure) > max_bytes {
+        let what = format!(
+            "fields {}, cells {}, building the {} structure {}",
+            mib(fields),
+            mib(cells.memory_bytes() as u64),
+            accel.name,
+            mib(structure)
+        );
+        return Err(refuse(kept + structure, what));
+    }
     let accel = (accel.build)(&cells, opts)?;
     Ok((
         Isosurface { cells, accel },

@@ -15,6 +15,7 @@ pub const INFO: AccelInfo = AccelInfo {
     about: "no structure: every ray tests every stored cell (the brute-force reference)",
     leaves: false,
     build: |cells, _| Ok(Box::new(Linear::new(cells))),
+    peak_bytes: |cells, _| (cells.len() * 4 + std::mem::size_of::<Linear>()) as u64,
 };
 
 pub struct Linear {

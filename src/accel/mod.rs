@@ -163,6 +163,9 @@ pub struct AccelInfo {
     /// Whether `--leaf-cells` means anything to it.
     pub leaves: bool,
     pub build: fn(&CellGrid, &AccelOptions) -> Result<Box<dyn Accel>>,
+    /// The most bytes `build` holds at once (what it keeps and what it lets go), found before
+    /// it allocates: `--max-memory` weighs this.
+    pub peak_bytes: fn(&CellGrid, &AccelOptions) -> u64,
 }
 
 pub static ACCELS: &[AccelInfo] = &[kd::INFO, kdsah::INFO, bvh::INFO, linear::INFO];

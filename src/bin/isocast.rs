@@ -309,7 +309,7 @@ fn variants() {
 fn load(a: &SceneArgs) -> Result<(Scene, f64)> {
     let start = Instant::now();
     let limits = LoadLimits {
-        max_memory: a.max_memory.saturating_mul(1 << 20),
+        max_memory: budget(a),
     };
     let mut scene = Scene::load(a.scene.as_deref().unwrap_or(DEFAULT_SCENE), &limits)?;
     if let Some(iso) = a.iso {
@@ -322,6 +322,11 @@ fn load(a: &SceneArgs) -> Result<(Scene, f64)> {
         scene.grid.cell = cell;
     }
     Ok((scene, start.elapsed().as_secs_f64() * 1e3))
+}
+
+/// `--max-memory` in bytes.
+fn budget(a: &SceneArgs) -> u64 {
+    a.max_memory.saturating_mul(1 << 20)
 }
 
 /// `--refine`: a name from the registry.
@@ -559,7 +564,7 @@ fn info(a: SceneArgs) -> Result<()> {
     let opts = AccelOptions {
         leaf_cells: a.leaf_cells,
     };
-    let (iso, build_ms) = isocast::build(&scene, accel, &opts)?;
+    let (iso, build_ms) = isocast::build_within(&scene, accel, &opts, budget(&a))?;
     let g = &scene.grid;
     let names = scene.field_names();
     println!("scene        {}", scene.name);
@@ -674,7 +679,7 @@ fn render(a: RenderArgs) -> Result<()> {
     let accel_opts = AccelOptions {
         leaf_cells: a.scene.leaf_cells,
     };
-    let (iso, build_ms) = isocast::build(&scene, accel, &accel_opts)?;
+    let (iso, build_ms) = isocast::build_within(&scene, accel, &accel_opts, budget(&a.scene))?;
     let camera = Camera::new(&cam, a.width, a.height);
     let lights = if scene.lights.is_empty() {
         vec![camera.default_light(cam.target)]

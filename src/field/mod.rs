@@ -108,6 +108,18 @@ pub struct Field {
     pub inside_above: bool,
 }
 
+impl Source {
+    /// Bytes the field's own data holds once loaded: what `--max-memory` counts for it.
+    pub fn memory_bytes(&self) -> u64 {
+        (match self {
+            Source::Primitive(_) => 0,
+            Source::Volume(v) => v.data.len() * 4,
+            Source::Vdb(v) => v.tree.memory_bytes(),
+            Source::Mesh(m) => m.sdf.memory_bytes(),
+        }) as u64
+    }
+}
+
 impl Field {
     fn normalise(&self, raw: f64) -> f32 {
         let v = raw - self.iso;

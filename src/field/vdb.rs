@@ -68,6 +68,18 @@ impl Tree {
         self.leaf_range.len()
     }
 
+    /// Bytes the tree holds: node values, leaf ranges and the hash maps' buckets (key, value
+    /// and control byte each).
+    pub fn memory_bytes(&self) -> usize {
+        let buckets = self.leaves.capacity()
+            + self.node4.capacity()
+            + self.node5.capacity()
+            + self.root_tiles.capacity();
+        (self.leaf_values.len() + self.node4_values.len() + self.node5_values.len()) * 4
+            + self.leaf_range.len() * 8
+            + buckets * (12 + 4 + 1)
+    }
+
     /// The value at index `c`.
     #[inline]
     pub fn value(&self, c: IVec3) -> f32 {

@@ -50,22 +50,34 @@ impl Bvh {
             )));
         }
         let mut items: Vec<u32> = (0..cells.len() as u32).collect();
+        // At most 2n - 1 nodes (no leaf is empty), and a count and n cells in the runs of at
+        // most n leaves: arrays of those capacities never grow by doubling.
+        let n = cells.len();
+        let mut nodes = Vec::with_capacity((2 * n).max(1));
+        nodes.push(BvhNode::leaf(0));
+        let mut bounds = Vec::with_capacity((2 * n).max(1));
+        bounds.push(cells_box(cells, items.iter().copied()));
         let mut b = Builder {
             cells,
-            centroid: (0..cells.len())
-                .map(|c| (cells.lo[c] + cells.hi[c]) * 0.5)
-                .collect(),
+            centroid: (0..n).map(|c| (cells.lo[c] + cells.hi[c]) * 0.5).collect(),
             leaf_cells: leaf_cells as usize,
             bvh: Bvh {
-                nodes: vec![BvhNode::leaf(0)],
-                bounds: vec![cells_box(cells, items.iter().copied())],
-                leaves: vec![],
+                nodes,
+                bounds,
+                leaves: Vec::with_capacity(2 * n),
                 leaf_cells,
                 depth: 0,
             },
         };
         b.node(0, &mut items, 0);
         Ok(b.bvh)
+    }
+
+    /// The most bytes its build over `cells` holds at once: the arrays at the capacities they
+    /// start with, the list of cells it partitions and their centroids.
+    pub fn peak_bytes(cells: &CellGrid) -> u64 {
+        let n = cells.len() as u64;
+        2 * n.max(1) * (4 + 24) + 2 * n * 4 + n * (4 + 12)
     }
 }
 

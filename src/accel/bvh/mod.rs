@@ -37,6 +37,7 @@ pub const INFO: AccelInfo = AccelInfo {
     about: "bounding volume hierarchy: binned SAH over cell centroids, one-u32 nodes, sibling boxes side by side",
     leaves: true,
     build: |cells, opts| Ok(Box::new(Bvh::build(cells, opts.leaf_cells)?)),
+    peak_bytes: |cells, _| Bvh::peak_bytes(cells),
 };
 
 /// A node: one `u32`.

@@ -33,6 +33,7 @@ pub const INFO: AccelInfo = AccelInfo {
     about: "the thesis's kd-tree: median splits on cell boundaries, axes in turn, one-u32 nodes, implicit layout",
     leaves: true,
     build: |cells, opts| Ok(Box::new(KdTree::build(cells, opts.leaf_cells)?)),
+    peak_bytes: |cells, opts| KdTree::peak_bytes(cells, opts.leaf_cells),
 };
 
 #[derive(Debug)]

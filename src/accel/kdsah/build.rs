@@ -78,6 +78,14 @@ impl KdSahTree {
         tree.bounds.shrink_to_fit();
         Ok(tree)
     }
+
+    /// The most bytes its build over `cells` holds at once: the node arrays at the capacity of
+    /// `2n` nodes they start with, the runs, and the three orders with the suffix boxes and the
+    /// spill list.
+    pub fn peak_bytes(cells: &CellGrid) -> u64 {
+        let n = cells.len() as u64;
+        2 * n.max(1) * (4 + 4 + 24) + n * 4 + n * (3 * 4 + 24 + 4)
+    }
 }
 
 /// The best split of a node found so far.

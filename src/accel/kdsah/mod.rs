@@ -46,6 +46,7 @@ pub const INFO: AccelInfo = AccelInfo {
     about: "kd-tree with surface-area-heuristic planes on cell boundaries (any axis, empty space cut off), compact depth-first layout",
     leaves: true,
     build: |cells, opts| Ok(Box::new(KdSahTree::build(cells, opts.leaf_cells)?)),
+    peak_bytes: |cells, _| KdSahTree::peak_bytes(cells),
 };
 
 #[derive(Debug)]

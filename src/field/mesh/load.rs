@@ -27,6 +27,13 @@ pub struct TriMesh {
 const VERTEX_BYTES: u64 = 24;
 const TRIANGLE_BYTES: u64 = 12;
 
+impl TriMesh {
+    /// Bytes its vertices and triangles hold.
+    pub fn memory_bytes(&self) -> u64 {
+        self.vertices.len() as u64 * VERTEX_BYTES + self.triangles.len() as u64 * TRIANGLE_BYTES
+    }
+}
+
 /// The mesh formats, by extension.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Format {

@@ -71,9 +71,12 @@ struct Normals {
     edge_ok: [bool; 3],
 }
 
-/// Bytes per triangle of everything the build keeps per triangle (corners, box, normals,
-/// hierarchy), for the budget check.
-const BYTES_PER_TRIANGLE: u64 = 72 + 48 + 120 + 100 + 3 * 24;
+/// Bytes per triangle the build holds at its peak, for the budget check: the corners three
+/// times over (the build's, the winding hierarchy's copy and its own), normals, the edge list,
+/// node ranges, boxes and hierarchy. The heap's peak on the `dragon` data scene (202,520
+/// triangles, `valgrind --tool=massif`) was 534 bytes a triangle beyond the mesh itself; the
+/// sum of these parts was 412 before, and the process then outgrew its budget by 17 MiB.
+const BYTES_PER_TRIANGLE: u64 = 3 * 72 + 120 + 48 + 28 + 48 + 100;
 
 impl MeshSdf {
     /// Builds the field of `mesh` on `grid` with a band of `band_voxels` voxels of the grid's

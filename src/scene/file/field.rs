@@ -118,6 +118,16 @@ pub enum Parsed {
     Mesh(PendingMesh),
 }
 
+impl Parsed {
+    /// Bytes it holds: the field's data, or the mesh waiting for its grid.
+    pub fn memory_bytes(&self) -> u64 {
+        match self {
+            Parsed::Ready(f) => f.source.memory_bytes(),
+            Parsed::Mesh(m) => m.mesh.memory_bytes(),
+        }
+    }
+}
+
 pub struct PendingMesh {
     pub name: String,
     path: PathBuf,
@@ -275,18 +285,22 @@ pub fn finish(
     grid: &Grid,
     limits: &LoadLimits,
 ) -> Result<Vec<Field>> {
+    // Every field's data and every mesh still to build count against the budget; a mesh's
+    // distance field is built in what is left, and its triangles are let go after it.
+    let mut held: u64 = parsed.iter().map(Parsed::memory_bytes).sum();
     let mut fields = Vec::with_capacity(parsed.len());
     for p in parsed {
         fields.push(match p {
             Parsed::Ready(f) => f,
             Parsed::Mesh(m) => {
-                let sdf =
-                    MeshSdf::build(&m.mesh, grid, m.band, limits.max_memory).map_err(|e| {
-                        cx.err(
-                            m.span.clone(),
-                            format!("fields.{}.mesh: {}: {e}", m.name, m.path.display()),
-                        )
-                    })?;
+                let left = limits.max_memory.saturating_sub(held);
+                let sdf = MeshSdf::build(&m.mesh, grid, m.band, left).map_err(|e| {
+                    cx.err(
+                        m.span.clone(),
+                        format!("fields.{}.mesh: {}: {e}", m.name, m.path.display()),
+                    )
+                })?;
+                held = held + sdf.memory_bytes() as u64 - m.mesh.memory_bytes();
                 Field {
                     name: m.name,
                     source: Source::Mesh(MeshField {

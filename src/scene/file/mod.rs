@@ -76,9 +76,12 @@ pub fn parse(text: &str, file: &str, dir: &Path, limits: &LoadLimits) -> Result<
             g.origin.is_some() || g.spacing.is_some()
         }),
     };
+    // Each file is read within what the fields before it left of the budget.
     let mut parsed = Vec::with_capacity(fields_doc.len());
+    let mut left = *limits;
     for (name, fd) in fields_doc {
-        let f = field::read(&cx, name, fd.span(), fd.get_ref(), dir, limits, &mut grid)?;
+        let f = field::read(&cx, name, fd.span(), fd.get_ref(), dir, &left, &mut grid)?;
+        left.max_memory = left.max_memory.saturating_sub(f.memory_bytes());
         parsed.push(f);
     }
     let grid = scene_grid(&cx, grid.grid, &parsed)?;
