@@ -1,4 +1,4 @@
-//! The data scenes (`dragon`, `bunny`, `skull`, `engine`): each loads from the data directory,
+//! The data scenes (`dragon`, `dragon-vdb`, `bunny`, `skull`, `engine`): each loads from the data directory,
 //! builds and renders from its own camera with a plausible picture (skipped with a printed
 //! reason when the data is absent: `ISOCAST_DATA`, default `../shared/data`); a missing file
 //! is exit status 2 with a message that names it, where it was looked for and the fetch script.
@@ -14,7 +14,7 @@ use support::{build, camera_for, data_dir, has_data, options, render, tmp};
 fn data_scenes_do_not_shadow_the_built_ins() {
     assert_eq!(BUILTIN.len(), 6);
     let names: Vec<_> = DATA_SCENES.iter().map(|d| d.name).collect();
-    assert_eq!(names, ["dragon", "bunny", "skull", "engine"]);
+    assert_eq!(names, ["dragon", "dragon-vdb", "bunny", "skull", "engine"]);
     for d in DATA_SCENES {
         assert!(BUILTIN.iter().all(|b| b.name != d.name), "{}", d.name);
         assert!(d.toml.contains(d.file), "{} reads {}", d.name, d.file);
@@ -26,6 +26,8 @@ fn every_data_scene_renders_a_plausible_picture() {
     // (scene, smallest and largest fraction of the frame the object covers)
     let expect = [
         ("dragon", 0.15, 0.6),
+        // Close up, as the peers' comparison sees it.
+        ("dragon-vdb", 0.3, 0.8),
         ("bunny", 0.2, 0.65),
         ("skull", 0.15, 0.6),
         ("engine", 0.1, 0.6),

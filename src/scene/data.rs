@@ -85,6 +85,11 @@ pub static DATA_SCENES: &[DataScene] = &[
         "dragon_res2.ply.gz",
         include_str!("data/dragon.toml"),
     ),
+    DataScene::new(
+        "dragon-vdb",
+        "dragon512.vdb",
+        include_str!("data/dragon-vdb.toml"),
+    ),
     DataScene::new("bunny", "bunny.off", include_str!("data/bunny.toml")),
     DataScene::new("skull", "skull.inr", include_str!("data/skull.toml")),
     DataScene::new(
