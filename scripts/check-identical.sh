@@ -51,11 +51,11 @@ render() { # binary dir scene name options...
     --normals "$dir/$base.$name.normals.pfm" >/dev/null
 }
 
-# Whether two 8-bit RGB PNGs hold the same pixels (scripts/pngread.py, Python's standard
+# Whether two 8-bit RGB PNGs hold the same pixels (scripts/pngio.py, Python's standard
 # library only).
 same_pixels() {
-  PYTHONPATH="$(dirname "$0")" python3 -c 'import sys, pngread
-sys.exit(0 if pngread.read_png(sys.argv[1]) == pngread.read_png(sys.argv[2]) else 1)' "$1" "$2"
+  PYTHONPATH="$(dirname "$0")" python3 -c 'import sys, pngio
+sys.exit(0 if pngio.read_png(sys.argv[1]) == pngio.read_png(sys.argv[2]) else 1)' "$1" "$2"
 }
 
 failed=0 files=0

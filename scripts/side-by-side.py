@@ -7,22 +7,9 @@ as one PNG. Python's standard library only.
 
 X, Y: the crop's top-left pixel; SIZE: its side in pixels; SCALE: the factor.
 """
-import struct
 import sys
-import zlib
 
-from pngread import read_png
-
-
-def write_png(path, w, rows):
-    def chunk(kind, body):
-        return struct.pack(">I", len(body)) + kind + body + struct.pack(
-            ">I", zlib.crc32(kind + body) & 0xFFFFFFFF)
-    raw = b"".join(b"\0" + r for r in rows)
-    head = struct.pack(">IIBBBBB", w, len(rows), 8, 2, 0, 0, 0)
-    with open(path, "wb") as f:
-        f.write(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", head)
-                + chunk(b"IDAT", zlib.compress(raw, 9)) + chunk(b"IEND", b""))
+from pngio import read_png, write_png
 
 
 def main():

@@ -1,5 +1,6 @@
-"""Reads an 8-bit RGB PNG with Python's standard library alone: inflates the image data and
-undoes each row's filter. Used by side-by-side.py and check-identical.sh."""
+"""Reads and writes 8-bit RGB PNGs with Python's standard library alone: reading inflates the
+image data and undoes each row's filter. Used by side-by-side.py, time-maps.py and
+check-identical.sh."""
 import struct
 import sys
 import zlib
@@ -41,3 +42,15 @@ def read_png(path):
         rows.append(bytes(line))
         prev = line
     return w, h, rows
+
+
+def write_png(path, w, rows):
+    """Writes rows (bytes, RGB, `w` pixels each) as an 8-bit RGB PNG."""
+    def chunk(kind, body):
+        return struct.pack(">I", len(body)) + kind + body + struct.pack(
+            ">I", zlib.crc32(kind + body) & 0xFFFFFFFF)
+    raw = b"".join(b"\0" + r for r in rows)
+    head = struct.pack(">IIBBBBB", w, len(rows), 8, 2, 0, 0, 0)
+    with open(path, "wb") as f:
+        f.write(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", head)
+                + chunk(b"IDAT", zlib.compress(raw, 9)) + chunk(b"IEND", b""))
