@@ -25,6 +25,9 @@
 //!
 //! Invariant: every slot of a cell is read by its program; every program is non-constant
 //! unless its cell is a solid boundary cell.
+//!
+//! The build holds at most the bytes it is given ([`CellGrid::build_within`], `--max-memory`),
+//! counting each cell as it is found, and refuses with the peak it would need.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
@@ -121,9 +124,9 @@ impl CellGrid {
 
     /// The cells of `scene`, built holding at most `max_bytes` at once: the cells found so far
     /// (each is held twice for a moment, as found and as laid out, so both count), the
-    /// neighbour map and the interior bits. Where that would be passed, the
-    /// build goes on counting what it finds without keeping it, and the error is the peak it
-    /// would have needed.
+    /// neighbour map and the interior bits. Where that would be passed, the build goes on
+    /// counting what it finds without keeping it, and the error is the peak it would have
+    /// needed.
     pub fn build_within(scene: &Scene, max_bytes: u64) -> Result<CellGrid, u64> {
         let grid = scene.grid.clone();
         let n = grid.cells_per_axis();
@@ -196,6 +199,8 @@ impl CellGrid {
                                         out.push(b);
                                     }
                                 } else {
+                                    // Its coordinate, in a list that may double.
+                                    held.fetch_add(2 * 12, Ordering::Relaxed);
                                     interior.push(coord);
                                 }
                             }
