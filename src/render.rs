@@ -152,12 +152,10 @@ impl<'a> Renderer<'a> {
         let seen = if eye_in_interior {
             PixelRect::whole(camera.width, camera.height)
         } else {
-            // Every hit is in a stored cell, so inside the box of them all.
-            let [lo, hi] = iso
-                .accel
-                .bounds()
-                .map(|c| g.frame.point_to_world(c.as_dvec3()));
-            camera.box_pixels(lo.min(hi), lo.max(hi))
+            // Every hit is in a stored cell, so inside the world box around them all.
+            let [lo, hi] = iso.accel.bounds().map(|c| c.as_dvec3());
+            let [lo, hi] = g.world_box(lo.min(hi), lo.max(hi));
+            camera.box_pixels(lo, hi)
         };
         Renderer {
             iso,

@@ -74,11 +74,28 @@ impl Grid {
 
     /// The world positions of the grid box's eight corners.
     fn corners(&self) -> impl Iterator<Item = DVec3> + '_ {
-        let m = self.grid_max();
+        self.box_corners(DVec3::ZERO, self.grid_max())
+    }
+
+    /// The world positions of the eight corners of the grid-space box `[lo, hi]`.
+    fn box_corners(&self, lo: DVec3, hi: DVec3) -> impl Iterator<Item = DVec3> + '_ {
         (0..8).map(move |c| {
-            let pick = |bit: u32, v: f64| if c & bit != 0 { v } else { 0.0 };
-            let g = DVec3::new(pick(1, m.x), pick(2, m.y), pick(4, m.z));
+            let pick = |bit: u32, a: usize| if c & bit != 0 { hi[a] } else { lo[a] };
+            let g = DVec3::new(pick(1, 0), pick(2, 1), pick(4, 2));
             self.frame.point_to_world(g)
+        })
+    }
+
+    /// The world box around the grid-space box `[lo, hi]`: the smallest and largest
+    /// coordinates of its eight corners (two of them are not enough once the frame turns the
+    /// grid). A box that is not finite (an empty one) stays infinite, from +∞ to −∞.
+    pub fn world_box(&self, lo: DVec3, hi: DVec3) -> [DVec3; 2] {
+        if !(lo.is_finite() && hi.is_finite()) {
+            return [DVec3::INFINITY, DVec3::NEG_INFINITY];
+        }
+        let corners = self.box_corners(lo, hi);
+        corners.fold([DVec3::INFINITY, DVec3::NEG_INFINITY], |[a, b], p| {
+            [a.min(p), b.max(p)]
         })
     }
 
