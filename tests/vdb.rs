@@ -1,8 +1,10 @@
 //! OpenVDB files: level sets and fog volumes written by OpenVDB itself (`tests/data`, see its
-//! README) render the analytic sphere they were made from, the tree stays sparse and its cell
-//! bounds are sound, broken files are refused with status 2 and never panic the reader, and
-//! the bunny converted by OpenVDB's mesh-to-volume renders the mesh's own surface (when the
-//! data directory and OpenVDB's Python module are there; skipped otherwise).
+//! README) render the analytic sphere they were made from, in an axis-aligned frame or under
+//! any affine map (rotated, sheared, flipped, with unequal voxels: those made on the spot need
+//! OpenVDB's Python module), the tree stays sparse and its cell bounds are sound, broken files
+//! and maps are refused with status 2 and never panic the reader, and the bunny converted by
+//! OpenVDB's mesh-to-volume renders the mesh's own surface (when the data directory and
+//! OpenVDB's Python module are there; skipped otherwise).
 
 mod support;
 
@@ -46,7 +48,8 @@ fn camera_spec() -> CameraSpec {
     }
 }
 
-/// Renders `scene` with the test camera and returns the depth image.
+/// Renders `scene` with the test camera and returns the depth image; the normals are left in
+/// `n.pfm`.
 fn depths(dir: &Path, scene: &Path) -> Vec<f32> {
     let s = camera_spec();
     let v = |d: DVec3| format!("{},{},{}", d.x, d.y, d.z);
@@ -65,6 +68,8 @@ fn depths(dir: &Path, scene: &Path) -> Vec<f32> {
             &v(s.target),
             "--depth",
             "d.pfm",
+            "--normals",
+            "n.pfm",
             "--out",
             "x.png",
         ],
@@ -130,6 +135,9 @@ fn compare(ours: &[f32], centre: DVec3, radius: f64) -> (Vec<f64>, usize, usize)
     (err, off_silhouette, hits)
 }
 
+/// How far the normals of the spheres may be from the exact ones, in degrees.
+const NORMALS_DEG: f64 = 6.0;
+
 fn max(v: &[f64]) -> f64 {
     v.iter().copied().fold(0.0, f64::max)
 }
@@ -139,16 +147,226 @@ fn a_level_set_from_openvdb_renders_its_analytic_sphere() {
     let d = tmp("vdb-sphere");
     for (file, tol) in [("sphere.vdb", 0.05), ("sphere-half.vdb", 0.06)] {
         let scene = scene_with(&d, &format!("file = \"{}\"", data(file).display()));
-        let (err, off, hits) = compare(&depths(&d, &scene), CENTRE, RADIUS);
-        assert!(
-            hits > 400,
-            "{file}: the sphere fills part of the frame: {hits}"
-        );
-        eprintln!("{file}: {hits} hits, largest error {:.3} voxels", max(&err));
-        assert_eq!(off, 0, "{file}: hits and misses differ off the silhouette");
         // The level set holds exact distances at the voxels; trilinear interpolation between
         // them is off by far less than a voxel on a sphere 8 voxels across.
-        assert!(max(&err) < tol, "{file}: depth error {} voxels", max(&err));
+        renders_the_sphere(&d, &scene, file, tol);
+    }
+}
+
+/// Renders `scene` and checks it shows the sphere of `CENTRE` and `RADIUS`: the same pixels
+/// hit (but at the silhouette), depths within `tol` voxels of 0.25, normals within
+/// `NORMALS_DEG`.
+fn renders_the_sphere(d: &Path, scene: &Path, what: &str, tol: f64) {
+    let depth = depths(d, scene);
+    let (err, off, hits) = compare(&depth, CENTRE, RADIUS);
+    let normals = normal_error(d, &depth, CENTRE);
+    eprintln!(
+        "{what}: {hits} hits, largest error {:.3} voxels, normals within {normals:.2}°",
+        max(&err)
+    );
+    assert!(
+        hits > 400,
+        "{what}: the sphere fills part of the frame: {hits}"
+    );
+    assert_eq!(off, 0, "{what}: hits and misses differ off the silhouette");
+    assert!(max(&err) < tol, "{what}: depth error {} voxels", max(&err));
+    // The gradient of the trilinear field turns at voxel faces: a few degrees on a sphere
+    // 16 voxels across.
+    assert!(normals < NORMALS_DEG, "{what}: normals off by {normals}°");
+}
+
+/// The frame of the scene grid of a one-field `.vdb` scene, and the index of its node 0.
+fn vdb_frame(scene: &Path) -> (isocast::field::Frame, glam::IVec3) {
+    let loaded = Scene::load(scene.to_str().unwrap(), &LoadLimits::default()).unwrap();
+    let Source::Vdb(v) = &loaded.fields[0].source else {
+        panic!("a .vdb file is a vdb source")
+    };
+    (loaded.grid.frame, v.offset)
+}
+
+/// Rows of the AffineMap of `tests/data/sphere-rotated.vdb` (OpenVDB's row-vector form: index
+/// axis a steps by row a in the world): the voxel of `sphere.vdb` turned 30° about z, then
+/// −50° about x. Its translation puts index (16, 16, 16), the sphere's centre, at `CENTRE`.
+const ROTATED_AXES: [[f64; 3]; 3] = [
+    [0.21650635094610968, 0.125, 0.0],
+    [
+        -0.0803484512108174,
+        0.13916759980660487,
+        -0.1915111107797445,
+    ],
+    [
+        -0.09575555538987224,
+        0.1658534870422346,
+        0.16069690242163484,
+    ],
+];
+
+/// The bytes of an OpenVDB file with one grid whose transform's type name `AffineMap` is
+/// replaced by `name`, the grid descriptor's offsets moved to match.
+fn with_map_name(good: &[u8], name: &str) -> Vec<u8> {
+    let at = good
+        .windows(13)
+        .position(|w| w == b"\x09\0\0\0AffineMap")
+        .expect("an AffineMap");
+    let mut b = good[..at].to_vec();
+    b.extend_from_slice(&(name.len() as u32).to_le_bytes());
+    b.extend_from_slice(name.as_bytes());
+    b.extend_from_slice(&good[at + 13..]);
+    // The grid starts right after its descriptor, whose last fields are the grid's start,
+    // block and end offsets; the last two lie past the name.
+    let i64_at = |b: &[u8], p: usize| i64::from_le_bytes(b[p..p + 8].try_into().unwrap());
+    let grid = (24..at)
+        .find(|&q| i64_at(good, q - 24) == q as i64)
+        .unwrap();
+    let shift = name.len() as i64 - 9;
+    for p in [grid - 16, grid - 8] {
+        let v = i64_at(&b, p) + shift;
+        b[p..p + 8].copy_from_slice(&v.to_le_bytes());
+    }
+    b
+}
+
+/// How far (in degrees) the rendered normals are from the sphere's, at most, where the ray hits.
+fn normal_error(dir: &Path, depth: &[f32], centre: DVec3) -> f64 {
+    let (_, _, channels, n) = isocast::image::read_pfm(&dir.join("n.pfm")).unwrap();
+    assert_eq!(channels, 3);
+    let cam = Camera::new(&camera_spec(), SIZE, SIZE);
+    let mut worst: f64 = 0.0;
+    for (i, &t) in depth.iter().enumerate().filter(|(_, t)| t.is_finite()) {
+        let r = cam.ray(i as u32 % SIZE, i as u32 / SIZE);
+        let want = (r.origin + r.dir * t as f64 - centre).normalize();
+        let got = DVec3::new(n[3 * i] as f64, n[3 * i + 1] as f64, n[3 * i + 2] as f64);
+        worst = worst.max(
+            got.normalize()
+                .dot(want)
+                .clamp(-1.0, 1.0)
+                .acos()
+                .to_degrees(),
+        );
+    }
+    worst
+}
+
+#[test]
+fn a_rotated_level_set_from_openvdb_renders_its_analytic_sphere() {
+    let d = tmp("vdb-rotated");
+    let good = std::fs::read(data("sphere-rotated.vdb")).unwrap();
+    // OpenVDB writes a UnitaryMap as the affine map it holds: the same frame.
+    std::fs::write(d.join("unitary.vdb"), with_map_name(&good, "UnitaryMap")).unwrap();
+    for file in [data("sphere-rotated.vdb"), d.join("unitary.vdb")] {
+        let scene = scene_with(&d, &format!("file = \"{}\"", file.display()));
+        let (frame, offset) = vdb_frame(&scene);
+        assert!(!frame.is_axis_aligned());
+        // Row a of OpenVDB's matrix is column a of the column-vector one: a transposed reading
+        // would turn the other way, and put the centre elsewhere.
+        let m = frame.matrix();
+        for (a, row) in ROTATED_AXES.iter().enumerate() {
+            let col = m.col(a);
+            assert!(
+                (col - DVec3::from_array(*row)).length() < 1e-15,
+                "axis {a}: {col}"
+            );
+        }
+        let centre = frame.point_to_world((glam::IVec3::splat(16) - offset).as_dvec3());
+        assert!((centre - CENTRE).length() < 1e-12, "{centre}");
+        // The same bound as the axis-aligned sphere: the frame costs no accuracy.
+        renders_the_sphere(&d, &scene, &file.display().to_string(), 0.05);
+    }
+}
+
+/// Whether OpenVDB's Python module is there; if not, prints why the calling test skips.
+fn has_openvdb() -> bool {
+    let there = std::process::Command::new(PYTHON)
+        .args(["-c", "import pyopenvdb"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !there {
+        eprintln!("skipped: OpenVDB's Python module is not installed (Debian: python3-openvdb)");
+    }
+    there
+}
+
+const PYTHON: &str = "/usr/bin/python3";
+
+/// Runs `scripts/make-vdb.py` with `args` in `dir` and returns its last line of output.
+fn make_vdb(dir: &Path, args: &[&str]) -> String {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/make-vdb.py");
+    let o = std::process::Command::new(PYTHON)
+        .arg(&script)
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = String::from_utf8(o.stdout).unwrap();
+    out.lines().last().unwrap_or_default().to_string()
+}
+
+/// The world sphere made by OpenVDB's mesh-to-volume on frames that shear, rotate, flip and
+/// permute unequal voxels renders where the sphere is: a reading that mixed up the axes or
+/// their scales would draw an ellipsoid or move it.
+#[test]
+fn any_linear_frame_from_openvdb_renders_the_world_sphere() {
+    if !has_openvdb() {
+        return;
+    }
+    let d = tmp("vdb-frames");
+    let centre = format!("--center={},{},{}", CENTRE.x, CENTRE.y, CENTRE.z);
+    let radius = RADIUS.to_string();
+    let frames: [(&str, &[&str], &str); 3] = [
+        (
+            "sheared",
+            &[
+                "--scale",
+                "0.2,0.25,0.3",
+                "--shear",
+                "0.3,x,y",
+                "--rotate",
+                "x,40",
+            ],
+            "AffineMap",
+        ),
+        ("flipped", &["--scale=-0.25,0.2,-0.3"], "ScaleTranslateMap"),
+        (
+            "permuted",
+            &[
+                "--scale",
+                "0.2,0.25,0.3",
+                "--rotate",
+                "z,90",
+                "--rotate",
+                "x,90",
+            ],
+            "AffineMap",
+        ),
+    ];
+    for (name, frame_args, map) in frames {
+        let file = format!("{name}.vdb");
+        let mut args = vec![
+            "ball",
+            &file,
+            "--radius",
+            &radius,
+            &centre,
+            "--translate=-7,2,1.5",
+        ];
+        args.extend_from_slice(frame_args);
+        let made: serde_json::Value = serde_json::from_str(&make_vdb(&d, &args)).unwrap();
+        assert_eq!(made["map"], map, "{name}");
+        let row =
+            |r: usize| DVec3::from_array([0, 1, 2].map(|c| made["matrix"][r][c].as_f64().unwrap()));
+
+        let scene = scene_with(&d, &format!("file = \"{file}\""));
+        let (frame, offset) = vdb_frame(&scene);
+        assert!(!frame.is_axis_aligned(), "{name}");
+        // Node n is index n + offset, at row 3 + Σ index_a · row a in OpenVDB's convention.
+        let node = DVec3::new(3.0, 5.0, 7.0);
+        let index = node + offset.as_dvec3();
+        let want = row(3) + row(0) * index.x + row(1) * index.y + row(2) * index.z;
+        let got = frame.point_to_world(node);
+        assert!((got - want).length() < 1e-9, "{name}: {got} vs {want}");
+        // Mesh-to-volume's distances are a little rougher than createLevelSetSphere's.
+        renders_the_sphere(&d, &scene, &format!("{name} ({map})"), 0.1);
     }
 }
 
@@ -323,15 +541,42 @@ fn broken_vdb_files_exit_2_with_a_message() {
     let good = std::fs::read(data("sphere.vdb")).unwrap();
     let mut flipped = good.clone();
     flipped[8..12].copy_from_slice(&999u32.to_le_bytes());
-    // A map of another kind (the name is patched, so the layout stays as it was).
-    let mut affine = good.clone();
+    // A map of a kind OpenVDB does not have (the name is patched, so the layout stays).
+    let mut unknown = good.clone();
     let at = good
         .windows(24)
         .position(|w| w == b"UniformScaleTranslateMap")
         .unwrap();
-    affine[at..at + 24].copy_from_slice(b"NonlinearFrustumMap_____");
+    unknown[at..at + 24].copy_from_slice(b"UniformScaleTranslateMaq");
+    // An affine map's matrix made singular, not finite, projective; a frustum map.
+    let rotated = std::fs::read(data("sphere-rotated.vdb")).unwrap();
+    let matrix = rotated
+        .windows(13)
+        .position(|w| w == b"\x09\0\0\0AffineMap")
+        .unwrap()
+        + 13;
+    let entry = |r: usize, c: usize| matrix + 8 * (4 * r + c);
+    let patched = |r: usize, c: usize, v: f64| {
+        let mut b = rotated.clone();
+        b[entry(r, c)..entry(r, c) + 8].copy_from_slice(&v.to_le_bytes());
+        b
+    };
+    let mut singular = rotated.clone();
+    singular.copy_within(entry(0, 0)..entry(1, 0), entry(2, 0));
     let cases: Vec<(&str, Vec<u8>, &str)> = vec![
-        ("affine.vdb", affine, "only scale and translation"),
+        (
+            "unknown-map.vdb",
+            unknown,
+            "unknown type \"UniformScaleTranslateMaq\"",
+        ),
+        ("singular.vdb", singular, "span no volume"),
+        ("nan-map.vdb", patched(1, 1, f64::NAN), "non-finite"),
+        ("projective.vdb", patched(0, 3, 0.5), "not affine"),
+        (
+            "frustum.vdb",
+            with_map_name(&rotated, "NonlinearFrustumMap"),
+            "not linear",
+        ),
         ("empty.vdb", vec![], "empty"),
         (
             "garbage.vdb",
@@ -405,30 +650,20 @@ fn the_bunny_from_openvdb_renders_the_mesh_surface_and_matches_isocasts_own() {
     let Some(off) = data_file("bunny.off") else {
         return;
     };
-    let python = "/usr/bin/python3";
-    let has_openvdb = std::process::Command::new(python)
-        .args(["-c", "import pyopenvdb"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !has_openvdb {
-        eprintln!("skipped: OpenVDB's Python module is not installed (Debian: python3-openvdb)");
+    if !has_openvdb() {
         return;
     }
     let d = tmp("vdb-bunny");
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/make-vdb.py");
-    let o = std::process::Command::new(python)
-        .arg(&script)
-        .args([
+    make_vdb(
+        &d,
+        &[
             "mesh",
             off.to_str().unwrap(),
             "bunny.vdb",
             "--resolution",
             "128",
-        ])
-        .current_dir(&d)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        ],
+    );
     std::fs::write(
         d.join("bunny.toml"),
         "[fields]\nb = { file = \"bunny.vdb\" }\n",

@@ -53,8 +53,9 @@ pub fn check(frame: &FileFrame) -> Result<(), String> {
     affine(frame).map(|_| ())
 }
 
-/// The frame as an affine one, or why it cannot be.
-fn affine(frame: &FileFrame) -> Result<Frame, String> {
+/// The frame as an affine one, or why it cannot be: for a reader that keeps its samples where
+/// they are (a sparse tree is not reordered).
+pub fn affine(frame: &FileFrame) -> Result<Frame, String> {
     Frame::affine(frame.origin, frame.axes).ok_or_else(|| {
         let [a, b, c] = frame.axes.map(|v| format!("({}, {}, {})", v.x, v.y, v.z));
         format!(

@@ -6,9 +6,12 @@
 //! tiles keep the values OpenVDB gives them, so the inside of a level set stays negative
 //! without any dense grid: a 512³ level set costs its narrow band, not 512³ floats.
 //!
-//! Index space is OpenVDB's: voxel (i, j, k) of the tree sits at `translation + (i, j, k) ·
-//! voxel` in the world. The scene grid is the index box of the active voxels and tiles grown
-//! by [`MARGIN`] voxels on each side; its node 0 is index `offset`.
+//! Index space is OpenVDB's: voxel (i, j, k) of the tree sits where the grid's linear map puts
+//! it, [`Tree::frame`] (a scale and translation, or any affine map: rotated, sheared, flipped).
+//! The tree is never reordered, so a frame that is not axis-aligned with positive steps keeps
+//! its matrix and rays go into index space through its inverse. The scene grid is the index
+//! box of the active voxels and tiles grown by [`MARGIN`] voxels on each side; its node 0 is
+//! index `offset`, and its frame is the tree's moved there.
 //!
 //! Invariants: `leaf_values` holds `LEAF_LEN` values per leaf in OpenVDB order (x slowest,
 //! z fastest), `leaf_range[l]` their minimum and maximum; `node4_values` / `node5_values`
@@ -20,10 +23,10 @@ mod read;
 use std::path::Path;
 use std::sync::Arc;
 
-use glam::{DVec3, IVec3, UVec3};
+use glam::{IVec3, UVec3};
 use rustc_hash::FxHashMap;
 
-use super::Grid;
+use super::{Frame, Grid};
 use crate::error::{Error, Result};
 
 /// Values in a leaf (8³), a lower internal node (16³ tiles) and an upper one (32³ tiles).
@@ -42,8 +45,8 @@ pub struct Tree {
     /// The grid's `class` metadata: "level set", "fog volume" or "unknown".
     pub class: String,
     pub background: f32,
-    pub voxel: DVec3,
-    pub translation: DVec3,
+    /// Where index (0, 0, 0) is and how each index axis steps in the world.
+    pub frame: Frame,
     leaves: FxHashMap<IVec3, u32>,
     leaf_values: Vec<f32>,
     leaf_range: Vec<(f32, f32)>,
@@ -183,6 +186,8 @@ pub struct Vdb {
     /// Index coordinate of scene grid node 0.
     pub offset: IVec3,
     pub dims: UVec3,
+    /// The scene grid's frame: the tree's, with node 0 at index `offset`.
+    pub frame: Frame,
 }
 
 impl Vdb {
@@ -268,7 +273,16 @@ impl Vdb {
                 span.to_array()
             ));
         }
+        let m = tree.frame.matrix();
+        let origin = tree.frame.point_to_world(lo.as_dvec3());
+        let frame = Frame::affine(origin, [m.x_axis, m.y_axis, m.z_axis]).ok_or_else(|| {
+            format!(
+                "the transform of grid \"{}\" puts its active voxels beyond finite coordinates",
+                tree.name
+            )
+        })?;
         Ok(Vdb {
+            frame,
             offset: lo.as_ivec3(),
             dims: span.as_uvec3(),
             tree: Arc::new(tree),
@@ -279,10 +293,7 @@ impl Vdb {
     pub fn grid(&self) -> Grid {
         Grid {
             dims: self.dims,
-            frame: super::Frame::new(
-                self.tree.translation + self.offset.as_dvec3() * self.tree.voxel,
-                self.tree.voxel,
-            ),
+            frame: self.frame,
             cell: 4,
         }
     }

@@ -1,8 +1,8 @@
 //! The OpenVDB file format (file versions 222 to 224, as OpenVDB 3 to 12 write it), for
 //! float and double grids with the standard 5-4-3 tree: archive header, grid descriptors,
-//! per-grid metadata and transform, tree topology (root tiles, internal node masks and tile
-//! values, leaf masks) and leaf buffers, with none, zlib or Blosc (LZ4) compression, with or
-//! without active-mask compression and half-float storage.
+//! per-grid metadata and transform (any of OpenVDB's linear maps), tree topology (root tiles,
+//! internal node masks and tile values, leaf masks) and leaf buffers, with none, zlib or Blosc
+//! (LZ4) compression, with or without active-mask compression and half-float storage.
 //!
 //! Invariants: the whole file is in memory and every read is bounds-checked, so corrupt or
 //! truncated input is an error, never a panic; every allocation is either a fixed node size
@@ -15,6 +15,8 @@ use glam::{DVec3, IVec3};
 use rustc_hash::FxHashMap;
 
 use super::{LEAF_LEN, N4_LEN, N5_LEN, Tree};
+use crate::field::Frame;
+use crate::field::orient::{self, FileFrame};
 
 const MAGIC: i64 = 0x5644_4220;
 /// The first version with per-node metadata for mask compression; older files are refused.
@@ -289,7 +291,7 @@ pub fn grid(data: &[u8], version: u32, gd: &Descriptor, budget: u64) -> Result<T
             class = String::from_utf8_lossy(value).into_owned();
         }
     })?;
-    let (voxel, translation) = transform(&mut b)?;
+    let frame = transform(&mut b)?;
 
     let buffers = b.u32("the buffer count")?;
     if buffers != 1 {
@@ -312,8 +314,7 @@ pub fn grid(data: &[u8], version: u32, gd: &Descriptor, budget: u64) -> Result<T
         name: gd.plain_name().to_string(),
         class,
         background,
-        voxel,
-        translation,
+        frame,
         leaves: FxHashMap::default(),
         leaf_values: vec![],
         leaf_range: vec![],
@@ -406,9 +407,12 @@ pub fn grid(data: &[u8], version: u32, gd: &Descriptor, budget: u64) -> Result<T
     Ok(tree)
 }
 
-/// The map from index to world space: per-axis scale and a translation. Maps that rotate,
-/// shear or project are refused.
-fn transform(b: &mut Bytes) -> Result<(DVec3, DVec3), Msg> {
+/// The map from index to world space, from any of OpenVDB's linear maps: the scale and
+/// translation maps (a negative scale flips its axis, as OpenVDB writes a flipped affine map
+/// once simplified), and the affine and unitary maps, whatever they rotate, shear, flip or
+/// permute. The frustum map is not linear (its voxels taper) and is refused, as is a name
+/// OpenVDB does not register, a non-finite number and a map that spans no volume.
+fn transform(b: &mut Bytes) -> Result<Frame, Msg> {
     let ty = b.string("the transform type")?;
     // A scale map stores its scale, then four vectors derived from it (voxel size, inverse,
     // inverse square, inverse twice), which are skipped.
@@ -417,27 +421,61 @@ fn transform(b: &mut Bytes) -> Result<(DVec3, DVec3), Msg> {
         b.take(4 * 24, "the transform")?;
         Ok(s)
     };
-    let (scale, translation) = match ty.as_str() {
-        "UniformScaleMap" | "ScaleMap" => (scale(b)?, DVec3::ZERO),
+    let frame = match ty.as_str() {
+        "UniformScaleMap" | "ScaleMap" => FileFrame::aligned(DVec3::ZERO, scale(b)?),
         "UniformScaleTranslateMap" | "ScaleTranslateMap" => {
             let t = b.dvec3("the transform")?;
-            (scale(b)?, t)
+            FileFrame::aligned(t, scale(b)?)
         }
-        "TranslationMap" => (DVec3::ONE, b.dvec3("the transform")?),
+        "TranslationMap" => FileFrame::aligned(b.dvec3("the transform")?, DVec3::ONE),
+        // OpenVDB writes a unitary map as the affine map it holds.
+        "AffineMap" | "UnitaryMap" => affine_map(b, &ty)?,
+        "NonlinearFrustumMap" => {
+            return Err(
+                "the grid's transform is a NonlinearFrustumMap, which is not linear \
+                        (its voxels taper); only linear maps (scale, translation, affine, \
+                        unitary) are supported"
+                    .into(),
+            );
+        }
         other => {
             return Err(format!(
-                "the grid's transform is a {other}; only scale and translation maps are supported"
+                "the grid's transform is of unknown type \"{other}\"; only OpenVDB's linear \
+                 maps (scale, translation, affine, unitary) are supported"
             ));
         }
     };
-    if !(scale.is_finite() && scale.min_element() > 0.0 && translation.is_finite()) {
+    if !(frame.origin.is_finite() && frame.axes.iter().all(|a| a.is_finite())) {
         return Err(format!(
-            "the transform's voxel size {:?} and translation {:?} must be finite, the size positive",
-            scale.to_array(),
-            translation.to_array()
+            "the grid's transform ({ty}) holds a non-finite number"
         ));
     }
-    Ok((scale, translation))
+    orient::affine(&frame).map_err(|m| format!("the grid's transform ({ty}): {m}"))
+}
+
+/// An affine map's 4×4 matrix as OpenVDB writes it (`Mat4d::write`: 16 doubles, row by row).
+/// OpenVDB multiplies row vectors, `world = (i, j, k, 1) · M`, so row `a < 3` is the world
+/// step of index axis `a` and row 3 the translation: the transpose of the column-vector
+/// matrix. The last column must be (0, 0, 0, 1), or the map would be projective.
+fn affine_map(b: &mut Bytes, ty: &str) -> Result<FileFrame, Msg> {
+    let mut m = [[0.0; 4]; 4];
+    for row in &mut m {
+        for v in row.iter_mut() {
+            *v = b.f64("the transform's matrix")?;
+        }
+    }
+    let last = m.map(|row| row[3]);
+    if last.iter().all(|v| v.is_finite()) && last != [0.0, 0.0, 0.0, 1.0] {
+        return Err(format!(
+            "the grid's transform ({ty}) is not affine: its matrix's last column is {last:?}, \
+             expected [0.0, 0.0, 0.0, 1.0]"
+        ));
+    }
+    let row = |r: usize| DVec3::new(m[r][0], m[r][1], m[r][2]);
+    Ok(FileFrame {
+        origin: row(3),
+        axes: [row(0), row(1), row(2)],
+    })
 }
 
 fn check_origin(o: IVec3, size: i32, what: &str) -> Result<(), Msg> {
