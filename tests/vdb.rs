@@ -642,6 +642,48 @@ fn corrupt_vdb_bytes_never_panic_the_reader() {
     }
 }
 
+/// Leaves are decoded on all cores, yet a corrupt file is refused with the error a reading
+/// leaf by leaf meets first, and a sound one gives the same tree: one thread and two agree.
+#[test]
+fn leaves_decoded_in_parallel_give_what_one_thread_gives() {
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let two = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap();
+    let mut rng = support::Rng::new(0x1eaf);
+    for file in ["sphere.vdb", "sphere-half.vdb", "fog.vdb"] {
+        let good = std::fs::read(data(file)).unwrap();
+        let read = |bytes: &[u8]| {
+            Vdb::from_bytes(bytes, None, 1 << 28).map(|v| {
+                let t = &v.tree;
+                let values: Vec<u32> = (0..v.dims.x)
+                    .step_by(3)
+                    .map(|i| v.value(i, i % v.dims.y, i % v.dims.z).to_bits())
+                    .collect();
+                (v.offset, v.dims, t.active_voxels, t.leaf_count(), values)
+            })
+        };
+        assert_eq!(one.install(|| read(&good)), two.install(|| read(&good)));
+        // Flips in the leaf buffers, in the second half of the file.
+        for _ in 0..200 {
+            let mut bad = good.clone();
+            for _ in 0..3 {
+                let at = good.len() / 2 + rng.below(good.len() / 2);
+                bad[at] ^= 1 << rng.below(8);
+            }
+            assert_eq!(
+                one.install(|| read(&bad)),
+                two.install(|| read(&bad)),
+                "{file}"
+            );
+        }
+    }
+}
+
 /// The bunny made into a level set by OpenVDB's mesh-to-volume (`scripts/make-vdb.py mesh`)
 /// renders the mesh's own surface: depths within a voxel of the exact ray-triangle hits, and
 /// the same surface as the mesh voxelised by isocast (a `mesh` field at the same resolution).

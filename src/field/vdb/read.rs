@@ -10,8 +10,15 @@
 //! budget as they are made. Inactive values are restored as OpenVDB restores them (from the
 //! background, its negation or the stored inactive values), which is what keeps the inside of
 //! a level set negative.
+//!
+//! The leaf buffers (most of a file, and of its reading time) are found one after the other,
+//! since each one's length is only known from its header, and then decompressed and decoded
+//! on all cores, each into its own block of values. Whatever the thread count, the tree and
+//! any error are those of a reading leaf by leaf: the error of the first bad leaf in file
+//! order.
 
 use glam::{DVec3, IVec3};
+use rayon::prelude::*;
 use rustc_hash::FxHashMap;
 
 use super::{LEAF_LEN, N4_LEN, N5_LEN, Tree};
@@ -157,6 +164,14 @@ impl<'a> Bytes<'a> {
         })
     }
 
+    /// A leaf's mask, without an allocation.
+    fn leaf_mask(&mut self, what: &str) -> Result<[u64; LEAF_LEN / 64], Msg> {
+        let b = self.take(LEAF_LEN / 8, what)?;
+        Ok(std::array::from_fn(|w| {
+            u64::from_le_bytes(b[8 * w..8 * w + 8].try_into().expect("8 bytes"))
+        }))
+    }
+
     /// A node mask of `words` 64-bit words.
     fn mask(&mut self, words: usize, what: &str) -> Result<Vec<u64>, Msg> {
         let b = self.take(words * 8, what)?;
@@ -260,6 +275,17 @@ struct Codec {
     scalar: Scalar,
     half: bool,
     background: f32,
+}
+
+impl Codec {
+    /// Bytes per stored value.
+    fn value_size(&self) -> usize {
+        match (self.half, self.scalar) {
+            (true, _) => 2,
+            (false, Scalar::F32) => 4,
+            (false, Scalar::F64) => 8,
+        }
+    }
 }
 
 /// Reads grid `gd` into a [`Tree`]; `budget` bounds the bytes of decoded nodes.
@@ -368,43 +394,104 @@ pub fn grid(data: &[u8], version: u32, gd: &Descriptor, budget: u64) -> Result<T
     }
 
     b.seek(gd.block_pos, "the grid's leaf buffers")?;
-    tree.leaf_values.reserve_exact(leaf_order.len() * LEAF_LEN);
-    for origin in leaf_order {
-        let mask = b.mask(LEAF_LEN / 64, "a leaf mask")?;
-        let start = tree.leaf_values.len();
-        tree.leaf_values.resize(start + LEAF_LEN, 0.0);
-        values(
-            &mut b,
-            &codec,
-            &mask,
-            &mut tree.leaf_values[start..],
-            "a leaf",
-        )?;
-        let vals = &tree.leaf_values[start..];
-        if let Some(v) = vals.iter().find(|v| !v.is_finite()) {
-            return Err(format!(
-                "the leaf at {:?} holds {v}, not a finite number",
-                origin.to_array()
-            ));
-        }
-        let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
-        for &v in vals {
-            lo = lo.min(v);
-            hi = hi.max(v);
-        }
-        for (w, &word) in mask.iter().enumerate() {
-            let mut m = word;
-            while m != 0 {
-                let n = w * 64 + m.trailing_zeros() as usize;
-                m &= m - 1;
-                tree.extend_active(origin + leaf_coord(n), 1);
-                tree.active_voxels += 1;
+    // Each leaf's bytes are found in file order (their lengths are only known by reading
+    // their headers), then decoded on all cores. A leaf whose bytes cannot be found ends the
+    // search; the leaves before it are still decoded first, so the error reported is the one
+    // a leaf-by-leaf reading meets first.
+    let mut stored = Vec::with_capacity(leaf_order.len());
+    let mut unfound = None;
+    for &origin in &leaf_order {
+        let found = b.leaf_mask("a leaf mask").and_then(|mask| {
+            Ok((
+                origin,
+                mask,
+                locate(&mut b, &codec, &mask, LEAF_LEN, "a leaf")?,
+            ))
+        });
+        match found {
+            Ok(leaf) => stored.push(leaf),
+            Err(e) => {
+                unfound = Some(e);
+                break;
             }
         }
-        tree.leaves.insert(origin, tree.leaf_range.len() as u32);
-        tree.leaf_range.push((lo, hi));
+    }
+    tree.leaf_values = vec![0.0; stored.len() * LEAF_LEN];
+    let mut decoded = vec![LeafSummary::default(); stored.len()];
+    let first_error = tree
+        .leaf_values
+        .par_chunks_mut(LEAF_LEN)
+        .zip(decoded.par_iter_mut())
+        .zip(stored.par_iter())
+        .enumerate()
+        .filter_map(|(i, ((out, summary), (origin, mask, node)))| {
+            decode_leaf(node, &codec, *origin, mask, out)
+                .map(|s| *summary = s)
+                .err()
+                .map(|e| (i, e))
+        })
+        .min_by_key(|(i, _)| *i);
+    if let Some((_, e)) = first_error {
+        return Err(e);
+    }
+    if let Some(e) = unfound {
+        return Err(e);
+    }
+    tree.leaves.reserve(stored.len());
+    for ((origin, _, _), s) in stored.iter().zip(&decoded) {
+        if s.active > 0 {
+            tree.extend_active(*origin + s.active_min, 1);
+            tree.extend_active(*origin + s.active_max, 1);
+            tree.active_voxels += s.active;
+        }
+        tree.leaves.insert(*origin, tree.leaf_range.len() as u32);
+        tree.leaf_range.push(s.range);
     }
     Ok(tree)
+}
+
+/// What the serial part of the reading keeps of a decoded leaf: its value range, and the box
+/// (in the leaf's own coordinates) and number of its active voxels.
+#[derive(Clone, Copy, Debug, Default)]
+struct LeafSummary {
+    range: (f32, f32),
+    active_min: IVec3,
+    active_max: IVec3,
+    active: u64,
+}
+
+/// Decodes one leaf's values into `out` (checked finite) and sums it up.
+fn decode_leaf(
+    node: &StoredNode,
+    codec: &Codec,
+    origin: IVec3,
+    mask: &[u64],
+    out: &mut [f32],
+) -> Result<LeafSummary, Msg> {
+    decode(node, codec, mask, out, "a leaf")?;
+    if let Some(v) = out.iter().find(|v| !v.is_finite()) {
+        return Err(format!(
+            "the leaf at {:?} holds {v}, not a finite number",
+            origin.to_array()
+        ));
+    }
+    let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+    for &v in out.iter() {
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    let mut s = LeafSummary {
+        range: (lo, hi),
+        active_min: IVec3::MAX,
+        active_max: IVec3::MIN,
+        active: 0,
+    };
+    for c in set_bits(mask).map(leaf_coord) {
+        s.active_min = s.active_min.min(c);
+        s.active_max = s.active_max.max(c);
+        s.active += 1;
+    }
+    Ok(s)
 }
 
 /// The map from index to world space, from any of OpenVDB's linear maps: the scale and
@@ -579,6 +666,37 @@ fn values(
     out: &mut [f32],
     what: &str,
 ) -> Result<(), Msg> {
+    let node = locate(b, codec, value_mask, out.len(), what)?;
+    decode(&node, codec, value_mask, out, what)
+}
+
+/// A node's values as the file stores them, found without decoding them: the inactive values
+/// and the selection mask that mask compression keeps, and the stored values' bytes.
+struct StoredNode<'a> {
+    inactive: [f32; 2],
+    /// Which inactive values are `inactive[1]` (the others are `inactive[0]`).
+    selection: Option<Vec<u64>>,
+    /// How many values are stored: one per node slot, or one per active one.
+    count: usize,
+    bytes: Stored<'a>,
+}
+
+/// The stored values' bytes, and how they are compressed.
+enum Stored<'a> {
+    Plain(&'a [u8]),
+    Zip(&'a [u8]),
+    Blosc(&'a [u8]),
+}
+
+/// Reads the header of the values of a node of `len` slots and finds their bytes, checking
+/// everything that needs no decompression; `b` is left after them.
+fn locate<'a>(
+    b: &mut Bytes<'a>,
+    codec: &Codec,
+    value_mask: &[u64],
+    len: usize,
+    what: &str,
+) -> Result<StoredNode<'a>, Msg> {
     let meta = if codec.version >= VERSION_NODE_MASK_COMPRESSION {
         b.u8(what)?
     } else {
@@ -607,40 +725,15 @@ fn values(
         meta,
         MASK_AND_NO_INACTIVE_VALS | MASK_AND_ONE_INACTIVE_VAL | MASK_AND_TWO_INACTIVE_VALS
     ) {
-        Some(b.mask(out.len() / 64, what)?)
+        Some(b.mask(len / 64, what)?)
     } else {
         None
     };
     let active: usize = value_mask.iter().map(|w| w.count_ones() as usize).sum();
     let sparse = codec.compression & COMPRESS_ACTIVE_MASK != 0 && meta != NO_MASK_AND_ALL_VALS;
-    let count = if sparse { active } else { out.len() };
-    let stored = stored_values(b, codec, count, what)?;
-    if count == out.len() {
-        out.copy_from_slice(&stored);
-        return Ok(());
-    }
-    let mut next = stored.iter();
-    for (i, slot) in out.iter_mut().enumerate() {
-        *slot = if bit(value_mask, i) {
-            *next.next().expect("one stored value per active bit")
-        } else if selection.as_ref().is_some_and(|s| bit(s, i)) {
-            inactive1
-        } else {
-            inactive0
-        };
-    }
-    Ok(())
-}
-
-/// Reads `count` stored values, decompressing as the grid says.
-fn stored_values(b: &mut Bytes, codec: &Codec, count: usize, what: &str) -> Result<Vec<f32>, Msg> {
-    let size = match (codec.half, codec.scalar) {
-        (true, _) => 2,
-        (false, Scalar::F32) => 4,
-        (false, Scalar::F64) => 8,
-    };
-    let bytes = count * size;
-    let raw: std::borrow::Cow<[u8]> = if codec.compression & (COMPRESS_BLOSC | COMPRESS_ZIP) != 0 {
+    let count = if sparse { active } else { len };
+    let bytes = count * codec.value_size();
+    let stored = if codec.compression & (COMPRESS_BLOSC | COMPRESS_ZIP) != 0 {
         let n = b.i64(what)?;
         if n <= 0 {
             let stored = n.unsigned_abs();
@@ -649,33 +742,98 @@ fn stored_values(b: &mut Bytes, codec: &Codec, count: usize, what: &str) -> Resu
                     "{what} stores {stored} uncompressed bytes, expected {bytes}"
                 ));
             }
-            b.take(bytes, what)?.into()
+            Stored::Plain(b.take(bytes, what)?)
         } else {
             let packed = b.take(usize::try_from(n).unwrap_or(usize::MAX), what)?;
             if codec.compression & COMPRESS_BLOSC != 0 {
-                blosc(packed, bytes).map_err(|e| format!("{what}: {e}"))?
+                Stored::Blosc(packed)
             } else {
-                unzip(packed, bytes).map_err(|e| format!("{what}: {e}"))?
+                Stored::Zip(packed)
             }
-            .into()
         }
     } else {
-        b.take(bytes, what)?.into()
+        Stored::Plain(b.take(bytes, what)?)
     };
-    Ok(match (codec.half, codec.scalar) {
-        (true, _) => raw
-            .chunks_exact(2)
-            .map(|c| half::f16::from_le_bytes([c[0], c[1]]).to_f32())
-            .collect(),
-        (false, Scalar::F32) => raw
-            .chunks_exact(4)
-            .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
-            .collect(),
-        (false, Scalar::F64) => raw
-            .chunks_exact(8)
-            .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")) as f32)
-            .collect(),
+    Ok(StoredNode {
+        inactive: [inactive0, inactive1],
+        selection,
+        count,
+        bytes: stored,
     })
+}
+
+/// Decodes a node found by [`locate`] into `out`, restoring the inactive values.
+fn decode(
+    node: &StoredNode,
+    codec: &Codec,
+    value_mask: &[u64],
+    out: &mut [f32],
+    what: &str,
+) -> Result<(), Msg> {
+    let bytes = node.count * codec.value_size();
+    let raw: std::borrow::Cow<[u8]> = match node.bytes {
+        Stored::Plain(s) => s.into(),
+        Stored::Blosc(p) => blosc(p, bytes).map_err(|e| format!("{what}: {e}"))?.into(),
+        Stored::Zip(p) => unzip(p, bytes).map_err(|e| format!("{what}: {e}"))?.into(),
+    };
+    if node.count == out.len() {
+        to_f32(&raw, codec, out);
+        return Ok(());
+    }
+    // The active values, on the stack for a leaf; then the inactive ones around them.
+    let mut leaf = [0.0; LEAF_LEN];
+    let mut big = vec![];
+    let stored = if node.count <= LEAF_LEN {
+        &mut leaf[..node.count]
+    } else {
+        big.resize(node.count, 0.0);
+        &mut big[..]
+    };
+    to_f32(&raw, codec, stored);
+    let [inactive0, inactive1] = node.inactive;
+    out.fill(inactive0);
+    if let Some(selection) = &node.selection {
+        for i in set_bits(selection) {
+            out[i] = inactive1;
+        }
+    }
+    // `count` is the number of active bits, so each active slot gets one stored value.
+    for (i, &v) in set_bits(value_mask).zip(stored.iter()) {
+        out[i] = v;
+    }
+    Ok(())
+}
+
+/// The indices of the set bits of a mask, in order.
+fn set_bits(words: &[u64]) -> impl Iterator<Item = usize> + '_ {
+    words.iter().enumerate().flat_map(|(w, &word)| {
+        std::iter::successors((word != 0).then_some(word), |&m| {
+            let m = m & (m - 1);
+            (m != 0).then_some(m)
+        })
+        .map(move |m| w * 64 + m.trailing_zeros() as usize)
+    })
+}
+
+/// Stored values (little-endian, of the grid's type) as f32, one per slot of `out`.
+fn to_f32(raw: &[u8], codec: &Codec, out: &mut [f32]) {
+    match (codec.half, codec.scalar) {
+        (true, _) => {
+            for (o, c) in out.iter_mut().zip(raw.chunks_exact(2)) {
+                *o = half::f16::from_le_bytes([c[0], c[1]]).to_f32();
+            }
+        }
+        (false, Scalar::F32) => {
+            for (o, c) in out.iter_mut().zip(raw.chunks_exact(4)) {
+                *o = f32::from_le_bytes(c.try_into().expect("4 bytes"));
+            }
+        }
+        (false, Scalar::F64) => {
+            for (o, c) in out.iter_mut().zip(raw.chunks_exact(8)) {
+                *o = f64::from_le_bytes(c.try_into().expect("8 bytes")) as f32;
+            }
+        }
+    }
 }
 
 fn unzip(packed: &[u8], bytes: usize) -> Result<Vec<u8>, Msg> {
@@ -740,7 +898,7 @@ fn blosc(src: &[u8], bytes: usize) -> Result<Vec<u8>, Msg> {
     }
     let shuffle = flags & SHUFFLE != 0 && typesize > 1;
     let mut out = vec![0u8; nbytes];
-    let mut tmp = vec![0u8; blocksize];
+    let mut tmp = vec![0u8; if shuffle { blocksize.min(nbytes) } else { 0 }];
     for blk in 0..nblocks {
         let start = blk * blocksize;
         let bsize = blocksize.min(nbytes - start);
