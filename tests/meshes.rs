@@ -367,6 +367,41 @@ fn an_icosphere_in_every_format_is_the_sphere_distance() {
 }
 
 #[test]
+fn a_mesh_on_a_rotated_file_grid_is_the_sphere_distance() {
+    // A volume whose frame turns its grid by 36.87° about z gives the scene grid; the mesh is
+    // sampled on it. A triangle's reach mapped into the grid through two corners of its world
+    // box, not eight, leaves band nodes beside it unset (clamped to the band).
+    let d = tmp("mesh-rotated-grid");
+    let (v, f) = icosphere(4);
+    write_off(&d.join("s.off"), &v, &f);
+    let n = 48usize;
+    let samples: Vec<u8> = std::iter::repeat_n(1.0f32.to_le_bytes(), n * n * n)
+        .flatten()
+        .collect();
+    let mut nrrd = format!(
+        "NRRD0004\ntype: float\ndimension: 3\nsizes: {n} {n} {n}\nspace: right-anterior-superior\nspace directions: (0.48,0.36,0) (-0.36,0.48,0) (0,0,0.6)\nspace origin: (-1,-21,-11.4)\nendian: little\nencoding: raw\n\n"
+    )
+    .into_bytes();
+    nrrd.extend(samples);
+    std::fs::write(d.join("box.nrrd"), nrrd).unwrap();
+    let scene = load(
+        &d,
+        "csg = \"ball | open\"\n[fields]\nball = { mesh = \"s.off\" }\nopen = { file = \"box.nrrd\" }\n",
+    );
+    assert!(
+        !scene.grid.frame.is_axis_aligned(),
+        "the file's frame is kept"
+    );
+    let tol = 0.02 * RADIUS / 10.0 + 1e-4;
+    check_against(
+        &scene,
+        |p| (p - CENTRE).length() - RADIUS,
+        tol,
+        "rotated grid",
+    );
+}
+
+#[test]
 fn a_cube_mesh_is_the_box_distance_and_a_small_hole_keeps_its_inside() {
     let d = tmp("cube");
     let (lo, hi) = (DVec3::new(-3.0, 0.0, 1.0), DVec3::new(17.0, 20.0, 21.0));

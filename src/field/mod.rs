@@ -74,16 +74,7 @@ impl Grid {
 
     /// The world positions of the grid box's eight corners.
     fn corners(&self) -> impl Iterator<Item = DVec3> + '_ {
-        self.box_corners(DVec3::ZERO, self.grid_max())
-    }
-
-    /// The world positions of the eight corners of the grid-space box `[lo, hi]`.
-    fn box_corners(&self, lo: DVec3, hi: DVec3) -> impl Iterator<Item = DVec3> + '_ {
-        (0..8).map(move |c| {
-            let pick = |bit: u32, a: usize| if c & bit != 0 { hi[a] } else { lo[a] };
-            let g = DVec3::new(pick(1, 0), pick(2, 1), pick(4, 2));
-            self.frame.point_to_world(g)
-        })
+        box_corners(DVec3::ZERO, self.grid_max()).map(|g| self.frame.point_to_world(g))
     }
 
     /// The world box around the grid-space box `[lo, hi]`: the smallest and largest
@@ -93,10 +84,13 @@ impl Grid {
         if !(lo.is_finite() && hi.is_finite()) {
             return [DVec3::INFINITY, DVec3::NEG_INFINITY];
         }
-        let corners = self.box_corners(lo, hi);
-        corners.fold([DVec3::INFINITY, DVec3::NEG_INFINITY], |[a, b], p| {
-            [a.min(p), b.max(p)]
-        })
+        bounds(box_corners(lo, hi).map(|g| self.frame.point_to_world(g)))
+    }
+
+    /// The grid-space box around the world box `[lo, hi]`, by its eight corners as
+    /// [`Grid::world_box`] goes the other way.
+    pub fn grid_box(&self, lo: DVec3, hi: DVec3) -> [DVec3; 2] {
+        bounds(box_corners(lo, hi).map(|w| self.frame.point_to_grid(w)))
     }
 
     /// Cells per axis: the last cell along an axis may be thinner than `cell` voxels.
@@ -104,6 +98,21 @@ impl Grid {
         let voxels = self.dims - UVec3::ONE;
         (voxels + UVec3::splat(self.cell - 1)) / self.cell
     }
+}
+
+/// The eight corners of the box `[lo, hi]`.
+fn box_corners(lo: DVec3, hi: DVec3) -> impl Iterator<Item = DVec3> {
+    (0..8).map(move |c| {
+        let pick = |bit: u32, a: usize| if c & bit != 0 { hi[a] } else { lo[a] };
+        DVec3::new(pick(1, 0), pick(2, 1), pick(4, 2))
+    })
+}
+
+/// The smallest and largest coordinates of `points`.
+fn bounds(points: impl Iterator<Item = DVec3>) -> [DVec3; 2] {
+    points.fold([DVec3::INFINITY, DVec3::NEG_INFINITY], |[a, b], p| {
+        [a.min(p), b.max(p)]
+    })
 }
 
 /// Where a field's values come from.

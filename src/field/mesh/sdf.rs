@@ -121,8 +121,8 @@ impl MeshSdf {
             let lo = t[0].min(t[1]).min(t[2]) - DVec3::splat(band);
             let hi = t[0].max(t[1]).max(t[2]) + DVec3::splat(band);
             let max = (dims - UVec3::ONE).as_dvec3();
-            let glo = grid.frame.point_to_grid(lo).ceil().max(DVec3::ZERO);
-            let ghi = grid.frame.point_to_grid(hi).floor().min(max);
+            let [glo, ghi] = grid.grid_box(lo, hi);
+            let (glo, ghi) = (glo.ceil().max(DVec3::ZERO), ghi.floor().min(max));
             if glo.cmpgt(ghi).any() {
                 return None;
             }
@@ -331,17 +331,10 @@ impl BrickCtx<'_> {
             let tri = &self.tris[t as usize];
             let lo = tri[0].min(tri[1]).min(tri[2]);
             let hi = tri[0].max(tri[1]).max(tri[2]);
-            let glo = g
-                .frame
-                .point_to_grid(lo - DVec3::splat(self.band))
-                .ceil()
-                .max(n0.as_dvec3())
-                .as_uvec3();
-            let ghi = g
-                .frame
-                .point_to_grid(hi + DVec3::splat(self.band))
-                .floor()
-                .min(n1.as_dvec3());
+            let band = DVec3::splat(self.band);
+            let [glo, ghi] = g.grid_box(lo - band, hi + band);
+            let glo = glo.ceil().max(n0.as_dvec3()).as_uvec3();
+            let ghi = ghi.floor().min(n1.as_dvec3());
             if ghi.cmplt(glo.as_dvec3()).any() {
                 continue;
             }
