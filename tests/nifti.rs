@@ -11,7 +11,9 @@ use std::io::Write;
 use glam::{DVec3, UVec3};
 use isocast::field::nifti::read_nifti;
 use isocast::field::nrrd::read_nrrd;
-use support::{broken_files_are_refused, data_file, depth_bits, one_field_scene, tmp};
+use support::{
+    broken_files_are_refused, data_file, depth_bits, one_field_scene, renders_near, tmp,
+};
 
 const DIMS: [u32; 3] = [24, 22, 20];
 // Exact in f32, as NIfTI stores the frame.
@@ -674,34 +676,11 @@ fn an_oblique_frame_renders_where_the_surface_is() {
     }
     std::fs::write(d.join("shifted.nii"), f).unwrap();
 
-    let compare = |name: &str| {
-        let scene = one_field_scene(&d, "file", name);
-        let got = depth_bits(&d, &scene, CAMERA);
-        let (mut worst, mut outline, mut both) = (0f32, 0, 0);
-        for (g, w) in got.iter().zip(&want) {
-            let (g, w) = (f32::from_bits(*g), f32::from_bits(*w));
-            match (g.is_finite(), w.is_finite()) {
-                (true, true) => {
-                    both += 1;
-                    worst = worst.max((g - w).abs());
-                }
-                (false, false) => {}
-                _ => outline += 1,
-            }
-        }
-        (worst, outline, both)
-    };
-    let (bound, bound_outline, _) = compare("shifted.nii");
-    for name in ["sform.nii", "qform.nii"] {
-        let (worst, outline, both) = compare(name);
-        assert!(both > 100, "{name}: the sphere is seen ({both} pixels)");
-        assert!(
-            worst <= 0.15 && worst <= 2.0 * bound.max(0.005),
-            "{name}: depth within {worst} of the primitive's (an axis-aligned grid: {bound})"
-        );
-        assert!(
-            outline <= bound_outline + 8,
-            "{name}: {outline} pixels hit by one only (an axis-aligned grid: {bound_outline})"
-        );
-    }
+    renders_near(
+        &d,
+        &["sform.nii", "qform.nii"],
+        "shifted.nii",
+        &want,
+        CAMERA,
+    );
 }

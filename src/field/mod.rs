@@ -5,11 +5,12 @@
 //! distance of a triangle mesh (`mesh`), computed on the scene grid when the scene is loaded.
 //! Every field is normalised so that its surface is 0 and inside is negative;
 //! [`Field::node_value`] returns the normalised value. Nothing here is dense unless the source
-//! itself is (a raw, INR, NRRD or MetaImage volume file): primitives are evaluated at the nodes on demand,
+//! itself is (a raw, INR, NRRD, NIfTI, MetaImage or DICOM volume): primitives are evaluated at the nodes on demand,
 //! OpenVDB trees stay sparse, a mesh keeps only the bricks near its surface, and only the cells
 //! that the surface passes keep their samples (see `cells`).
 
 pub mod decode;
+pub mod dicom;
 pub mod frame;
 pub mod mesh;
 pub mod metaimage;

@@ -373,6 +373,42 @@ pub fn depth_bits(dir: &Path, scene: &str, camera: &[&str]) -> Vec<u32> {
     d.iter().map(|x| x.to_bits()).collect()
 }
 
+/// Each of `names` (volume files in `d`, rendered as a scene's one field) shows the surface
+/// of the depth map `want` within the bounds that `shifted` meets, the same surface sampled
+/// on an axis-aligned grid half a voxel off `want`'s: depths within twice its worst difference
+/// (and 0.15), at most 8 pixels more than it on the outline hit by one of the two only.
+pub fn renders_near(d: &Path, names: &[&str], shifted: &str, want: &[u32], camera: &[&str]) {
+    let compare = |name: &str| {
+        let got = depth_bits(d, &one_field_scene(d, "file", name), camera);
+        let (mut worst, mut outline, mut both) = (0f32, 0, 0);
+        for (g, w) in got.iter().zip(want) {
+            let (g, w) = (f32::from_bits(*g), f32::from_bits(*w));
+            match (g.is_finite(), w.is_finite()) {
+                (true, true) => {
+                    both += 1;
+                    worst = worst.max((g - w).abs());
+                }
+                (false, false) => {}
+                _ => outline += 1,
+            }
+        }
+        (worst, outline, both)
+    };
+    let (bound, bound_outline, _) = compare(shifted);
+    for name in names {
+        let (worst, outline, both) = compare(name);
+        assert!(both > 100, "{name}: the surface is seen ({both} pixels)");
+        assert!(
+            worst <= 0.15 && worst <= 2.0 * bound.max(0.005),
+            "{name}: depth within {worst} of the reference's (an axis-aligned grid: {bound})"
+        );
+        assert!(
+            outline <= bound_outline + 8,
+            "{name}: {outline} pixels hit by one only (an axis-aligned grid: {bound_outline})"
+        );
+    }
+}
+
 /// Each `(file name, bytes, word)` as the one `file` field of a scene: `render` must exit 2
 /// within seconds, without a panic, with a message naming the file and saying `word`. Then a
 /// directory named like a `.{ext}` file in place of one.

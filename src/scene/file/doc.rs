@@ -94,6 +94,8 @@ pub struct FieldDoc {
     pub band: Option<f64>,
     /// The grid to read from a `.vdb` file (OpenVDB's grid name).
     pub grid: Option<String>,
+    /// The series to read from a directory of DICOM files (its `SeriesInstanceUID`).
+    pub series: Option<String>,
 }
 
 /// Where a field's values come from.
@@ -115,7 +117,7 @@ pub enum PrimitiveDoc<'a> {
 pub const SOURCE_KEYS: &str = "sphere, box, cylinder, plane, torus, file, mesh";
 
 /// The keys that say how to read a file or a mesh, in the order they are reported.
-pub const LAYOUT_KEYS: [&str; 8] = [
+pub const LAYOUT_KEYS: [&str; 9] = [
     "dims",
     "type",
     "endian",
@@ -124,6 +126,7 @@ pub const LAYOUT_KEYS: [&str; 8] = [
     "resolution",
     "band",
     "grid",
+    "series",
 ];
 
 impl FieldDoc {
@@ -165,6 +168,7 @@ impl FieldDoc {
             self.resolution.is_some(),
             self.band.is_some(),
             self.grid.is_some(),
+            self.series.is_some(),
         ];
         LAYOUT_KEYS
             .into_iter()

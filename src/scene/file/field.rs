@@ -1,5 +1,5 @@
 //! A scene's fields, read from their documents: primitives, volume files (raw, INR, NRRD,
-//! OpenVDB) and meshes. A file field brings its own grid, which must agree with `[grid]` and
+//! NIfTI, MetaImage, DICOM, OpenVDB) and meshes. A file field brings its own grid, which must agree with `[grid]` and
 //! with every other file field; a mesh waits until the grid is known (it may be fitted around
 //! the meshes) and is then sampled on it. Each check is made once, here, against the key that
 //! carries the value.
@@ -14,7 +14,9 @@ use super::{Ctx, dims, finite, positive, spacing, unit};
 use crate::error::{Error, Result};
 use crate::field::mesh::{self, MeshField, MeshSdf, TriMesh};
 use crate::field::volume::RawLayout;
-use crate::field::{Field, Grid, MAX_DIM, Primitive, Source, Vdb, Volume, metaimage, nifti, nrrd};
+use crate::field::{
+    Field, Grid, MAX_DIM, Primitive, Source, Vdb, Volume, dicom, metaimage, nifti, nrrd,
+};
 use crate::scene::LoadLimits;
 
 /// One field's document, with what every error about it needs.
@@ -223,7 +225,7 @@ fn primitive(at: &At, p: PrimitiveDoc) -> Result<Primitive> {
 fn read_mesh(at: &At, path: &Path, limits: &LoadLimits) -> Result<PendingMesh> {
     let fd = at.fd;
     at.refuse(
-        &["dims", "type", "endian", "offset", "spacing"],
+        &["dims", "type", "endian", "offset", "spacing", "series"],
         "a mesh field takes only resolution and band besides iso and inside",
     )?;
     let resolution = match fd.resolution {
@@ -319,7 +321,8 @@ pub fn finish(
 }
 
 /// A volume file and the grid it defines: an OpenVDB level set, a file with a header of its
-/// own (INR, NRRD, MetaImage), or raw samples laid out as the field's keys say.
+/// own (INR, NRRD, NIfTI, MetaImage), a DICOM series (a directory, or a multi-frame file), or
+/// raw samples laid out as the field's keys say.
 fn read_file(at: &At, path: &Path, limits: &LoadLimits) -> Result<(Source, Grid)> {
     let (cx, span, fd) = (at.cx, &at.span, at.fd);
     let raw_keys = ["dims", "type", "endian", "offset", "spacing"];
@@ -352,7 +355,19 @@ fn read_file(at: &At, path: &Path, limits: &LoadLimits) -> Result<(Source, Grid)
         Some("mha" | "mhd") => Some(metaimage::read_metaimage),
         _ => None,
     };
-    let vol = if let (Some(read), Some(ext)) = (reader, &ext) {
+    // A directory, a .dcm file, or a file that says it is DICOM; not when the field lays the
+    // file out as raw samples, whose first bytes could be anything.
+    let dicom = reader.is_none() && fd.layout_key(&raw_keys).is_none() && dicom::is_dicom(path);
+    if !dicom {
+        at.refuse(
+            &["series"],
+            "only DICOM series (a directory or a .dcm file) take this key",
+        )?;
+    }
+    let vol = if dicom {
+        dicom::read_dicom(path, fd.series.as_deref(), limits.max_memory)
+            .map_err(|e| at.read_err("file", e))?
+    } else if let (Some(read), Some(ext)) = (reader, &ext) {
         at.refuse(
             &raw_keys,
             &format!("a .{ext} file carries its own layout; remove this key"),
@@ -361,7 +376,7 @@ fn read_file(at: &At, path: &Path, limits: &LoadLimits) -> Result<(Source, Grid)
     } else {
         let (Some(d), Some(sample)) = (fd.dims, fd.sample_type) else {
             return Err(at.err(format!(
-                "fields.{}: a raw file needs dims and type (u8, u16, i16, f32) in the field (.inr, .nrrd, .nhdr, .mha and .mhd files carry their own)",
+                "fields.{}: a raw file needs dims and type (u8, u16, i16, f32) in the field (.inr, .nrrd, .nhdr, .nii, .hdr, .mha, .mhd and DICOM files carry their own)",
                 at.name
             )));
         };

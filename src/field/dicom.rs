@@ -1,0 +1,789 @@
+//! DICOM series, what every CT and MRI scanner writes: a directory of files, one slice each, or
+//! one multi-frame file (an enhanced CT or MR object, its frames' planes in the per-frame
+//! functional groups). The files are parsed by the `dicom-object` crate; the slices are checked,
+//! stacked and decoded here into one [`Volume`].
+//!
+//! The world frame is DICOM's patient coordinate system (LPS, millimetres) taken as it is, as
+//! the other readers keep their files' coordinates (NIfTI's RAS, NRRD's and MetaImage's LPS):
+//! nothing is converted, so a scene's camera and primitives are in the scanner's millimetres.
+//! A slice's pixels run along `ImageOrientationPatient`'s row direction (index axis 0, columns,
+//! `PixelSpacing[1]` apart) and column direction (axis 1, rows, `PixelSpacing[0]` apart); the
+//! slices are ordered along their normal (the cross product of the two) by
+//! `ImagePositionPatient`, and their step is the difference of consecutive positions, never
+//! `SliceThickness` (which is the thickness of the slab each slice images, not its distance to
+//! the next). The stack's frame goes through `orient`: the axial, coronal and sagittal series
+//! of an ordinary scanner become axis-aligned grids; oblique series and a tilted gantry's
+//! sheared stacks keep their matrix. `RescaleSlope` and `RescaleIntercept` (per slice, as CT
+//! writes them) are applied, so CT samples are Hounsfield units.
+//!
+//! Read: in a directory, the files directly in it (subdirectories are not searched) that are
+//! DICOM files (the `DICM` code after the 128-byte preamble; other files, such as a README or a
+//! thumbnail, are passed over, as are a DICOMDIR and DICOM objects that hold no image); one
+//! series of them, the only one or the one the field's `series` key names; monochrome images of
+//! one sample per pixel, 8, 16 or 32 bits allocated, signed or unsigned, the low `BitsStored`
+//! bits (the others may hold overlays); implicit VR little endian, explicit VR little endian
+//! and explicit VR big endian.
+//!
+//! Refused, with a message naming the file or directory: no DICOM images at all, several
+//! series without `series` (the message lists them), a single slice, slices that are not
+//! parallel, two slices at one position, uneven spacing and missing slices (a gap), slices of
+//! different sizes or encodings, colour images, other bit depths, compressed transfer syntaxes
+//! (named), pixel data shorter or longer than the image, a DICOM file that does not parse,
+//! and a volume over the memory budget (weighed on the headers, before any pixel is read).
+//!
+//! Invariants: every slice's geometry is checked before any pixel data is read; the output is
+//! reserved once, for the sample count the headers give, after it is weighed against the
+//! budget; a file's pixel data is read once for each run of its frames in the stack (once in
+//! all, but for a directory that interleaves the frames of several multi-frame files).
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::{BufReader, Read};
+use std::path::{Path, PathBuf};
+
+use dicom_object::mem::InMemElement;
+use dicom_object::{DefaultDicomObject, FileMetaTable, InMemDicomObject, OpenFileOptions, Tag};
+use glam::DVec3;
+
+use super::Volume;
+use super::decode::clip;
+use super::orient::{self, FileFrame, reorient};
+use super::volume::{check_dims, regular_file};
+use crate::error::{Error, Result};
+
+const PIXEL_DATA: Tag = Tag(0x7FE0, 0x0010);
+const MODALITY: Tag = Tag(0x0008, 0x0060);
+const SERIES_DESCRIPTION: Tag = Tag(0x0008, 0x103E);
+const SERIES_UID: Tag = Tag(0x0020, 0x000E);
+const POSITION: Tag = Tag(0x0020, 0x0032);
+const ORIENTATION: Tag = Tag(0x0020, 0x0037);
+const SAMPLES_PER_PIXEL: Tag = Tag(0x0028, 0x0002);
+const PHOTOMETRIC: Tag = Tag(0x0028, 0x0004);
+const NUMBER_OF_FRAMES: Tag = Tag(0x0028, 0x0008);
+const ROWS: Tag = Tag(0x0028, 0x0010);
+const COLUMNS: Tag = Tag(0x0028, 0x0011);
+const PIXEL_SPACING: Tag = Tag(0x0028, 0x0030);
+const BITS_ALLOCATED: Tag = Tag(0x0028, 0x0100);
+const BITS_STORED: Tag = Tag(0x0028, 0x0101);
+const HIGH_BIT: Tag = Tag(0x0028, 0x0102);
+const PIXEL_REPRESENTATION: Tag = Tag(0x0028, 0x0103);
+const INTERCEPT: Tag = Tag(0x0028, 0x1052);
+const SLOPE: Tag = Tag(0x0028, 0x1053);
+/// The functional groups of a multi-frame object, and the ones the stack needs.
+const SHARED_GROUPS: Tag = Tag(0x5200, 0x9229);
+const PER_FRAME_GROUPS: Tag = Tag(0x5200, 0x9230);
+const PLANE_POSITION: Tag = Tag(0x0020, 0x9113);
+const PLANE_ORIENTATION: Tag = Tag(0x0020, 0x9116);
+const PIXEL_MEASURES: Tag = Tag(0x0028, 0x9110);
+const VALUE_TRANSFORM: Tag = Tag(0x0028, 0x9145);
+
+/// The Media Storage SOP Class of a DICOMDIR, the index of a file set: not a slice.
+const DICOMDIR: &str = "1.2.840.10008.1.3.10";
+
+/// The transfer syntaxes read: the uncompressed ones, whose pixel data is the samples as they
+/// are.
+const READ: [(&str, &str, bool); 3] = [
+    ("1.2.840.10008.1.2", "implicit VR little endian", false),
+    ("1.2.840.10008.1.2.1", "explicit VR little endian", false),
+    ("1.2.840.10008.1.2.2", "explicit VR big endian", true),
+];
+
+/// The names of the compressed syntaxes scanners and archives commonly write, for the message
+/// that refuses them.
+const COMPRESSED: [(&str, &str); 10] = [
+    (
+        "1.2.840.10008.1.2.1.99",
+        "deflated explicit VR little endian",
+    ),
+    ("1.2.840.10008.1.2.4.50", "JPEG baseline"),
+    ("1.2.840.10008.1.2.4.51", "JPEG extended"),
+    ("1.2.840.10008.1.2.4.57", "JPEG lossless"),
+    (
+        "1.2.840.10008.1.2.4.70",
+        "JPEG lossless, first-order prediction",
+    ),
+    ("1.2.840.10008.1.2.4.80", "JPEG-LS lossless"),
+    ("1.2.840.10008.1.2.4.81", "JPEG-LS near-lossless"),
+    ("1.2.840.10008.1.2.4.90", "JPEG 2000 lossless"),
+    ("1.2.840.10008.1.2.4.91", "JPEG 2000"),
+    ("1.2.840.10008.1.2.5", "RLE lossless"),
+];
+
+/// How far two slices' direction cosines may differ and still count as parallel: DICOM writes
+/// them in decimal, often to 6 places.
+const PARALLEL: f64 = 1e-4;
+/// How far a step between slices may differ from the stack's, as a fraction of it, and still
+/// count as even: positions are decimal too.
+const EVEN: f64 = 1e-2;
+/// How far a slice may lie off the line through the first and the last, as a fraction of a
+/// step.
+const LINE: f64 = 0.1;
+
+/// A file's error: its name first, as every reader's messages have it.
+fn bad(file: &Path, msg: impl std::fmt::Display) -> Error {
+    Error::Usage(format!("{}: {msg}", file.display()))
+}
+
+/// A DICOM image's header (everything before its pixel data), with the file it is in.
+struct Part {
+    file: PathBuf,
+    head: DefaultDicomObject,
+    big_endian: bool,
+}
+
+/// How a series' pixels are stored; every slice must share it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Layout {
+    rows: u32,
+    columns: u32,
+    bits: u16,
+    stored: u16,
+    signed: bool,
+    big_endian: bool,
+}
+
+impl Layout {
+    fn frame_bytes(&self) -> u64 {
+        self.rows as u64 * self.columns as u64 * (self.bits / 8) as u64
+    }
+}
+
+/// One slice: a single-frame file's image, or one frame of a multi-frame file.
+struct Slice {
+    /// Which part (file) it is in, and which frame of it.
+    part: usize,
+    frame: usize,
+    position: DVec3,
+    /// The directions of a row (increasing column index) and of a column (increasing row).
+    orientation: [DVec3; 2],
+    /// `PixelSpacing`: between rows, then between columns.
+    spacing: [f64; 2],
+    slope: f64,
+    intercept: f64,
+}
+
+/// Whether `path` should be read as DICOM: a directory (a series), a `.dcm` or `.dicom` file,
+/// or a file whose preamble is followed by DICOM's code.
+pub fn is_dicom(path: &Path) -> bool {
+    if path.is_dir() {
+        return true;
+    }
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
+    matches!(ext.as_deref(), Some("dcm" | "dicom")) || has_magic(path)
+}
+
+/// Whether `path` is a regular file with `DICM` after its 128-byte preamble.
+fn has_magic(path: &Path) -> bool {
+    let mut head = [0u8; 132];
+    path.is_file()
+        && File::open(path)
+            .and_then(|mut f| f.read_exact(&mut head))
+            .is_ok()
+        && &head[128..] == b"DICM"
+}
+
+/// Reads the series in the directory `path` (the one named `series`, when given), or the frames
+/// of the multi-frame file `path`. `max_bytes` bounds the f32 samples that may be allocated.
+pub fn read_dicom(path: &Path, series: Option<&str>, max_bytes: u64) -> Result<Volume> {
+    let parts = if std::fs::metadata(path).is_ok_and(|m| m.is_dir()) {
+        let parts = scan(path)?;
+        pick(path, parts, series)?
+    } else {
+        regular_file(path, "a DICOM file or a directory of them")?;
+        let part = header(path)?.ok_or_else(|| {
+            bad(path, "is not a DICOM image (no DICM code after the 128-byte preamble, or a DICOMDIR, or no Rows)")
+        })?;
+        if let Some(want) = series {
+            let uid = text(&part.head, SERIES_UID);
+            if uid != want {
+                return Err(bad(
+                    path,
+                    format!(
+                        "is of series '{}', not '{}' as the field's series key says",
+                        clip(&uid),
+                        clip(want)
+                    ),
+                ));
+            }
+        }
+        vec![part]
+    };
+    let layout = layout(&parts)?;
+    let mut slices = Vec::new();
+    for (i, p) in parts.iter().enumerate() {
+        slices.extend(slices_of(i, p).map_err(|m| bad(&p.file, m))?);
+    }
+    let whole = if parts.len() == 1 {
+        &parts[0].file
+    } else {
+        path
+    };
+    let frame = stack(&mut slices, &parts, whole)?;
+    let dims = [
+        layout.columns as u64,
+        layout.rows as u64,
+        slices.len() as u64,
+    ];
+    let (dims, count) = check_dims(dims, max_bytes).map_err(|m| bad(whole, m))?;
+    // Checked before any pixel is read: the geometry is the headers'.
+    orient::check(&frame).map_err(|m| bad(whole, m))?;
+    let mut data = Vec::with_capacity(count);
+    let mut loaded: Option<(usize, Vec<u8>)> = None;
+    for s in &slices {
+        let part = &parts[s.part];
+        if loaded.as_ref().is_none_or(|(i, _)| *i != s.part) {
+            loaded = Some((s.part, pixel_data(part, &layout)?));
+        }
+        let (_, bytes) = loaded.as_ref().expect("loaded just above");
+        let n = layout.frame_bytes() as usize;
+        decode(
+            &bytes[s.frame * n..(s.frame + 1) * n],
+            &layout,
+            s,
+            &mut data,
+        );
+    }
+    debug_assert_eq!(data.len(), count);
+    reorient(dims, data, &frame).map_err(|m| bad(whole, m))
+}
+
+/// The DICOM images directly in `dir`, in name order.
+fn scan(dir: &Path) -> Result<Vec<Part>> {
+    let entries = std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))?;
+    let mut files = Vec::new();
+    for e in entries {
+        let e = e.map_err(|e| Error::io(dir, e))?;
+        // Symbolic links are followed; directories, devices and pipes are not slices.
+        if std::fs::metadata(e.path()).is_ok_and(|m| m.is_file()) {
+            files.push(e.path());
+        }
+    }
+    files.sort();
+    let mut parts = Vec::new();
+    let files_there = files.len();
+    for f in files {
+        if let Some(p) = header(&f)? {
+            parts.push(p);
+        }
+    }
+    if parts.is_empty() {
+        return Err(bad(
+            dir,
+            format!(
+                "holds no DICOM images: none of its {files_there} files is a DICOM file (DICM after a 128-byte preamble) with an image (Rows and Columns), a DICOMDIR aside; subdirectories are not searched: name the directory of the series itself"
+            ),
+        ));
+    }
+    Ok(parts)
+}
+
+/// The header of the DICOM image in `file`; `None` for a file that is not DICOM, a DICOMDIR
+/// and an object without an image. A DICOM file that does not parse, or whose pixel data is
+/// compressed, is refused here, before any slice is decoded.
+fn header(file: &Path) -> Result<Option<Part>> {
+    if !has_magic(file) {
+        return Ok(None);
+    }
+    let mut r = BufReader::new(File::open(file).map_err(|e| Error::io(file, e))?);
+    r.read_exact(&mut [0u8; 128])
+        .map_err(|e| Error::io(file, e))?;
+    let meta = FileMetaTable::from_reader(&mut r)
+        .map_err(|e| bad(file, format!("bad DICOM file meta information: {e}")))?;
+    if meta.media_storage_sop_class_uid() == DICOMDIR {
+        return Ok(None);
+    }
+    let syntax = meta.transfer_syntax();
+    let Some(&(_, _, big_endian)) = READ.iter().find(|(uid, _, _)| *uid == syntax) else {
+        let name = COMPRESSED
+            .iter()
+            .find(|(uid, _)| *uid == syntax)
+            .map_or("not one this reader knows", |(_, n)| n);
+        let read: Vec<_> = READ.iter().map(|(_, n, _)| *n).collect();
+        return Err(bad(
+            file,
+            format!(
+                "its transfer syntax is {} ({name}); only uncompressed data is read: {}",
+                clip(syntax),
+                read.join(", ")
+            ),
+        ));
+    };
+    let head = OpenFileOptions::new()
+        .read_until(PIXEL_DATA)
+        .open_file(file)
+        .map_err(|e| bad(file, format!("is not a DICOM file that can be read: {e}")))?;
+    if head.get(ROWS).is_none() {
+        return Ok(None);
+    }
+    Ok(Some(Part {
+        file: file.to_path_buf(),
+        head,
+        big_endian,
+    }))
+}
+
+/// A text attribute, trimmed (DICOM pads to even lengths with spaces or NULs); empty if absent.
+fn text(obj: &InMemDicomObject, tag: Tag) -> String {
+    obj.get(tag)
+        .and_then(|e| e.to_str().ok())
+        .map(|s| {
+            s.trim_matches(|c: char| c.is_whitespace() || c == '\0')
+                .to_string()
+        })
+        .unwrap_or_default()
+}
+
+/// The parts of one series: the only one in the directory, or the one `series` names.
+fn pick(dir: &Path, parts: Vec<Part>, series: Option<&str>) -> Result<Vec<Part>> {
+    let mut by_uid: BTreeMap<String, Vec<Part>> = BTreeMap::new();
+    for p in parts {
+        by_uid.entry(text(&p.head, SERIES_UID)).or_default().push(p);
+    }
+    let list = || {
+        let each: Vec<String> = by_uid
+            .iter()
+            .map(|(uid, ps)| {
+                let h = &ps[0].head;
+                let what = [text(h, MODALITY), text(h, SERIES_DESCRIPTION)]
+                    .into_iter()
+                    .filter(|s| !s.is_empty())
+                    .map(|s| clip(&s))
+                    .collect::<Vec<_>>()
+                    .join(" ");
+                let n = ps.len();
+                format!(
+                    "'{}' ({n} file{}{}{what})",
+                    clip(uid),
+                    if n == 1 { "" } else { "s" },
+                    if what.is_empty() { "" } else { ", " }
+                )
+            })
+            .collect();
+        each.join(", ")
+    };
+    match series {
+        Some(want) => {
+            if !by_uid.contains_key(want) {
+                return Err(bad(
+                    dir,
+                    format!(
+                        "holds no series '{}' (the field's series key); it holds {}",
+                        clip(want),
+                        list()
+                    ),
+                ));
+            }
+            Ok(by_uid.remove(want).expect("the key is there"))
+        }
+        None if by_uid.len() > 1 => Err(bad(
+            dir,
+            format!(
+                "holds {} series: pick one with series = \"UID\" in the field; they are {}",
+                by_uid.len(),
+                list()
+            ),
+        )),
+        None => Ok(by_uid.into_values().next().expect("one series")),
+    }
+}
+
+/// An unsigned whole-number attribute of `obj` that must be there.
+fn count(obj: &InMemDicomObject, tag: Tag, name: &str) -> std::result::Result<u32, String> {
+    let e = obj.get(tag).ok_or_else(|| format!("has no {name}"))?;
+    e.to_int::<u32>()
+        .map_err(|_| format!("{name}: expected a whole number"))
+}
+
+/// The series' pixel layout, which every part must share and this reader must decode.
+fn layout(parts: &[Part]) -> Result<Layout> {
+    let of = |p: &Part| -> std::result::Result<Layout, String> {
+        let h = &p.head;
+        let samples = match h.get(SAMPLES_PER_PIXEL) {
+            None => 1,
+            Some(_) => count(h, SAMPLES_PER_PIXEL, "SamplesPerPixel")?,
+        };
+        let photometric = text(h, PHOTOMETRIC);
+        if samples != 1 || !(photometric.is_empty() || photometric.starts_with("MONOCHROME")) {
+            return Err(format!(
+                "is a colour image ({samples} samples per pixel, {}); one sample per pixel (MONOCHROME1 or MONOCHROME2) is read",
+                clip(&photometric)
+            ));
+        }
+        let bits = count(h, BITS_ALLOCATED, "BitsAllocated")?;
+        if ![8, 16, 32].contains(&bits) {
+            return Err(format!("BitsAllocated is {bits}; 8, 16 or 32 are read"));
+        }
+        let stored = match h.get(BITS_STORED) {
+            None => bits,
+            Some(_) => count(h, BITS_STORED, "BitsStored")?,
+        };
+        if !(1..=bits).contains(&stored) {
+            return Err(format!(
+                "BitsStored {stored} does not fit BitsAllocated {bits}"
+            ));
+        }
+        if h.get(HIGH_BIT).is_some() && count(h, HIGH_BIT, "HighBit")? != stored - 1 {
+            return Err(format!(
+                "HighBit is not BitsStored − 1 ({}); only samples in the low bits are read",
+                stored - 1
+            ));
+        }
+        let signed = match h.get(PIXEL_REPRESENTATION) {
+            None => false,
+            Some(_) => match count(h, PIXEL_REPRESENTATION, "PixelRepresentation")? {
+                0 => false,
+                1 => true,
+                n => {
+                    return Err(format!(
+                        "PixelRepresentation {n}: expected 0 (unsigned) or 1 (signed)"
+                    ));
+                }
+            },
+        };
+        Ok(Layout {
+            rows: count(h, ROWS, "Rows")?,
+            columns: count(h, COLUMNS, "Columns")?,
+            bits: bits as u16,
+            stored: stored as u16,
+            signed,
+            big_endian: p.big_endian,
+        })
+    };
+    let first = of(&parts[0]).map_err(|m| bad(&parts[0].file, m))?;
+    for p in &parts[1..] {
+        let l = of(p).map_err(|m| bad(&p.file, m))?;
+        if (l.rows, l.columns) != (first.rows, first.columns) {
+            return Err(bad(
+                &p.file,
+                format!(
+                    "has {} rows of {} pixels, but {} has {} of {}: the slices of a series have one size",
+                    l.rows,
+                    l.columns,
+                    parts[0].file.display(),
+                    first.rows,
+                    first.columns
+                ),
+            ));
+        }
+        if l != first {
+            return Err(bad(
+                &p.file,
+                format!(
+                    "stores its pixels otherwise than {} ({} bits allocated, {} stored, {}, {} endian, against {}, {}, {}, {}): the slices of a series share one encoding",
+                    parts[0].file.display(),
+                    l.bits,
+                    l.stored,
+                    if l.signed { "signed" } else { "unsigned" },
+                    if l.big_endian { "big" } else { "little" },
+                    first.bits,
+                    first.stored,
+                    if first.signed { "signed" } else { "unsigned" },
+                    if first.big_endian { "big" } else { "little" },
+                ),
+            ));
+        }
+    }
+    Ok(first)
+}
+
+/// The element `tag` for frame `frame` of a multi-frame object: inside the functional group
+/// `group` of that frame, else of the shared groups; else (and for a single-frame object) at
+/// the top level.
+fn attribute<'a>(
+    obj: &'a InMemDicomObject,
+    frame: Option<usize>,
+    group: Tag,
+    tag: Tag,
+) -> Option<&'a InMemElement> {
+    let item = |seq: Tag, i: usize| obj.get(seq)?.items()?.get(i);
+    let in_group =
+        |groups: Option<&'a InMemDicomObject>| groups?.get(group)?.items()?.first()?.get(tag);
+    frame
+        .and_then(|f| in_group(item(PER_FRAME_GROUPS, f)))
+        .or_else(|| frame.and_then(|_| in_group(item(SHARED_GROUPS, 0))))
+        .or_else(|| obj.get(tag))
+}
+
+/// `n` finite numbers of the element, or why not.
+fn numbers(
+    e: Option<&InMemElement>,
+    n: usize,
+    name: &str,
+) -> std::result::Result<Vec<f64>, String> {
+    let e = e.ok_or_else(|| format!("has no {name}"))?;
+    let v = e
+        .to_multi_float64()
+        .map_err(|_| format!("{name}: expected {n} numbers"))?;
+    if v.len() != n || !v.iter().all(|x| x.is_finite()) {
+        return Err(format!("{name}: expected {n} finite numbers, found {v:?}"));
+    }
+    Ok(v)
+}
+
+/// The slices of part `i`: its frames, each with its plane and rescaling.
+fn slices_of(i: usize, p: &Part) -> std::result::Result<Vec<Slice>, String> {
+    let h = &p.head;
+    let frames = match h.get(NUMBER_OF_FRAMES) {
+        None => 1,
+        Some(_) => count(h, NUMBER_OF_FRAMES, "NumberOfFrames")?,
+    };
+    if frames == 0 || frames > super::MAX_DIM {
+        return Err(format!(
+            "NumberOfFrames {frames}: expected 1 to {}",
+            super::MAX_DIM
+        ));
+    }
+    let multi = (frames > 1).then_some(());
+    (0..frames as usize)
+        .map(|f| {
+            let at = multi.map(|_| f);
+            let get = |group, tag| attribute(h, at, group, tag);
+            let frame = || {
+                if multi.is_some() {
+                    format!("frame {}: ", f + 1)
+                } else {
+                    String::new()
+                }
+            };
+            let position = numbers(get(PLANE_POSITION, POSITION), 3, "ImagePositionPatient")
+                .map_err(|m| frame() + &m)?;
+            let o = numbers(
+                get(PLANE_ORIENTATION, ORIENTATION),
+                6,
+                "ImageOrientationPatient",
+            )
+            .map_err(|m| frame() + &m)?;
+            let (row, column) = (DVec3::new(o[0], o[1], o[2]), DVec3::new(o[3], o[4], o[5]));
+            // Direction cosines: unit and at right angles, to the decimals DICOM writes.
+            if (row.length() - 1.0).abs() > 1e-3
+                || (column.length() - 1.0).abs() > 1e-3
+                || row.dot(column).abs() > 1e-3
+            {
+                return Err(format!(
+                    "{}ImageOrientationPatient {o:?} is not two unit directions at right angles",
+                    frame()
+                ));
+            }
+            let s = numbers(get(PIXEL_MEASURES, PIXEL_SPACING), 2, "PixelSpacing")
+                .map_err(|m| frame() + &m)?;
+            if !(s[0] > 0.0 && s[1] > 0.0) {
+                return Err(format!(
+                    "{}PixelSpacing {s:?}: expected positive numbers",
+                    frame()
+                ));
+            }
+            let scale = |tag, name, default| match get(VALUE_TRANSFORM, tag) {
+                None => Ok(default),
+                Some(e) => numbers(Some(e), 1, name).map(|v| v[0]),
+            };
+            Ok(Slice {
+                part: i,
+                frame: f,
+                position: DVec3::from_slice(&position),
+                orientation: [row.normalize(), column.normalize()],
+                spacing: [s[0], s[1]],
+                slope: scale(SLOPE, "RescaleSlope", 1.0)?,
+                intercept: scale(INTERCEPT, "RescaleIntercept", 0.0)?,
+            })
+        })
+        .collect()
+}
+
+/// Orders `slices` along their normal and returns the stack's frame, once they are known to
+/// be parallel, of one pixel spacing, and evenly spaced without gaps. `whole` names the
+/// series in messages about more than one slice.
+fn stack(slices: &mut [Slice], parts: &[Part], whole: &Path) -> Result<FileFrame> {
+    let name = |s: &Slice| {
+        let file = parts[s.part].file.display();
+        if parts.len() == 1 {
+            format!("frame {} of {file}", s.frame + 1)
+        } else {
+            file.to_string()
+        }
+    };
+    if slices.len() < 2 {
+        return Err(bad(
+            whole,
+            "holds one slice; a volume needs at least 2 (a series of one image is a picture, not a volume)",
+        ));
+    }
+    let first = &slices[0];
+    for s in &slices[1..] {
+        let turn = (0..2)
+            .map(|a| {
+                (s.orientation[a] - first.orientation[a])
+                    .abs()
+                    .max_element()
+            })
+            .fold(0.0, f64::max);
+        if turn > PARALLEL {
+            return Err(bad(
+                whole,
+                format!(
+                    "its slices are not parallel: {} has rows along {:?} and columns along {:?}, {} along {:?} and {:?}",
+                    name(first),
+                    first.orientation[0].to_array(),
+                    first.orientation[1].to_array(),
+                    name(s),
+                    s.orientation[0].to_array(),
+                    s.orientation[1].to_array()
+                ),
+            ));
+        }
+        if s.spacing != first.spacing {
+            return Err(bad(
+                whole,
+                format!(
+                    "its slices differ in PixelSpacing: {} has {:?}, {} {:?}",
+                    name(first),
+                    first.spacing,
+                    name(s),
+                    s.spacing
+                ),
+            ));
+        }
+    }
+    let ([row, column], spacing) = (first.orientation, first.spacing);
+    let normal = row.cross(column);
+    slices.sort_by(|a, b| normal.dot(a.position).total_cmp(&normal.dot(b.position)));
+    let along: Vec<f64> = slices.iter().map(|s| normal.dot(s.position)).collect();
+    let gaps: Vec<f64> = along.windows(2).map(|w| w[1] - w[0]).collect();
+    let least = gaps.iter().copied().fold(f64::INFINITY, f64::min);
+    let most = gaps.iter().copied().fold(0.0, f64::max);
+    let (k, _) = gaps.iter().enumerate().fold(
+        (0, least),
+        |(k, m), (i, &g)| if g > m { (i, g) } else { (k, m) },
+    );
+    // A micrometre: positions are millimetres, written to a few decimals.
+    if least <= 1e-3 {
+        let i = gaps
+            .iter()
+            .position(|&g| g == least)
+            .expect("the least is one of them");
+        return Err(bad(
+            whole,
+            format!(
+                "two slices lie in one plane, {} mm along the normal: {} and {} (two series mixed, or a repeated slice)",
+                along[i],
+                name(&slices[i]),
+                name(&slices[i + 1])
+            ),
+        ));
+    }
+    if most - least > EVEN * least {
+        let missing = (most / least).round();
+        let what = if missing >= 2.0 && (most / least - missing).abs() < 0.05 {
+            format!(
+                "missing slices: a gap of {most} mm where the others are {least} mm apart ({} missing)",
+                if missing == 2.0 {
+                    "a slice".to_string()
+                } else {
+                    format!("about {} slices", missing - 1.0)
+                }
+            )
+        } else {
+            format!("unevenly spaced slices: from {least} to {most} mm apart")
+        };
+        return Err(bad(
+            whole,
+            format!(
+                "{what}, the widest between {} and {}",
+                name(&slices[k]),
+                name(&slices[k + 1])
+            ),
+        ));
+    }
+    // The stack's step from its ends: along the normal for an ordinary stack, with an in-plane
+    // part for a tilted gantry's sheared one. Each slice must lie on that line.
+    let n = slices.len();
+    let origin = slices[0].position;
+    let step = (slices[n - 1].position - origin) / (n - 1) as f64;
+    for (i, s) in slices.iter().enumerate() {
+        let off = (s.position - (origin + step * i as f64)).length();
+        if off > LINE * step.length() {
+            return Err(bad(
+                whole,
+                format!(
+                    "its slices do not lie along one line: {} is {off} mm off the line from the first slice to the last",
+                    name(s)
+                ),
+            ));
+        }
+    }
+    Ok(FileFrame {
+        origin,
+        axes: [row * spacing[1], column * spacing[0], step],
+    })
+}
+
+/// The pixel data of `part`, all its frames, as the bytes the file stores them in.
+fn pixel_data(part: &Part, l: &Layout) -> Result<Vec<u8>> {
+    let file = &part.file;
+    let obj = OpenFileOptions::new()
+        .open_file(file)
+        .map_err(|e| bad(file, format!("is not a DICOM file that can be read: {e}")))?;
+    let e = obj
+        .get(PIXEL_DATA)
+        .ok_or_else(|| bad(file, "has no pixel data"))?;
+    let value = e.value().primitive().ok_or_else(|| {
+        bad(
+            file,
+            "its pixel data is encapsulated (compressed), which is not read",
+        )
+    })?;
+    use dicom_core::PrimitiveValue as V;
+    // The parser decodes OW data into native 16-bit words; the file's bytes are those words in
+    // its byte order again.
+    let bytes: Vec<u8> = match value {
+        V::Empty => vec![],
+        V::U8(b) => b.to_vec(),
+        V::U16(w) if l.big_endian => w.iter().flat_map(|w| w.to_be_bytes()).collect(),
+        V::U16(w) => w.iter().flat_map(|w| w.to_le_bytes()).collect(),
+        _ => return Err(bad(file, "its pixel data is not of VR OB or OW")),
+    };
+    let frames = match part.head.get(NUMBER_OF_FRAMES) {
+        None => 1,
+        Some(_) => {
+            count(&part.head, NUMBER_OF_FRAMES, "NumberOfFrames").map_err(|m| bad(file, m))?
+        }
+    };
+    let want = l.frame_bytes() * frames as u64;
+    // An odd length is padded to an even one.
+    let got = bytes.len() as u64;
+    if got != want && got != want + (want & 1) {
+        return Err(bad(
+            file,
+            format!(
+                "holds {got} bytes of pixel data, but {frames} frame{} of {} rows × {} columns of {} bits need {want}{}",
+                if frames == 1 { "" } else { "s" },
+                l.rows,
+                l.columns,
+                l.bits,
+                if got < want { " (truncated)" } else { "" }
+            ),
+        ));
+    }
+    Ok(bytes)
+}
+
+/// Decodes one frame's `bytes` into `out`: the low `stored` bits of each sample, sign-extended
+/// where signed, rescaled as the slice says.
+fn decode(bytes: &[u8], l: &Layout, s: &Slice, out: &mut Vec<f32>) {
+    let size = l.bits as usize / 8;
+    let shift = 64 - l.stored as u32;
+    out.extend(bytes.chunks_exact(size).map(|c| {
+        let v = c.iter().enumerate().fold(0u64, |v, (i, &b)| {
+            let at = if l.big_endian { size - 1 - i } else { i };
+            v | (b as u64) << (8 * at)
+        });
+        let v = if l.signed {
+            ((v << shift) as i64 >> shift) as f64
+        } else {
+            ((v << shift) >> shift) as f64
+        };
+        (v * s.slope + s.intercept) as f32
+    }));
+}

@@ -1,0 +1,664 @@
+//! DICOM series: pydicom's clean CT series is the volume its own pixel arrays give, stacked by
+//! position and rescaled (pydicom's reading, not isocast's, is the truth); pydicom's broken
+//! series are refused; series written here (a sampled sphere in every orientation a scanner
+//! writes, each transfer syntax read, per-slice rescaling, a multi-frame file) render what the
+//! same samples render from an NRRD file, and an oblique one where the analytic sphere is;
+//! hostile series are refused with status 2 and one line naming the file or directory.
+
+mod support;
+
+use std::path::{Path, PathBuf};
+
+use dicom_core::value::DataSetSequence;
+use dicom_core::{DataElement, PrimitiveValue, VR};
+use dicom_object::{FileMetaTableBuilder, InMemDicomObject, Tag};
+use glam::{DMat3, DVec3, UVec3};
+use isocast::field::dicom::read_dicom;
+use isocast::field::{Frame, Volume};
+use support::ball::{CAMERA, CENTRE, DIMS, ORIGIN};
+
+/// Exact in binary and in decimal, so that the steps the reader takes from the slices'
+/// positions are these spacings exactly and the renders can agree bit for bit.
+const SPACING: [f64; 3] = [1.0, 1.25, 0.75];
+use support::{depth_bits, isocast, one_field_scene, scene_is_refused, tmp};
+
+const EXPLICIT_LE: &str = "1.2.840.10008.1.2.1";
+const IMPLICIT_LE: &str = "1.2.840.10008.1.2";
+const EXPLICIT_BE: &str = "1.2.840.10008.1.2.2";
+const CT_IMAGE: &str = "1.2.840.10008.5.1.4.1.1.2";
+const ENHANCED_CT: &str = "1.2.840.10008.5.1.4.1.1.2.1";
+
+/// One image as a test writes it; `tweak` changes or adds elements last (hostile cases).
+#[derive(Clone)]
+struct Image {
+    syntax: &'static str,
+    series: String,
+    rows: u16,
+    columns: u16,
+    position: DVec3,
+    /// Row direction, then column direction.
+    orientation: [DVec3; 2],
+    /// Between rows, then between columns.
+    spacing: [f64; 2],
+    slope: f64,
+    intercept: f64,
+    pixels: Vec<i16>,
+    extra: Vec<DataElement<InMemDicomObject>>,
+}
+
+fn ds(v: &[f64]) -> PrimitiveValue {
+    let s: Vec<String> = v.iter().map(|x| format!("{x}")).collect();
+    PrimitiveValue::from(s.join("\\"))
+}
+
+fn el(g: u16, e: u16, vr: VR, v: PrimitiveValue) -> DataElement<InMemDicomObject> {
+    DataElement::new(Tag(g, e), vr, v)
+}
+
+impl Image {
+    fn elements(&self) -> Vec<DataElement<InMemDicomObject>> {
+        let [r, c] = self.orientation;
+        let us = |v: u16| PrimitiveValue::from(v);
+        vec![
+            el(0x0008, 0x0016, VR::UI, CT_IMAGE.into()),
+            el(0x0008, 0x0060, VR::CS, "CT".into()),
+            el(0x0020, 0x000E, VR::UI, self.series.as_str().into()),
+            el(0x0020, 0x0032, VR::DS, ds(&self.position.to_array())),
+            el(0x0020, 0x0037, VR::DS, ds(&[r.x, r.y, r.z, c.x, c.y, c.z])),
+            el(0x0028, 0x0002, VR::US, us(1)),
+            el(0x0028, 0x0004, VR::CS, "MONOCHROME2".into()),
+            el(0x0028, 0x0010, VR::US, us(self.rows)),
+            el(0x0028, 0x0011, VR::US, us(self.columns)),
+            el(0x0028, 0x0030, VR::DS, ds(&self.spacing)),
+            el(0x0028, 0x0100, VR::US, us(16)),
+            el(0x0028, 0x0101, VR::US, us(16)),
+            el(0x0028, 0x0102, VR::US, us(15)),
+            el(0x0028, 0x0103, VR::US, us(1)),
+            el(0x0028, 0x1052, VR::DS, ds(&[self.intercept])),
+            el(0x0028, 0x1053, VR::DS, ds(&[self.slope])),
+        ]
+    }
+
+    fn write(&self, path: &Path) {
+        let mut obj = InMemDicomObject::from_element_iter(self.elements());
+        let words: Vec<u16> = self.pixels.iter().map(|&v| v as u16).collect();
+        obj.put(el(
+            0x7FE0,
+            0x0010,
+            VR::OW,
+            PrimitiveValue::U16(words.into()),
+        ));
+        for e in &self.extra {
+            obj.put(e.clone());
+        }
+        save(obj, CT_IMAGE, self.syntax, path);
+    }
+}
+
+fn save(obj: InMemDicomObject, class: &str, syntax: &str, path: &Path) {
+    let meta = FileMetaTableBuilder::new()
+        .media_storage_sop_class_uid(class)
+        .media_storage_sop_instance_uid("1.2.3.4.5.6.7")
+        .transfer_syntax(syntax);
+    obj.with_meta(meta).unwrap().write_to_file(path).unwrap();
+}
+
+/// The sphere of `support::ball` quantised as a scanner stores it: `round(64 d)` in i16 with
+/// slope 1/64, exact in binary. The samples each written layout must give back.
+fn quantised(i: u32, j: u32, k: u32) -> i16 {
+    let p = DVec3::from_array(ORIGIN)
+        + DVec3::new(i as f64, j as f64, k as f64) * DVec3::from_array(SPACING);
+    (((p - DVec3::from_array(CENTRE)).length() - 9.0) * 64.0).round() as i16
+}
+
+/// The quantised sphere in the primitive's frame, as isocast stores it.
+fn quantised_volume() -> Volume {
+    let mut data = vec![];
+    for k in 0..DIMS[2] {
+        for j in 0..DIMS[1] {
+            for i in 0..DIMS[0] {
+                data.push(quantised(i, j, k) as f32 / 64.0);
+            }
+        }
+    }
+    Volume {
+        dims: UVec3::from_array(DIMS),
+        frame: Frame::new(DVec3::from_array(ORIGIN), DVec3::from_array(SPACING)),
+        data,
+    }
+}
+
+/// How a series lays the sphere's grid out: its slice size (rows, columns), slice count, the
+/// grid node of pixel (column a, row b) of slice c, and the world directions of a row, a column
+/// and the slice step, as unit axes.
+struct Layout {
+    name: &'static str,
+    size: [u32; 3],
+    node: fn([u32; 3]) -> [u32; 3],
+    axes: [usize; 3],
+    signs: [f64; 3],
+}
+
+/// Writes the sphere as the series `l` says into `dir`, one file per slice (in an order unlike
+/// the slices', with an intercept of its own each), in `syntax`.
+fn write_series(dir: &Path, l: &Layout, syntax: &'static str) {
+    std::fs::create_dir_all(dir).unwrap();
+    let (o, s) = (DVec3::from_array(ORIGIN), DVec3::from_array(SPACING));
+    let unit = |a: usize| {
+        let mut v = DVec3::ZERO;
+        v[l.axes[a]] = l.signs[a];
+        v
+    };
+    let [cols, rows, n] = l.size;
+    for c in 0..n {
+        let at = |a, b| (l.node)([a, b, c]);
+        let first = DVec3::from_array(at(0, 0).map(|v| v as f64));
+        let shift = 100 * c as i16;
+        let mut pixels = vec![];
+        for b in 0..rows {
+            for a in 0..cols {
+                let [i, j, k] = at(a, b);
+                pixels.push(quantised(i, j, k) - shift);
+            }
+        }
+        let image = Image {
+            syntax,
+            series: "1.2.826.0.1.3680043.2.1125.1".into(),
+            rows: rows as u16,
+            columns: cols as u16,
+            position: o + first * s,
+            orientation: [unit(0), unit(1)],
+            spacing: [s[l.axes[1]], s[l.axes[0]]],
+            slope: 1.0 / 64.0,
+            intercept: shift as f64 / 64.0,
+            pixels,
+            extra: vec![],
+        };
+        // Files named against the slice order: the reader orders by position.
+        image.write(&dir.join(format!("IM{:04}", (n - 1 - c) * 7 % 1000)));
+    }
+    // Not DICOM, passed over.
+    std::fs::write(dir.join("README"), "not a slice\n").unwrap();
+}
+
+/// Every orientation a scanner writes, in every transfer syntax read, with a README beside the
+/// slices: the same depth map bit for bit as the same samples in an NRRD file; and the volume
+/// read is those samples in that frame.
+#[test]
+fn every_series_layout_renders_what_its_samples_render() {
+    let d = tmp("dicom-layouts");
+    isocast::field::nrrd::write_nrrd(&d.join("want.nrrd"), &quantised_volume()).unwrap();
+    let want = depth_bits(&d, &one_field_scene(&d, "file", "want.nrrd"), CAMERA);
+    assert!(want.iter().any(|&b| f32::from_bits(b).is_finite()));
+    let [nx, ny, nz] = DIMS;
+    let layouts = [
+        Layout {
+            name: "axial",
+            size: [nx, ny, nz],
+            node: |n| n,
+            axes: [0, 1, 2],
+            signs: [1.0; 3],
+        },
+        // LPS-style: columns run along −x, rows along −y, slices downwards.
+        Layout {
+            name: "flipped",
+            size: [nx, ny, nz],
+            node: |[a, b, c]| [DIMS[0] - 1 - a, DIMS[1] - 1 - b, DIMS[2] - 1 - c],
+            axes: [0, 1, 2],
+            signs: [-1.0; 3],
+        },
+        // Sagittal: columns along y, rows along −z, slices along x.
+        Layout {
+            name: "sagittal",
+            size: [ny, nz, nx],
+            node: |[a, b, c]| [c, a, DIMS[2] - 1 - b],
+            axes: [1, 2, 0],
+            signs: [1.0, -1.0, 1.0],
+        },
+    ];
+    for l in &layouts {
+        for syntax in [EXPLICIT_LE, IMPLICIT_LE, EXPLICIT_BE] {
+            let name = format!("{}-{}", l.name, syntax.rsplit('.').next().unwrap());
+            write_series(&d.join(&name), l, syntax);
+            let vol = read_dicom(&d.join(&name), None, 1 << 30).unwrap();
+            let q = quantised_volume();
+            assert_eq!(
+                (vol.dims, vol.frame.spacing),
+                (q.dims, q.frame.spacing),
+                "{name}"
+            );
+            assert!(
+                (vol.frame.origin - q.frame.origin).abs().max_element() < 1e-9,
+                "{name}"
+            );
+            assert_eq!(
+                vol.data, q.data,
+                "{name}: the samples, rescaled slice by slice"
+            );
+            let scene = one_field_scene(&d, "file", &name);
+            assert_eq!(depth_bits(&d, &scene, CAMERA), want, "{name}");
+        }
+    }
+}
+
+/// The sphere's axial layout as one enhanced multi-frame file: each frame's position in its
+/// per-frame functional group, the orientation, pixel spacing and rescaling shared.
+#[test]
+fn a_multi_frame_file_is_its_frames_stacked() {
+    let d = tmp("dicom-multiframe");
+    let [nx, ny, nz] = DIMS;
+    let (o, s) = (DVec3::from_array(ORIGIN), DVec3::from_array(SPACING));
+    let item = |e: Vec<DataElement<InMemDicomObject>>| InMemDicomObject::from_element_iter(e);
+    let seq = |g, e, items: Vec<InMemDicomObject>| {
+        DataElement::new(Tag(g, e), VR::SQ, DataSetSequence::from(items))
+    };
+    let mut per_frame = vec![];
+    let mut words = vec![];
+    // Frames stored top down: the reader orders them by position.
+    for k in (0..nz).rev() {
+        let p = o + DVec3::new(0.0, 0.0, k as f64 * s.z);
+        let position = el(0x0020, 0x0032, VR::DS, ds(&p.to_array()));
+        per_frame.push(item(vec![seq(0x0020, 0x9113, vec![item(vec![position])])]));
+        for j in 0..ny {
+            for i in 0..nx {
+                words.push(quantised(i, j, k) as u16);
+            }
+        }
+    }
+    let shared = item(vec![
+        seq(
+            0x0020,
+            0x9116,
+            vec![item(vec![el(
+                0x0020,
+                0x0037,
+                VR::DS,
+                ds(&[1.0, 0.0, 0.0, 0.0, 1.0, 0.0]),
+            )])],
+        ),
+        seq(
+            0x0028,
+            0x9110,
+            vec![item(vec![el(0x0028, 0x0030, VR::DS, ds(&[s.y, s.x]))])],
+        ),
+        seq(
+            0x0028,
+            0x9145,
+            vec![item(vec![
+                el(0x0028, 0x1052, VR::DS, ds(&[0.0])),
+                el(0x0028, 0x1053, VR::DS, ds(&[1.0 / 64.0])),
+            ])],
+        ),
+    ]);
+    let base = Image {
+        syntax: EXPLICIT_LE,
+        series: "1.2.3".into(),
+        rows: ny as u16,
+        columns: nx as u16,
+        position: DVec3::ZERO,
+        orientation: [DVec3::X, DVec3::Y],
+        spacing: [1.0, 1.0],
+        slope: 1.0,
+        intercept: 0.0,
+        pixels: vec![],
+        extra: vec![],
+    };
+    // The top-level plane and rescaling of a single-frame image are left out: the groups hold them.
+    let skip = [
+        Tag(0x0020, 0x0032),
+        Tag(0x0020, 0x0037),
+        Tag(0x0028, 0x0030),
+        Tag(0x0028, 0x1052),
+        Tag(0x0028, 0x1053),
+    ];
+    let mut obj = InMemDicomObject::from_element_iter(
+        base.elements()
+            .into_iter()
+            .filter(|e| !skip.contains(&e.header().tag)),
+    );
+    obj.put(el(
+        0x0028,
+        0x0008,
+        VR::IS,
+        PrimitiveValue::from(nz.to_string()),
+    ));
+    obj.put(seq(0x5200, 0x9229, vec![shared]));
+    obj.put(seq(0x5200, 0x9230, per_frame));
+    obj.put(el(
+        0x7FE0,
+        0x0010,
+        VR::OW,
+        PrimitiveValue::U16(words.into()),
+    ));
+    save(obj, ENHANCED_CT, EXPLICIT_LE, &d.join("ct.dcm"));
+    let vol = read_dicom(&d.join("ct.dcm"), None, 1 << 30).unwrap();
+    let q = quantised_volume();
+    assert_eq!((vol.dims, vol.frame.spacing), (q.dims, q.frame.spacing));
+    assert!((vol.frame.origin - q.frame.origin).abs().max_element() < 1e-9);
+    assert_eq!(vol.data, q.data);
+}
+
+/// An oblique series, the slices turned 30° about (1, 1, 1): the sphere it samples renders
+/// where the primitive's grid has it, within the bounds an axis-aligned grid half a voxel off
+/// the primitive's meets (as the NIfTI test has them).
+#[test]
+fn an_oblique_series_renders_where_the_sphere_is() {
+    let d = tmp("dicom-oblique");
+    let prim = "[grid]\ndims = [32, 32, 32]\norigin = [1, -7, -5]\n[fields]\nball = { sphere = { center = [17, 9, 11], radius = 9 } }\n";
+    std::fs::write(d.join("prim.toml"), prim).unwrap();
+    let want = depth_bits(&d, "prim.toml", CAMERA);
+    let rot = DMat3::from_axis_angle(DVec3::ONE.normalize(), 30f64.to_radians());
+    let c = DVec3::from_array(CENTRE);
+    let n = 30u32;
+    // Off the sphere's centre, so that a wrong rotation moves the sphere.
+    let write = |dir: &str, r: DMat3| {
+        let o = c + DVec3::new(3.0, -2.0, 1.0) - r * DVec3::splat((n - 1) as f64 / 2.0);
+        std::fs::create_dir_all(d.join(dir)).unwrap();
+        for k in 0..n {
+            let mut pixels = vec![];
+            for j in 0..n {
+                for i in 0..n {
+                    let p = o + r * DVec3::new(i as f64, j as f64, k as f64);
+                    pixels.push((((p - c).length() - 9.0) * 64.0).round() as i16);
+                }
+            }
+            let image = Image {
+                syntax: EXPLICIT_LE,
+                series: "1.2.3".into(),
+                rows: n as u16,
+                columns: n as u16,
+                position: o + r.z_axis * k as f64,
+                orientation: [r.x_axis, r.y_axis],
+                spacing: [1.0, 1.0],
+                slope: 1.0 / 64.0,
+                intercept: 0.0,
+                pixels,
+                extra: vec![],
+            };
+            image.write(&d.join(dir).join(format!("{k}.dcm")));
+        }
+    };
+    write("oblique", rot);
+    write("shifted", DMat3::IDENTITY);
+    let vol = read_dicom(&d.join("oblique"), None, 1 << 30).unwrap();
+    assert!(
+        !vol.frame.is_axis_aligned(),
+        "an oblique series keeps its matrix"
+    );
+    support::renders_near(&d, &["oblique"], "shifted", &want, CAMERA);
+}
+
+/// The folder of pydicom's test series (`ISOCAST_PYDICOM`: where its wheel is unpacked, as
+/// .ci/run does it), or `None` (the calling test skips, saying why).
+fn pydicom_series() -> Option<PathBuf> {
+    let Ok(root) = std::env::var("ISOCAST_PYDICOM") else {
+        eprintln!("skipped: ISOCAST_PYDICOM is not set (.ci/run unpacks pydicom's wheel there)");
+        return None;
+    };
+    let d = Path::new(&root).join("pydicom/data/test_files/dicomdirtests");
+    if !d.is_dir() {
+        eprintln!("skipped: {} is not there", d.display());
+        return None;
+    }
+    Some(d)
+}
+
+/// pydicom's clean 5-slice CT series, read by pydicom itself (no numpy: the pixel bytes
+/// unpacked by Python's struct), stacked along the slices' normal by position and rescaled:
+/// isocast reads the same samples, in the same frame.
+#[test]
+fn pydicoms_clean_ct_series_is_the_volume_pydicom_reads() {
+    let Some(d) = pydicom_series() else {
+        return;
+    };
+    let series = d.join("98892001/CT5N");
+    let script = r#"
+import json, os, struct, sys
+import pydicom
+d = sys.argv[1]
+ds = [pydicom.dcmread(os.path.join(d, f)) for f in sorted(os.listdir(d))]
+r, c = [float(x) for x in ds[0].ImageOrientationPatient[:3]], [float(x) for x in ds[0].ImageOrientationPatient[3:]]
+n = [r[1]*c[2]-r[2]*c[1], r[2]*c[0]-r[0]*c[2], r[0]*c[1]-r[1]*c[0]]
+pos = lambda s: [float(x) for x in s.ImagePositionPatient]
+ds.sort(key=lambda s: sum(a*b for a, b in zip(n, pos(s))))
+values = []
+for s in ds:
+    fmt = '<%d%s' % (s.Rows * s.Columns, 'h' if s.PixelRepresentation else 'H')
+    values += [v * float(s.RescaleSlope) + float(s.RescaleIntercept) for v in struct.unpack(fmt, s.PixelData)]
+print(json.dumps({"dims": [ds[0].Columns, ds[0].Rows, len(ds)], "origin": pos(ds[0]),
+    "orientation": r + c, "spacing": [float(x) for x in ds[0].PixelSpacing],
+    "step": [b - a for a, b in zip(pos(ds[0]), pos(ds[1]))], "values": values}))
+"#;
+    let out = std::process::Command::new("python3")
+        .args(["-c", script])
+        .arg(&series)
+        .env("PYTHONPATH", std::env::var("ISOCAST_PYDICOM").unwrap())
+        .output();
+    let out = match out {
+        Ok(o) if o.status.success() => o,
+        Ok(o) => {
+            eprintln!(
+                "skipped: pydicom does not run here: {}",
+                String::from_utf8_lossy(&o.stderr)
+            );
+            return;
+        }
+        Err(e) => {
+            eprintln!("skipped: python3 does not run here: {e}");
+            return;
+        }
+    };
+    let truth: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let nums = |k: &str| -> Vec<f64> {
+        truth[k]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect()
+    };
+    let vol = read_dicom(&series, None, 1 << 30).unwrap();
+    let dims = nums("dims");
+    assert_eq!(vol.dims.to_array().map(f64::from).to_vec(), dims);
+    // The series is axial (rows along +x, columns along +y): the frame is axis-aligned.
+    assert_eq!(nums("orientation"), [1.0, 0.0, 0.0, 0.0, 1.0, 0.0]);
+    assert!(vol.frame.is_axis_aligned());
+    let (spacing, step) = (nums("spacing"), nums("step"));
+    let want_spacing = DVec3::new(spacing[1], spacing[0], step[2]);
+    assert!((vol.frame.spacing - want_spacing).abs().max_element() < 1e-9);
+    assert_eq!(
+        vol.frame.spacing.z, 2.5,
+        "from the positions, as SliceThickness also says"
+    );
+    let origin = DVec3::from_slice(&nums("origin"));
+    assert!((vol.frame.origin - origin).abs().max_element() < 1e-9);
+    let values: Vec<f32> = nums("values").iter().map(|&v| v as f32).collect();
+    assert_eq!(vol.data, values, "the samples in Hounsfield units");
+    assert!(vol.data.iter().any(|&v| v < -500.0), "air, rescaled");
+}
+
+/// pydicom's series that are not one clean stack: each refused with status 2, the message
+/// naming the directory (or file) and what is wrong; the mixed directory lists its series, and
+/// picking one with `series` reaches that series' own fault.
+#[test]
+fn pydicoms_broken_series_are_refused() {
+    let Some(d) = pydicom_series() else {
+        return;
+    };
+    let s = tmp("dicom-pydicom-refused");
+    let field = |dir: &str, extra: &str| {
+        let p = d.join(dir).display().to_string();
+        format!("[fields]\nv = {{ file = \"{p}\"{extra} }}\n")
+    };
+    let mr2 = "1.3.6.1.4.1.5962.1.1.0.0.0.1196533885.18148.0.136";
+    let mr1 = "1.3.6.1.4.1.5962.1.1.0.0.0.1196533885.18148.0.134";
+    for (dir, extra, words) in [
+        (
+            "77654033/CT2",
+            "",
+            &["CT2", "missing slices", "202.5 mm"][..],
+        ),
+        ("98892001/CT2N", "", &["CT2N", "not parallel"]),
+        ("98892003/MR700", "", &["MR700", "not parallel"]),
+        ("98892003/MR2", "", &["MR2", "3 series", mr2, "series = "]),
+        (
+            "98892003/MR2",
+            &format!(", series = \"{mr2}\"")[..],
+            &["MR2", "not parallel"],
+        ),
+        (
+            "98892003/MR1",
+            &format!(", series = \"{mr1}\"")[..],
+            &["MR1", "one slice"],
+        ),
+        (
+            "98892003/MR1",
+            ", series = \"9.9\"",
+            &["MR1", "no series '9.9'", mr1],
+        ),
+        ("77654033/CR1", "", &["6154", "ImagePositionPatient"]),
+        (
+            "98892001",
+            "",
+            &["98892001", "no DICOM images", "subdirectories"],
+        ),
+    ] {
+        let o = {
+            std::fs::write(s.join("s.toml"), field(dir, extra)).unwrap();
+            isocast(&["render", "s.toml", "--width", "8", "--height", "8"], &s)
+        };
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{dir}: {err}");
+        assert_eq!(err.trim().lines().count(), 1, "{dir}: one line: {err}");
+        for w in words {
+            assert!(err.contains(w), "{dir}{extra}: expected '{w}' in: {err}");
+        }
+    }
+}
+
+/// A clean 2 × 2 × 3 series to break: slice `k` at z = k.
+fn small(k: usize) -> Image {
+    Image {
+        syntax: EXPLICIT_LE,
+        series: "1.2.3".into(),
+        rows: 2,
+        columns: 2,
+        position: DVec3::new(0.0, 0.0, k as f64),
+        orientation: [DVec3::X, DVec3::Y],
+        spacing: [1.0, 1.0],
+        slope: 1.0,
+        intercept: -1024.0,
+        pixels: vec![0, 1, 2, 3],
+        extra: vec![],
+    }
+}
+
+#[test]
+fn hostile_series_exit_2_naming_what_is_wrong() {
+    let d = tmp("dicom-hostile");
+    type Case = (&'static str, &'static str, fn(&mut Image, usize));
+    let cases: Vec<Case> = vec![
+        ("clean", "", |_, _| {}),
+        ("sizes", "one size", |i, k| {
+            if k == 1 {
+                (i.rows, i.pixels) = (3, vec![0; 6]);
+            }
+        }),
+        ("gap", "missing slices", |i, k| {
+            i.position.z = [0.0, 1.0, 3.0][k]
+        }),
+        ("uneven", "unevenly spaced", |i, k| {
+            i.position.z = [0.0, 1.0, 2.5][k]
+        }),
+        ("same-plane", "one plane", |i, k| {
+            i.position.z = [0.0, 1.0, 1.0][k]
+        }),
+        ("off-line", "one line", |i, k| {
+            i.position.x = [0.0, 0.5, 0.0][k]
+        }),
+        ("turned", "not parallel", |i, k| {
+            if k == 2 {
+                i.orientation = [DVec3::Y, DVec3::X];
+            }
+        }),
+        ("spacing", "PixelSpacing", |i, k| {
+            i.spacing = [1.0, [1.0, 1.0, 2.0][k]]
+        }),
+        ("series", "3 series", |i, k| {
+            i.series = format!("1.2.{k}");
+        }),
+        ("colour", "colour", |i, _| {
+            i.extra = vec![el(0x0028, 0x0002, VR::US, PrimitiveValue::from(3u16))]
+        }),
+        ("bits", "BitsAllocated", |i, _| {
+            i.extra = vec![el(0x0028, 0x0100, VR::US, PrimitiveValue::from(12u16))]
+        }),
+        ("jpeg", "JPEG baseline", |i, _| {
+            i.syntax = "1.2.840.10008.1.2.4.50"
+        }),
+        ("short", "truncated", |i, _| i.pixels.truncate(2)),
+        ("long", "bytes of pixel data", |i, _| {
+            i.pixels.extend([0, 0])
+        }),
+        ("memory", "memory", |i, _| {
+            (i.rows, i.columns) = (60000, 60000)
+        }),
+        ("nan", "ImagePositionPatient", |i, _| {
+            i.extra = vec![el(0x0020, 0x0032, VR::DS, "0\\0\\NaN".into())]
+        }),
+        ("slant", "right angles", |i, _| {
+            i.orientation = [DVec3::X, DVec3::new(0.5, 1.0, 0.0)]
+        }),
+        ("frames", "NumberOfFrames", |i, _| {
+            i.extra = vec![el(0x0028, 0x0008, VR::IS, "999999".into())]
+        }),
+    ];
+    for (name, word, change) in cases {
+        let dir = d.join(name);
+        std::fs::create_dir_all(&dir).unwrap();
+        for k in 0..3 {
+            let mut image = small(k);
+            change(&mut image, k);
+            image.write(&dir.join(format!("{k}.dcm")));
+        }
+        if word.is_empty() {
+            let vol = read_dicom(&dir, None, 1 << 20).unwrap();
+            assert_eq!(vol.dims, UVec3::new(2, 2, 3));
+            assert_eq!(&vol.data[..4], &[-1024.0, -1023.0, -1022.0, -1021.0]);
+            continue;
+        }
+        let text = format!("[fields]\nv = {{ file = \"{name}\" }}\n");
+        scene_is_refused(&d, "render", &format!("{name}.toml"), &text, word);
+        let err = read_dicom(&dir, None, 1 << 20).unwrap_err().to_string();
+        assert!(
+            err.contains(name),
+            "{name}: names the directory or a file in it: {err}"
+        );
+    }
+    // A series of one slice; a file that says it is DICOM but is not, among good slices; a
+    // directory of no DICOM.
+    std::fs::create_dir_all(d.join("one")).unwrap();
+    small(0).write(&d.join("one/0.dcm"));
+    let text = "[fields]\nv = { file = \"one\" }\n";
+    scene_is_refused(&d, "render", "one.toml", text, "one slice");
+    let broken = d.join("broken");
+    std::fs::create_dir_all(&broken).unwrap();
+    for k in 0..3 {
+        small(k).write(&broken.join(format!("{k}.dcm")));
+    }
+    let mut junk = vec![0u8; 128];
+    junk.extend(b"DICM\x02\x00\x01\x00garbage");
+    std::fs::write(broken.join("9.dcm"), junk).unwrap();
+    let text = "[fields]\nv = { file = \"broken\" }\n";
+    scene_is_refused(&d, "render", "broken.toml", text, "9.dcm");
+    std::fs::create_dir_all(d.join("none")).unwrap();
+    std::fs::write(d.join("none/notes.txt"), "hello").unwrap();
+    let text = "[fields]\nv = { file = \"none\" }\n";
+    scene_is_refused(&d, "render", "none.toml", text, "no DICOM images");
+    // The series key: only on a DICOM field.
+    let text = "[fields]\nv = { sphere = { center = [0, 0, 0], radius = 1 }, series = \"1\" }\n[grid]\ndims = [4, 4, 4]\n";
+    scene_is_refused(&d, "render", "prim.toml", text, "fields.v.series");
+    std::fs::write(d.join("v.nrrd"), "").unwrap();
+    let text = "[fields]\nv = { file = \"v.nrrd\", series = \"1\" }\n";
+    scene_is_refused(&d, "render", "nrrd.toml", text, "only DICOM series");
+}
