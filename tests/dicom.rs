@@ -651,6 +651,26 @@ fn hostile_series_exit_2_naming_what_is_wrong() {
     std::fs::write(broken.join("9.dcm"), junk).unwrap();
     let text = "[fields]\nv = { file = \"broken\" }\n";
     scene_is_refused(&d, "render", "broken.toml", text, "9.dcm");
+    // An element after the pixel data that says it holds nearly 4 GiB: refused on its length,
+    // before the parser would reserve that much.
+    let mut huge = std::fs::read(broken.join("0.dcm")).unwrap();
+    huge.extend([
+        0xE1, 0x7F, 0x10, 0x00, b'O', b'B', 0, 0, 0xF0, 0xFF, 0xFF, 0xFF,
+    ]);
+    std::fs::remove_file(broken.join("9.dcm")).unwrap();
+    std::fs::write(broken.join("9.dcm"), huge).unwrap();
+    let start = std::time::Instant::now();
+    scene_is_refused(
+        &d,
+        "render",
+        "broken.toml",
+        text,
+        "says it holds 4294967280 bytes",
+    );
+    assert!(
+        start.elapsed().as_secs() < 2,
+        "refused without reserving it"
+    );
     std::fs::create_dir_all(d.join("none")).unwrap();
     std::fs::write(d.join("none/notes.txt"), "hello").unwrap();
     let text = "[fields]\nv = { file = \"none\" }\n";

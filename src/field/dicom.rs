@@ -26,19 +26,23 @@
 //!
 //! Refused, with a message naming the file or directory: no DICOM images at all, several
 //! series without `series` (the message lists them), a single slice, slices that are not
-//! parallel, two slices at one position, uneven spacing and missing slices (a gap), slices of
-//! different sizes or encodings, colour images, other bit depths, compressed transfer syntaxes
-//! (named), pixel data shorter or longer than the image, a DICOM file that does not parse,
-//! and a volume over the memory budget (weighed on the headers, before any pixel is read).
+//! parallel, two slices at one position, slices off the line through the first and the last,
+//! uneven spacing and missing slices (a gap), slices of different sizes or encodings, colour
+//! images, other bit depths, compressed transfer syntaxes (named: their codecs would come with
+//! `dicom-pixeldata`, a far larger build than the parser's), pixel data shorter or longer than
+//! the image, a DICOM file that does not parse, and a volume over the memory budget (weighed on
+//! the headers, before any pixel is read).
 //!
-//! Invariants: every slice's geometry is checked before any pixel data is read; the output is
+//! Invariants: every element length a file states is checked against the bytes the file has
+//! (walking its sequences and items) before the parser, which reserves what a length says,
+//! reads it; every slice's geometry is checked before any pixel data is read; the output is
 //! reserved once, for the sample count the headers give, after it is weighed against the
 //! budget; a file's pixel data is read once for each run of its frames in the stack (once in
 //! all, but for a directory that interleaves the frames of several multi-frame files).
 
 use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::{BufReader, Read};
+use std::io::{BufRead, BufReader, Read};
 use std::path::{Path, PathBuf};
 
 use dicom_object::mem::InMemElement;
@@ -80,12 +84,22 @@ const VALUE_TRANSFORM: Tag = Tag(0x0028, 0x9145);
 /// The Media Storage SOP Class of a DICOMDIR, the index of a file set: not a slice.
 const DICOMDIR: &str = "1.2.840.10008.1.3.10";
 
-/// The transfer syntaxes read: the uncompressed ones, whose pixel data is the samples as they
-/// are.
-const READ: [(&str, &str, bool); 3] = [
-    ("1.2.840.10008.1.2", "implicit VR little endian", false),
-    ("1.2.840.10008.1.2.1", "explicit VR little endian", false),
-    ("1.2.840.10008.1.2.2", "explicit VR big endian", true),
+/// The transfer syntaxes read, the uncompressed ones, whose pixel data is the samples as they
+/// are: UID, name, whether the VR is explicit, whether big-endian.
+const READ: [(&str, &str, bool, bool); 3] = [
+    (
+        "1.2.840.10008.1.2",
+        "implicit VR little endian",
+        false,
+        false,
+    ),
+    (
+        "1.2.840.10008.1.2.1",
+        "explicit VR little endian",
+        true,
+        false,
+    ),
+    ("1.2.840.10008.1.2.2", "explicit VR big endian", true, true),
 ];
 
 /// The names of the compressed syntaxes scanners and archives commonly write, for the message
@@ -287,6 +301,10 @@ fn header(file: &Path) -> Result<Option<Part>> {
     if !has_magic(file) {
         return Ok(None);
     }
+    // The parser reserves what each element's length says before it reads the value: every
+    // length is checked against the bytes the file has first, the file meta group's (always
+    // explicit VR little endian) before it is parsed, the data set's once its syntax is known.
+    let meta_end = Lengths::open(file, true, false)?.walk_group_2()?;
     let mut r = BufReader::new(File::open(file).map_err(|e| Error::io(file, e))?);
     r.read_exact(&mut [0u8; 128])
         .map_err(|e| Error::io(file, e))?;
@@ -296,12 +314,12 @@ fn header(file: &Path) -> Result<Option<Part>> {
         return Ok(None);
     }
     let syntax = meta.transfer_syntax();
-    let Some(&(_, _, big_endian)) = READ.iter().find(|(uid, _, _)| *uid == syntax) else {
+    let Some(&(_, _, explicit, big_endian)) = READ.iter().find(|(uid, ..)| *uid == syntax) else {
         let name = COMPRESSED
             .iter()
             .find(|(uid, _)| *uid == syntax)
             .map_or("not one this reader knows", |(_, n)| n);
-        let read: Vec<_> = READ.iter().map(|(_, n, _)| *n).collect();
+        let read: Vec<_> = READ.iter().map(|(_, n, ..)| *n).collect();
         return Err(bad(
             file,
             format!(
@@ -311,6 +329,7 @@ fn header(file: &Path) -> Result<Option<Part>> {
             ),
         ));
     };
+    Lengths::open(file, explicit, big_endian)?.walk_data_set(meta_end)?;
     let head = OpenFileOptions::new()
         .read_until(PIXEL_DATA)
         .open_file(file)
@@ -323,6 +342,216 @@ fn header(file: &Path) -> Result<Option<Part>> {
         head,
         big_endian,
     }))
+}
+
+/// Most levels of sequences within sequences walked (real files nest a few).
+const MAX_NESTING: u32 = 16;
+
+/// The element lengths of a DICOM file, walked without reading a value: each defined length
+/// must fit in what is left of its file (or of the item it is in), and every sequence's items
+/// are walked in turn.
+struct Lengths<'a> {
+    file: &'a Path,
+    r: BufReader<File>,
+    /// Where `r` is, and the file's length.
+    at: u64,
+    len: u64,
+    explicit: bool,
+    big: bool,
+}
+
+/// An element's tag, its VR where the syntax is explicit, and its length (`None`: undefined).
+struct ElementHeader {
+    tag: (u16, u16),
+    vr: [u8; 2],
+    length: Option<u32>,
+}
+
+impl<'a> Lengths<'a> {
+    fn open(file: &'a Path, explicit: bool, big: bool) -> Result<Lengths<'a>> {
+        let f = File::open(file).map_err(|e| Error::io(file, e))?;
+        let len = f.metadata().map_err(|e| Error::io(file, e))?.len();
+        Ok(Lengths {
+            file,
+            r: BufReader::new(f),
+            at: 0,
+            len,
+            explicit,
+            big,
+        })
+    }
+
+    fn bytes<const N: usize>(&mut self) -> Result<[u8; N]> {
+        let mut b = [0u8; N];
+        self.r.read_exact(&mut b).map_err(|_| {
+            bad(
+                self.file,
+                format!(
+                    "ends within an element header at byte {} (truncated)",
+                    self.at
+                ),
+            )
+        })?;
+        self.at += N as u64;
+        Ok(b)
+    }
+
+    fn u16(&mut self, big: bool) -> Result<u16> {
+        let b = self.bytes::<2>()?;
+        Ok(if big {
+            u16::from_be_bytes(b)
+        } else {
+            u16::from_le_bytes(b)
+        })
+    }
+
+    fn u32(&mut self, big: bool) -> Result<u32> {
+        let b = self.bytes::<4>()?;
+        Ok(if big {
+            u32::from_be_bytes(b)
+        } else {
+            u32::from_le_bytes(b)
+        })
+    }
+
+    fn skip(&mut self, n: u64) -> Result<()> {
+        self.r
+            .seek_relative(n as i64)
+            .map_err(|e| Error::io(self.file, e))?;
+        self.at += n;
+        Ok(())
+    }
+
+    /// The next element's header; group 2 is always explicit VR little endian.
+    fn header(&mut self, group_2: bool) -> Result<ElementHeader> {
+        let big = self.big && !group_2;
+        let tag = (self.u16(big)?, self.u16(big)?);
+        let explicit = (self.explicit || group_2) && tag.0 != 0xFFFE;
+        let (vr, length) = if explicit {
+            let vr = self.bytes::<2>()?;
+            // The VRs whose length takes 4 bytes, after 2 reserved ones.
+            let long = [
+                b"OB", b"OD", b"OF", b"OL", b"OV", b"OW", b"SQ", b"SV", b"UC", b"UN", b"UR", b"UT",
+                b"UV",
+            ];
+            let length = if long.contains(&&vr) {
+                self.skip(2)?;
+                self.u32(big)?
+            } else {
+                self.u16(big)? as u32
+            };
+            (vr, length)
+        } else {
+            ([0; 2], self.u32(big)?)
+        };
+        Ok(ElementHeader {
+            tag,
+            vr,
+            length: (length != u32::MAX).then_some(length),
+        })
+    }
+
+    /// Passes an element's value of `length` bytes, which must end by `end`; walks the elements
+    /// of an item and the items of a sequence (a value of VR SQ, or in implicit VR one that
+    /// starts with an item).
+    fn value(&mut self, h: &ElementHeader, length: u32, end: u64, depth: u32) -> Result<()> {
+        let (g, e) = h.tag;
+        let left = end.saturating_sub(self.at);
+        if length as u64 > left {
+            return Err(bad(
+                self.file,
+                format!(
+                    "element ({g:04X},{e:04X}) at byte {} says it holds {length} bytes, more than the {left} left (truncated or corrupt)",
+                    self.at
+                ),
+            ));
+        }
+        let stop = self.at + length as u64;
+        // An item holds elements, a sequence holds items: both are walked.
+        let inside = if h.tag == (0xFFFE, 0xE000) {
+            true
+        } else if self.explicit {
+            &h.vr == b"SQ"
+        } else {
+            let item = self.item_tag();
+            length >= 8 && self.r.fill_buf().is_ok_and(|b| b.starts_with(&item))
+        };
+        if inside {
+            while self.at < stop {
+                self.element(stop, depth + 1)?;
+            }
+        }
+        self.skip(stop - self.at)
+    }
+
+    /// The bytes of the item tag (FFFE,E000) in the data set's byte order.
+    fn item_tag(&self) -> [u8; 4] {
+        if self.big {
+            [0xFF, 0xFE, 0xE0, 0x00]
+        } else {
+            [0xFE, 0xFF, 0x00, 0xE0]
+        }
+    }
+
+    /// Walks one element (or item, or delimiter) that must end by `end`; returns its tag.
+    fn element(&mut self, end: u64, depth: u32) -> Result<(u16, u16)> {
+        if depth > MAX_NESTING {
+            return Err(bad(
+                self.file,
+                format!("nests sequences deeper than {MAX_NESTING} levels"),
+            ));
+        }
+        let h = self.header(false)?;
+        match h.length {
+            Some(n) => self.value(&h, n, end, depth)?,
+            // An undefined length: a sequence, an item or encapsulated pixel data, walked to
+            // its delimiter.
+            None => loop {
+                if self.at >= end {
+                    return Err(bad(
+                        self.file,
+                        format!(
+                            "element ({:04X},{:04X}) of undefined length has no delimiter (truncated)",
+                            h.tag.0, h.tag.1
+                        ),
+                    ));
+                }
+                if matches!(self.element(end, depth + 1)?, (0xFFFE, 0xE00D | 0xE0DD)) {
+                    break;
+                }
+            },
+        }
+        Ok(h.tag)
+    }
+
+    /// Walks the file meta group after the preamble and `DICM`; returns where the data set
+    /// starts.
+    fn walk_group_2(mut self) -> Result<u64> {
+        self.skip(132)?;
+        loop {
+            let start = self.at;
+            if start + 8 > self.len {
+                return Ok(start);
+            }
+            let h = self.header(true)?;
+            if h.tag.0 != 0x0002 {
+                return Ok(start);
+            }
+            let length = h
+                .length
+                .ok_or_else(|| bad(self.file, "a file meta element has an undefined length"))?;
+            self.value(&h, length, self.len, 0)?;
+        }
+    }
+
+    /// Walks the data set from `start` to the end of the file.
+    fn walk_data_set(mut self, start: u64) -> Result<()> {
+        self.skip(start)?;
+        while self.at < self.len {
+            self.element(self.len, 0)?;
+        }
+        Ok(())
+    }
 }
 
 /// A text attribute, trimmed (DICOM pads to even lengths with spaces or NULs); empty if absent.
@@ -408,8 +637,9 @@ fn layout(parts: &[Part]) -> Result<Layout> {
         let photometric = text(h, PHOTOMETRIC);
         if samples != 1 || !(photometric.is_empty() || photometric.starts_with("MONOCHROME")) {
             return Err(format!(
-                "is a colour image ({samples} samples per pixel, {}); one sample per pixel (MONOCHROME1 or MONOCHROME2) is read",
-                clip(&photometric)
+                "is a colour image ({}, {samples} sample{} per pixel); one sample per pixel (MONOCHROME1 or MONOCHROME2) is read",
+                clip(&photometric),
+                if samples == 1 { "" } else { "s" }
             ));
         }
         let bits = count(h, BITS_ALLOCATED, "BitsAllocated")?;
