@@ -29,9 +29,9 @@
 //! parallel, two slices at one position, slices off the line through the first and the last,
 //! uneven spacing and missing slices (a gap), slices of different sizes or encodings, colour
 //! images, other bit depths, compressed transfer syntaxes (named: their codecs would come with
-//! `dicom-pixeldata`, a far larger build than the parser's), pixel data shorter or longer than
-//! the image, a DICOM file that does not parse, and a volume over the memory budget (weighed on
-//! the headers, before any pixel is read).
+//! `dicom-pixeldata`, whose JPEG, RLE and deflate decoders alone double the parser's build
+//! time), pixel data shorter or longer than the image, a DICOM file that does not parse, and a
+//! volume over the memory budget (weighed on the headers, before any pixel is read).
 //!
 //! Invariants: every element length a file states is checked against the bytes the file has
 //! (walking its sequences and items) before the parser, which reserves what a length says,

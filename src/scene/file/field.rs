@@ -1,8 +1,8 @@
 //! A scene's fields, read from their documents: primitives, volume files (raw, INR, NRRD,
-//! NIfTI, MetaImage, DICOM, OpenVDB) and meshes. A file field brings its own grid, which must agree with `[grid]` and
-//! with every other file field; a mesh waits until the grid is known (it may be fitted around
-//! the meshes) and is then sampled on it. Each check is made once, here, against the key that
-//! carries the value.
+//! NIfTI, MetaImage, DICOM, OpenVDB) and meshes. A file field brings its own grid, which must
+//! agree with `[grid]` and with every other file field; a mesh waits until the grid is known
+//! (it may be fitted around the meshes) and is then sampled on it. Each check is made once,
+//! here, against the key that carries the value.
 
 use std::ops::Range;
 use std::path::{Path, PathBuf};
@@ -356,7 +356,8 @@ fn read_file(at: &At, path: &Path, limits: &LoadLimits) -> Result<(Source, Grid)
         _ => None,
     };
     // A directory, a .dcm file, or a file that says it is DICOM; not when the field lays the
-    // file out as raw samples, whose first bytes could be anything.
+    // file out as raw samples (a directory is then refused as one, and a raw file's first bytes
+    // could be anything).
     let dicom = reader.is_none() && fd.layout_key(&raw_keys).is_none() && dicom::is_dicom(path);
     if !dicom {
         at.refuse(
