@@ -3,7 +3,8 @@
 //! series are refused; series written here (a sampled sphere in every orientation a scanner
 //! writes, each transfer syntax read, per-slice rescaling, a multi-frame file) render what the
 //! same samples render from an NRRD file, and an oblique one where the analytic sphere is;
-//! hostile series are refused with status 2 and one line naming the file or directory.
+//! every bit depth and sign reads as written; hostile series are refused with status 2 and one
+//! line naming the file or directory.
 
 mod support;
 
@@ -635,6 +636,19 @@ fn hostile_series_exit_2_naming_what_is_wrong() {
             "{name}: names the directory or a file in it: {err}"
         );
     }
+    // A tilted gantry's stack, each slice shifted along its rows by the same step: read, with
+    // a sheared frame whose third axis is that step.
+    let tilted = d.join("tilted");
+    std::fs::create_dir_all(&tilted).unwrap();
+    for k in 0..3 {
+        let mut image = small(k);
+        image.position.x = 0.5 * k as f64;
+        image.write(&tilted.join(format!("{k}.dcm")));
+    }
+    let vol = read_dicom(&tilted, None, 1 << 20).unwrap();
+    assert!(!vol.frame.is_axis_aligned());
+    let far = vol.frame.point_to_world(DVec3::new(0.0, 0.0, 2.0));
+    assert!((far - DVec3::new(1.0, 0.0, 2.0)).length() < 1e-12, "{far}");
     // A series of one slice; a file that says it is DICOM but is not, among good slices; a
     // directory of no DICOM.
     std::fs::create_dir_all(d.join("one")).unwrap();
@@ -681,4 +695,103 @@ fn hostile_series_exit_2_naming_what_is_wrong() {
     std::fs::write(d.join("v.nrrd"), "").unwrap();
     let text = "[fields]\nv = { file = \"v.nrrd\", series = \"1\" }\n";
     scene_is_refused(&d, "render", "nrrd.toml", text, "only DICOM series");
+}
+
+/// Each depth and sign read, in either byte order: the low `BitsStored` bits, sign-extended
+/// where `PixelRepresentation` is 1 (the bits above may hold overlays).
+#[test]
+fn bit_depths_signs_and_stored_bits_read_as_written() {
+    let d = tmp("dicom-bits");
+    let us = |g, e, v: u16| el(g, e, VR::US, PrimitiveValue::from(v));
+    /// Name, bits allocated, stored, signed, the pixel bytes little-endian, the values.
+    type Case = (&'static str, u16, u16, u16, Vec<u8>, [f32; 4]);
+    let cases: [Case; 5] = [
+        (
+            "u8",
+            8,
+            8,
+            0,
+            vec![0, 1, 200, 255],
+            [0.0, 1.0, 200.0, 255.0],
+        ),
+        (
+            "i8",
+            8,
+            8,
+            1,
+            vec![0x80, 0xFF, 1, 0x7F],
+            [-128.0, -1.0, 1.0, 127.0],
+        ),
+        (
+            "i16-12",
+            16,
+            12,
+            1,
+            [0xA123u16, 0x0FFF, 0xF800, 0x07FF]
+                .iter()
+                .flat_map(|w| w.to_le_bytes())
+                .collect(),
+            [291.0, -1.0, -2048.0, 2047.0],
+        ),
+        (
+            "i32",
+            32,
+            32,
+            1,
+            [-70000i32, 70000, -1, 1 << 24]
+                .iter()
+                .flat_map(|w| w.to_le_bytes())
+                .collect(),
+            [-70000.0, 70000.0, -1.0, 16777216.0],
+        ),
+        (
+            "u32",
+            32,
+            32,
+            0,
+            [0u32, 1, 65536, 1 << 24]
+                .iter()
+                .flat_map(|w| w.to_le_bytes())
+                .collect(),
+            [0.0, 1.0, 65536.0, 16777216.0],
+        ),
+    ];
+    for (name, bits, stored, signed, bytes, want) in cases {
+        for syntax in [EXPLICIT_LE, EXPLICIT_BE] {
+            let dir = d.join(format!("{name}-{}", syntax.rsplit('.').next().unwrap()));
+            std::fs::create_dir_all(&dir).unwrap();
+            // OB data is written as it is: the samples in the syntax's byte order.
+            let size = bits as usize / 8;
+            let ordered: Vec<u8> = bytes
+                .chunks(size)
+                .flat_map(|c| {
+                    let mut c = c.to_vec();
+                    if syntax == EXPLICIT_BE {
+                        c.reverse();
+                    }
+                    c
+                })
+                .collect();
+            for k in 0..2 {
+                let mut image = small(k);
+                (image.syntax, image.intercept) = (syntax, 0.0);
+                image.extra = vec![
+                    us(0x0028, 0x0100, bits),
+                    us(0x0028, 0x0101, stored),
+                    us(0x0028, 0x0102, stored - 1),
+                    us(0x0028, 0x0103, signed),
+                    el(
+                        0x7FE0,
+                        0x0010,
+                        VR::OB,
+                        PrimitiveValue::from(ordered.clone()),
+                    ),
+                ];
+                image.write(&dir.join(format!("{k}.dcm")));
+            }
+            let vol = read_dicom(&dir, None, 1 << 20).unwrap();
+            assert_eq!(&vol.data[..4], &want, "{}", dir.display());
+            assert_eq!(&vol.data[4..], &want, "{}", dir.display());
+        }
+    }
 }
