@@ -322,7 +322,10 @@ impl Header {
                 return Err(fields.bad(
                     l,
                     "encoding",
-                    format!("unknown encoding '{}' (raw and gzip are read)", clip(v)),
+                    format!(
+                        "unknown encoding '{}' (raw, gzip and bzip2 are read)",
+                        clip(v)
+                    ),
                 ));
             }
         };
