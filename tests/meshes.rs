@@ -732,6 +732,10 @@ fn broken_mesh_files_exit_2_naming_the_file() {
             "m = { mesh = \"good.off\", type = \"u8\" }",
             "fields.m.type",
         ),
+        (
+            "m = { mesh = \"good.off\", grid = \"density\" }",
+            "fields.m.grid",
+        ),
         ("m = { mesh = \"missing.off\" }", "missing.off"),
         ("m = { file = \"good.off\", band = 2 }", "only mesh fields"),
     ] {

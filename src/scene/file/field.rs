@@ -225,7 +225,9 @@ fn primitive(at: &At, p: PrimitiveDoc) -> Result<Primitive> {
 fn read_mesh(at: &At, path: &Path, limits: &LoadLimits) -> Result<PendingMesh> {
     let fd = at.fd;
     at.refuse(
-        &["dims", "type", "endian", "offset", "spacing", "series"],
+        &[
+            "dims", "type", "endian", "offset", "spacing", "grid", "series",
+        ],
         "a mesh field takes only resolution and band besides iso and inside",
     )?;
     let resolution = match fd.resolution {
