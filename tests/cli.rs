@@ -6,11 +6,7 @@ mod support;
 use std::path::Path;
 use std::process::Output;
 
-use support::{isocast, tmp};
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
+use support::{isocast, stderr, tmp};
 
 /// Runs the binary in `dir` with `args` split at white space; it must succeed.
 fn run_ok(dir: &Path, args: &str) -> Output {

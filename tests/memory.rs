@@ -7,7 +7,7 @@ mod support;
 use isocast::accel::{ACCELS, AccelOptions};
 use isocast::cells::CellGrid;
 use isocast::scene::BUILTIN;
-use support::{builtin, isocast, parse, tmp};
+use support::{builtin, isocast, parse, stderr, tmp};
 
 /// The stored cells of two builds are the same: records, programs, samples and bits.
 fn same_cells(a: &CellGrid, b: &CellGrid) -> Result<(), &'static str> {
@@ -88,10 +88,6 @@ fn named_need(err: &str) -> f64 {
     let n = err[at..].split(' ').next().unwrap();
     n.parse()
         .unwrap_or_else(|_| panic!("not a number of MiB: {err}"))
-}
-
-fn stderr(o: &std::process::Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
 #[test]

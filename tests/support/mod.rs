@@ -329,6 +329,11 @@ pub fn isocast(args: &[&str], dir: &Path) -> std::process::Output {
         .expect("the binary runs")
 }
 
+/// What a run printed on its standard error.
+pub fn stderr(o: &std::process::Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
 /// A fresh scratch directory for one test.
 pub fn tmp(name: &str) -> std::path::PathBuf {
     let d = std::env::temp_dir().join(format!("isocast-test-{}-{name}", std::process::id()));
