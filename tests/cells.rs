@@ -227,6 +227,43 @@ fn validate_catches_broken_trees() {
     assert!(t.validate(&cells).is_err(), "a leaf box short of its cells");
 }
 
+#[test]
+fn validate_catches_broken_macrocell_grids() {
+    use isocast::accel::grid::{Lattice, MacroGrid};
+    let scene = builtin("sphere");
+    let cells = CellGrid::build(&scene);
+    let fresh = || MacroGrid::build(&cells, 4);
+    assert!(fresh().validate(&cells).is_ok());
+    // A surface crosses about `s²` cells of a macrocell of `s³`.
+    assert_eq!(Lattice::of(&cells, 4).side, 2);
+    assert_eq!(Lattice::of(&cells, 5).side, 3);
+    assert_eq!(Lattice::of(&cells, 1).side, 1);
+
+    let mut g = fresh();
+    let m = g.start.windows(2).position(|w| w[1] > w[0]).unwrap();
+    g.start[m + 1] -= 1;
+    assert!(
+        g.validate(&cells).is_err(),
+        "a cell moved into the next macrocell"
+    );
+
+    let mut g = fresh();
+    let last = g.runs.len() - 1;
+    g.runs.swap(0, last);
+    assert!(
+        g.validate(&cells).is_err(),
+        "two cells swapped between macrocells"
+    );
+
+    let mut g = fresh();
+    g.runs[1] = g.runs[0];
+    assert!(g.validate(&cells).is_err(), "a cell twice, one in none");
+
+    let mut g = fresh();
+    g.bounds[1].z -= 1.0;
+    assert!(g.validate(&cells).is_err(), "a box short of the cells");
+}
+
 /// A cell program in float64 on float64 slot values.
 fn run_f64(prog: &[Op], vals: &[f64]) -> f64 {
     let mut stack = vec![];

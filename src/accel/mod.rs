@@ -15,6 +15,7 @@
 //! never in a structure's inner loops.
 
 pub mod bvh;
+pub mod grid;
 pub mod kd;
 pub mod kdsah;
 pub mod leaf;
@@ -151,6 +152,8 @@ pub struct Scratch {
     /// A hierarchy's packet walk: its stack of far children, node and per-lane `t` range (kept
     /// here so that no packet pays for setting up a stack of its own).
     pub packet_stack: Vec<(u32, F8, F8)>,
+    /// Cells gathered from several places for one packet step (the macrocell grid's slice).
+    pub cell_run: Vec<u32>,
     /// The packet sampler's corner values.
     pub corners: Corners8,
     pub counters: Counters,
@@ -168,7 +171,7 @@ pub struct AccelInfo {
     pub peak_bytes: fn(&CellGrid, &AccelOptions) -> u64,
 }
 
-pub static ACCELS: &[AccelInfo] = &[kd::INFO, kdsah::INFO, bvh::INFO, linear::INFO];
+pub static ACCELS: &[AccelInfo] = &[kd::INFO, kdsah::INFO, bvh::INFO, grid::INFO, linear::INFO];
 
 /// The structure used when none is named: the kd-tree in its fastest form on the data scenes,
 /// SAH planes in the compact layout (as fast as the thesis's `kd` or faster on every scene
