@@ -125,6 +125,9 @@ pub(super) fn walk(
     }
     // Everything the ray is in at `ta`.
     visit(g, q, ray, [t0, t1], &axes, [false; 3], &mut best, s);
+    if !axes.iter().any(|ax| ax.moving) {
+        return best;
+    }
     loop {
         let mut t_next = f32::INFINITY;
         for (a, ax) in axes.iter().enumerate() {
