@@ -262,6 +262,31 @@ fn validate_catches_broken_macrocell_grids() {
     let mut g = fresh();
     g.bounds[1].z -= 1.0;
     assert!(g.validate(&cells).is_err(), "a box short of the cells");
+
+    // The distances the walks leap by, against every pair of macrocells.
+    let g = fresh();
+    let dims = g.lattice.dims.as_ivec3();
+    let coords: Vec<_> = (0..g.lattice.len() as i32)
+        .map(|m| glam::IVec3::new(m % dims.x, m / dims.x % dims.y, m / (dims.x * dims.y)))
+        .collect();
+    let occupied: Vec<_> = (0..coords.len())
+        .filter(|&m| !g.run(m).is_empty())
+        .collect();
+    for (m, c) in coords.iter().enumerate() {
+        let d = occupied
+            .iter()
+            .map(|&o| (coords[o] - *c).abs().max_element())
+            .min()
+            .unwrap();
+        assert_eq!(g.empty[m] as i32, d.min(255), "macrocell {c}");
+    }
+    let mut g = fresh();
+    let far = g.empty.iter().position(|&d| d > 0).unwrap();
+    g.empty[far] += 1;
+    assert!(
+        g.validate(&cells).is_err(),
+        "a leap past an occupied macrocell"
+    );
 }
 
 /// A cell program in float64 on float64 slot values.

@@ -29,7 +29,10 @@ struct Axis {
     cur: i32,
     n: i32,
     o: f32,
+    d: f32,
     inv: f32,
+    /// When the ray leaves slab `cur` (infinite on an axis it does not cross).
+    t_exit: f32,
 }
 
 impl Axis {
@@ -53,6 +56,32 @@ impl Axis {
     #[inline(always)]
     fn exit(&self, g: &MacroGrid, a: usize, k: i32) -> f32 {
         self.cross(g, a, k + (self.step > 0) as i32)
+    }
+
+    /// The slab that coordinate `x` is in, clamped to the lattice.
+    #[inline(always)]
+    fn guess(&self, g: &MacroGrid, a: usize, x: f32) -> i32 {
+        let k = ((x - g.origin[a]) / g.size).floor();
+        (k.clamp(-1.0, self.n as f32) as i32).clamp(0, self.n - 1)
+    }
+
+    /// Sets the slabs a moving ray is in at `t`: `cur` the last it enters by then, `first`
+    /// the first it has not left before then (they differ where `t` is on a plane). The
+    /// position's rounding puts the guess at most a slab off; the crossing times settle it.
+    fn locate(&mut self, g: &MacroGrid, a: usize, t: f32) {
+        let mut c = self.guess(g, a, self.o + t * self.d);
+        while self.entry(g, a, c) > t && self.inside(c - self.step) {
+            c -= self.step;
+        }
+        while self.inside(c + self.step) && self.entry(g, a, c + self.step) <= t {
+            c += self.step;
+        }
+        let mut f = c;
+        while self.inside(f - self.step) && self.exit(g, a, f - self.step) >= t {
+            f -= self.step;
+        }
+        (self.first, self.cur) = (f, c);
+        self.t_exit = self.exit(g, a, c);
     }
 }
 
@@ -83,36 +112,22 @@ pub(super) fn walk(
         cur: 0,
         n: 1,
         o: 0.0,
+        d: 0.0,
         inv: 0.0,
+        t_exit: f32::INFINITY,
     }; 3];
     for (a, ax) in axes.iter_mut().enumerate() {
         let (o, d) = (ray.origin[a], ray.dir[a]);
         let inv = 1.0 / d;
         ax.n = dims[a];
-        ax.o = o;
-        ax.inv = inv;
+        (ax.o, ax.d, ax.inv) = (o, d, inv);
         ax.moving = d != 0.0 && inv.is_finite();
-        let x = if ax.moving { o + ta * d } else { o };
-        let guess = ((x - g.origin[a]) / g.size).floor();
-        let guess = (guess.clamp(-1.0, ax.n as f32) as i32).clamp(0, ax.n - 1);
         if ax.moving {
             ax.step = if d < 0.0 { -1 } else { 1 };
-            // The slabs the ray is in at `ta`: `cur` the last it enters by then, `first` the
-            // first it has not left before then (they differ where `ta` is on a plane).
-            let mut c = guess;
-            while ax.entry(g, a, c) > ta && ax.inside(c - ax.step) {
-                c -= ax.step;
-            }
-            while ax.inside(c + ax.step) && ax.entry(g, a, c + ax.step) <= ta {
-                c += ax.step;
-            }
-            let mut f = c;
-            while ax.inside(f - ax.step) && ax.exit(g, a, f - ax.step) >= ta {
-                f -= ax.step;
-            }
-            (ax.first, ax.cur) = (f, c);
+            ax.locate(g, a, ta);
         } else {
             // The slabs that hold the origin: the guess is at most one off.
+            let guess = ax.guess(g, a, o);
             let holds = |k: i32| g.plane(a, k) <= o && o <= g.plane(a, k + 1);
             let lo = (guess - 1).max(0);
             let hi = (guess + 1).min(ax.n - 1);
@@ -129,14 +144,57 @@ pub(super) fn walk(
         return best;
     }
     loop {
-        let mut t_next = f32::INFINITY;
-        for (a, ax) in axes.iter().enumerate() {
-            if ax.moving {
-                t_next = t_next.min(ax.exit(g, a, ax.cur));
+        let single = axes.iter().all(|ax| ax.first == ax.cur);
+        let here = g.lattice.index(axes.map(|ax| ax.cur as u32).into());
+        // In one empty macrocell, `empty` cubes around it are empty too: the ray leaps to where
+        // it leaves the largest of them and picks up the slabs it is in there. A leap costs a
+        // few steps' work, so it is taken where it crosses at least two macrocells an axis.
+        let reach = g.empty[here] as i32 - 1;
+        let t_next = next_crossing(&axes);
+        if reach >= LEAP && single {
+            let mut t_leap = f32::INFINITY;
+            for (a, ax) in axes.iter().enumerate().filter(|(_, ax)| ax.moving) {
+                let k = (ax.cur + ax.step * reach).clamp(0, ax.n - 1);
+                t_leap = t_leap.min(ax.exit(g, a, k));
+            }
+            if t_leap > tb || best.is_some_and(|b| t_leap > b.enter) {
+                return best;
+            }
+            // Where the cube ends at the lattice's edge the leap may be no further than the
+            // next plane: the step below then leaves the lattice.
+            if t_leap > t_next {
+                crate::count!(s.counters.nodes += 1);
+                for (a, ax) in axes.iter_mut().enumerate().filter(|(_, ax)| ax.moving) {
+                    ax.locate(g, a, t_leap);
+                }
+                visit(g, q, ray, [t0, t1], &axes, [false; 3], &mut best, s);
+                continue;
             }
         }
         if t_next > tb || best.is_some_and(|b| t_next > b.enter) {
             return best;
+        }
+        // The common step: one axis crosses alone into a slab it does not only touch.
+        let tied = axes.map(|ax| ax.t_exit == t_next);
+        if single && tied.iter().filter(|&&t| t).count() == 1 {
+            let a = tied.iter().position(|&t| t).unwrap_or(0);
+            let ax = &mut axes[a];
+            let k = ax.cur + ax.step;
+            if !ax.inside(k) {
+                return best;
+            }
+            let t_exit = ax.exit(g, a, k);
+            if t_exit != t_next {
+                (ax.first, ax.cur, ax.t_exit) = (k, k, t_exit);
+                crate::count!(s.counters.nodes += 1);
+                let run = g.run(g.lattice.index(axes.map(|ax| ax.cur as u32).into()));
+                if !run.is_empty()
+                    && let Some(h) = first_hit_in_run(q, ray, run, [t0, t1], best, s)
+                {
+                    best = Some(h);
+                }
+                continue;
+            }
         }
         // Each axis crossing at `t_next` steps into its next slab (and past any slab it
         // only touches there); the ray is then in every combination of the old and new slabs.
@@ -147,7 +205,7 @@ pub(super) fn walk(
                 continue;
             }
             next[a].first = ax.cur;
-            if ax.exit(g, a, ax.cur) != t_next {
+            if !tied[a] {
                 continue;
             }
             let mut k = ax.cur + ax.step;
@@ -158,7 +216,7 @@ pub(super) fn walk(
             while ax.inside(k + ax.step) && ax.exit(g, a, k) == t_next {
                 k += ax.step;
             }
-            next[a].cur = k;
+            (next[a].cur, next[a].t_exit) = (k, ax.exit(g, a, k));
             stepped[a] = true;
         }
         if stepped.iter().any(|&s| s) {
@@ -172,6 +230,16 @@ pub(super) fn walk(
         }
         axes = next;
     }
+}
+
+/// The least reach of an empty cube (in macrocells beyond the one the ray is in) that the
+/// walk leaps over.
+const LEAP: i32 = 2;
+
+/// The nearest exit plane over the axes.
+#[inline(always)]
+fn next_crossing(axes: &[Axis; 3]) -> f32 {
+    axes[0].t_exit.min(axes[1].t_exit).min(axes[2].t_exit)
 }
 
 /// Samples the cells of every macrocell in the product of the axes' ranges, leaving out those

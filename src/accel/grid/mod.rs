@@ -118,6 +118,10 @@ pub struct MacroGrid {
     /// Per macrocell, where its run starts in `runs`; one more entry closes the last.
     pub start: Vec<u32>,
     pub runs: Vec<u32>,
+    /// Per macrocell, its chessboard distance in macrocells to the nearest occupied one (0
+    /// for an occupied one, at most 255): the cube of macrocells within one less of it is
+    /// empty, which a walk leaps over.
+    pub empty: Vec<u8>,
     pub bounds: [Vec3; 2],
     /// The most cells in one macrocell.
     pub most: u32,
@@ -145,7 +149,9 @@ impl MacroGrid {
             fill[m] += 1;
         }
         let cell = cells.grid.cell;
+        let empty = chessboard(&lattice, &start);
         MacroGrid {
+            empty,
             lattice,
             size: (lattice.side * cell) as f32,
             origin: (lattice.first * cell).as_vec3(),
@@ -156,11 +162,11 @@ impl MacroGrid {
         }
     }
 
-    /// What `build` holds at its peak: the offsets twice (the fill cursor is a copy) and the
-    /// runs.
+    /// What `build` holds at its peak: the offsets twice (the fill cursor is a copy), the
+    /// runs and the distances.
     pub fn peak_bytes(cells: &CellGrid, leaf_cells: u32) -> u64 {
         let n = Lattice::of(cells, leaf_cells).len() as u64;
-        (2 * (n + 1) + cells.len() as u64) * 4 + std::mem::size_of::<MacroGrid>() as u64
+        (2 * (n + 1) + cells.len() as u64) * 4 + n + std::mem::size_of::<MacroGrid>() as u64
     }
 
     /// The cells of macrocell `m`.
@@ -205,6 +211,9 @@ impl MacroGrid {
         if self.bounds != cells_box(cells, 0..cells.len() as u32) {
             return Err("the box is not the cells' box".into());
         }
+        if self.empty != chessboard(l, &self.start) {
+            return Err("the empty distances are not the chessboard distances".into());
+        }
         Ok(())
     }
 }
@@ -219,7 +228,9 @@ impl Accel for MacroGrid {
     }
 
     fn memory_bytes(&self) -> usize {
-        (self.start.len() + self.runs.len()) * 4 + std::mem::size_of::<MacroGrid>()
+        (self.start.len() + self.runs.len()) * 4
+            + self.empty.len()
+            + std::mem::size_of::<MacroGrid>()
     }
 
     fn shape(&self) -> Shape {
@@ -252,3 +263,58 @@ impl Accel for MacroGrid {
         packet::trace_packet(self, q, p, single_at, s)
     }
 }
+
+/// Each macrocell's chessboard (L∞) distance to the nearest occupied macrocell, capped at 255
+/// (where none is occupied, 255 everywhere): two raster sweeps of the 26-neighbour unit mask,
+/// which give that distance exactly.
+fn chessboard(l: &Lattice, start: &[u32]) -> Vec<u8> {
+    let n = l.len();
+    let mut d: Vec<u8> = (0..n)
+        .map(|m| if start[m + 1] > start[m] { 0 } else { 255 })
+        .collect();
+    let dims = l.dims.as_ivec3();
+    let at = |x: i32, y: i32, z: i32| (x + dims.x * (y + dims.y * z)) as usize;
+    let sweep = |d: &mut Vec<u8>, forward: bool| {
+        let order = |k: i32, len: i32| if forward { k } else { len - 1 - k };
+        for zi in 0..dims.z {
+            for yi in 0..dims.y {
+                for xi in 0..dims.x {
+                    let (x, y, z) = (order(xi, dims.x), order(yi, dims.y), order(zi, dims.z));
+                    let mut best = d[at(x, y, z)];
+                    // The 13 neighbours a sweep has passed: earlier in raster order.
+                    for (dz, dy, dx) in HALF {
+                        let s = if forward { -1 } else { 1 };
+                        let (nx, ny, nz) = (x + s * dx, y + s * dy, z + s * dz);
+                        if (0..dims.x).contains(&nx)
+                            && (0..dims.y).contains(&ny)
+                            && (0..dims.z).contains(&nz)
+                        {
+                            best = best.min(d[at(nx, ny, nz)].saturating_add(1));
+                        }
+                    }
+                    d[at(x, y, z)] = best;
+                }
+            }
+        }
+    };
+    sweep(&mut d, true);
+    sweep(&mut d, false);
+    d
+}
+
+/// The neighbours `(dz, dy, dx)` before a macrocell in raster order (x fastest).
+const HALF: [(i32, i32, i32); 13] = [
+    (0, 0, 1),
+    (0, 1, -1),
+    (0, 1, 0),
+    (0, 1, 1),
+    (1, -1, -1),
+    (1, -1, 0),
+    (1, -1, 1),
+    (1, 0, -1),
+    (1, 0, 0),
+    (1, 0, 1),
+    (1, 1, -1),
+    (1, 1, 0),
+    (1, 1, 1),
+];
