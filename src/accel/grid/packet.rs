@@ -78,13 +78,50 @@ pub(super) fn trace_packet(
             crate::count!(s.counters.packet_steps += 1);
             crate::count!(s.counters.active_lanes += want.count_ones());
             run.clear();
-            if let Some(rect) = rectangle(g, p, m, want, a, b) {
-                let _macros = gather(g, m, k, rect, &mut run);
+            let rect = rectangle(g, p, m, want, a, b);
+            let mut reach = 0;
+            if let Some(rect) = rect {
+                let (_macros, nearest) = gather(g, m, k, rect, &mut run);
                 crate::count!(s.counters.nodes += _macros);
+                reach = nearest as i32 - 1;
             }
             if !run.is_empty() {
                 best.sample_run(q, &run, p, fin, want, single_at, s);
                 done |= want & best.found() & bits(lt(best.enter, ts1));
+            } else if reach >= 1 && k != end {
+                // Every macrocell of the slice is empty, and so is every macrocell within
+                // `reach` of them: the slices up to `reach` on are skipped where the lanes stay
+                // within `reach` of the rectangle there.
+                let last = if neg {
+                    (k - reach).max(end)
+                } else {
+                    (k + reach).min(end)
+                };
+                let far = if neg { last } else { last + 1 };
+                let t_last = (splat(g.plane(m, far)) - o) * inv;
+                let (la, lb) = (tmin.fast_max(ts1), tmax.fast_min(t_last));
+                let lanes = todo & bits(le(la, lb));
+                let inside = |r: [[i32; 2]; 3], of: [[i32; 2]; 3]| {
+                    (0..3).all(|x| {
+                        x == m || (r[x][0] >= of[x][0] - reach && r[x][1] <= of[x][1] + reach)
+                    })
+                };
+                let stays = match (rect, rectangle(g, p, m, lanes, la, lb)) {
+                    _ if lanes == 0 => true,
+                    (Some(of), Some(r)) => inside(r, of),
+                    (Some(_), None) => true,
+                    _ => false,
+                };
+                if stays {
+                    crate::count!(s.counters.nodes += 1);
+                    live &= bits(ge(tmax, t_last));
+                    k = last;
+                    if k == end {
+                        break;
+                    }
+                    k += step;
+                    continue;
+                }
             }
         }
         // A lane whose range ends before the far plane is through.
@@ -153,10 +190,16 @@ fn rectangle(
 }
 
 /// Appends the cells of the macrocells of `rect` in slice `k` of axis `m` to `run`; returns
-/// how many macrocells that is.
-fn gather(g: &MacroGrid, m: usize, k: i32, mut rect: [[i32; 2]; 3], run: &mut Vec<u32>) -> u32 {
+/// how many macrocells that is and the least of their distances to an occupied one.
+fn gather(
+    g: &MacroGrid,
+    m: usize,
+    k: i32,
+    mut rect: [[i32; 2]; 3],
+    run: &mut Vec<u32>,
+) -> (u32, u8) {
     rect[m] = [k, k];
-    let mut macros = 0;
+    let (mut macros, mut nearest) = (0, u8::MAX);
     for z in rect[2][0]..=rect[2][1] {
         for y in rect[1][0]..=rect[1][1] {
             for x in rect[0][0]..=rect[0][1] {
@@ -165,10 +208,11 @@ fn gather(g: &MacroGrid, m: usize, k: i32, mut rect: [[i32; 2]; 3], run: &mut Ve
                     .index(glam::UVec3::new(x as u32, y as u32, z as u32));
                 run.extend_from_slice(g.run(c));
                 macros += 1;
+                nearest = nearest.min(g.empty[c]);
             }
         }
     }
-    macros
+    (macros, nearest)
 }
 
 /// The slice of axis `m` the lanes of `lanes` are in at `t`: the first of them in walk order
