@@ -10,7 +10,7 @@ mod support;
 
 use std::path::{Path, PathBuf};
 
-use dicom_core::value::DataSetSequence;
+use dicom_core::value::{DataSetSequence, PixelFragmentSequence};
 use dicom_core::{DataElement, PrimitiveValue, VR};
 use dicom_object::{FileMetaTableBuilder, InMemDicomObject, Tag};
 use glam::{DMat3, DVec3, UVec3};
@@ -26,6 +26,7 @@ use support::{depth_bits, isocast, one_field_scene, scene_is_refused, tmp};
 const EXPLICIT_LE: &str = "1.2.840.10008.1.2.1";
 const IMPLICIT_LE: &str = "1.2.840.10008.1.2";
 const EXPLICIT_BE: &str = "1.2.840.10008.1.2.2";
+const RLE: &str = "1.2.840.10008.1.2.5";
 const CT_IMAGE: &str = "1.2.840.10008.5.1.4.1.1.2";
 const ENHANCED_CT: &str = "1.2.840.10008.5.1.4.1.1.2.1";
 
@@ -83,17 +84,75 @@ impl Image {
     fn write(&self, path: &Path) {
         let mut obj = InMemDicomObject::from_element_iter(self.elements());
         let words: Vec<u16> = self.pixels.iter().map(|&v| v as u16).collect();
-        obj.put(el(
-            0x7FE0,
-            0x0010,
-            VR::OW,
-            PrimitiveValue::U16(words.into()),
-        ));
+        if self.syntax == RLE {
+            obj.put(encapsulated(vec![rle(&words)]));
+        } else {
+            obj.put(el(
+                0x7FE0,
+                0x0010,
+                VR::OW,
+                PrimitiveValue::U16(words.into()),
+            ));
+        }
         for e in &self.extra {
             obj.put(e.clone());
         }
         save(obj, CT_IMAGE, self.syntax, path);
     }
+}
+
+/// Encapsulated pixel data of `fragments`, with an empty basic offset table.
+fn encapsulated(fragments: Vec<Vec<u8>>) -> DataElement<InMemDicomObject> {
+    DataElement::new(
+        Tag(0x7FE0, 0x0010),
+        VR::OB,
+        PixelFragmentSequence::new(vec![], fragments),
+    )
+}
+
+/// One frame of 16-bit samples RLE-encoded (PS3.5 Annex G): a 64-byte header of segment
+/// offsets, then the samples' high bytes and their low bytes, each PackBits-coded (runs of 3
+/// or more equal bytes replicated, the rest literal).
+fn rle(words: &[u16]) -> Vec<u8> {
+    let planes = [
+        words.iter().map(|w| (w >> 8) as u8).collect::<Vec<u8>>(),
+        words.iter().map(|&w| w as u8).collect(),
+    ];
+    let mut out = vec![0u8; 64];
+    out[..4].copy_from_slice(&2u32.to_le_bytes());
+    for (i, plane) in planes.iter().enumerate() {
+        let at = out.len() as u32;
+        out[4 + 4 * i..8 + 4 * i].copy_from_slice(&at.to_le_bytes());
+        out.extend(packbits(plane));
+        if out.len() % 2 == 1 {
+            out.push(0);
+        }
+    }
+    out
+}
+
+fn packbits(b: &[u8]) -> Vec<u8> {
+    let (mut out, mut i) = (vec![], 0);
+    while i < b.len() {
+        let run = b[i..].iter().take(128).take_while(|&&x| x == b[i]).count();
+        if run >= 3 {
+            out.extend([(1 - run as i32) as i8 as u8, b[i]]);
+            i += run;
+            continue;
+        }
+        // A literal run up to the next run of 3.
+        let mut j = i;
+        while j < b.len()
+            && j - i < 128
+            && !(j + 2 < b.len() && b[j] == b[j + 1] && b[j] == b[j + 2])
+        {
+            j += 1;
+        }
+        out.push((j - i - 1) as u8);
+        out.extend(&b[i..j]);
+        i = j;
+    }
+    out
 }
 
 fn save(obj: InMemDicomObject, class: &str, syntax: &str, path: &Path) {
@@ -218,8 +277,8 @@ fn every_series_layout_renders_what_its_samples_render() {
         },
     ];
     for l in &layouts {
-        for syntax in [EXPLICIT_LE, IMPLICIT_LE, EXPLICIT_BE] {
-            let name = format!("{}-{}", l.name, syntax.rsplit('.').next().unwrap());
+        for syntax in [EXPLICIT_LE, IMPLICIT_LE, EXPLICIT_BE, RLE] {
+            let name = format!("{}-{syntax}", l.name);
             write_series(&d.join(&name), l, syntax);
             let vol = read_dicom(&d.join(&name), None, 1 << 30).unwrap();
             let q = quantised_volume();
@@ -325,18 +384,26 @@ fn a_multi_frame_file_is_its_frames_stacked() {
     ));
     obj.put(seq(0x5200, 0x9229, vec![shared]));
     obj.put(seq(0x5200, 0x9230, per_frame));
-    obj.put(el(
-        0x7FE0,
-        0x0010,
-        VR::OW,
-        PrimitiveValue::U16(words.into()),
-    ));
-    save(obj, ENHANCED_CT, EXPLICIT_LE, &d.join("ct.dcm"));
-    let vol = read_dicom(&d.join("ct.dcm"), None, 1 << 30).unwrap();
-    let q = quantised_volume();
-    assert_eq!((vol.dims, vol.frame.spacing), (q.dims, q.frame.spacing));
-    assert!((vol.frame.origin - q.frame.origin).abs().max_element() < 1e-9);
-    assert_eq!(vol.data, q.data);
+    // Uncompressed, and RLE-compressed one fragment a frame.
+    let frame = (nx * ny) as usize;
+    let fragments = words.chunks(frame).map(rle).collect();
+    for (syntax, pixels) in [
+        (
+            EXPLICIT_LE,
+            el(0x7FE0, 0x0010, VR::OW, PrimitiveValue::U16(words.into())),
+        ),
+        (RLE, encapsulated(fragments)),
+    ] {
+        let mut obj = obj.clone();
+        obj.put(pixels);
+        let file = d.join(format!("ct-{syntax}.dcm"));
+        save(obj, ENHANCED_CT, syntax, &file);
+        let vol = read_dicom(&file, None, 1 << 30).unwrap();
+        let q = quantised_volume();
+        assert_eq!((vol.dims, vol.frame.spacing), (q.dims, q.frame.spacing));
+        assert!((vol.frame.origin - q.frame.origin).abs().max_element() < 1e-9);
+        assert_eq!(vol.data, q.data, "{syntax}");
+    }
 }
 
 /// An oblique series, the slices turned 30° about (1, 1, 1): the sphere it samples renders

@@ -40,6 +40,8 @@
 //! budget; a file's pixel data is read once for each run of its frames in the stack (once in
 //! all, but for a directory that interleaves the frames of several multi-frame files).
 
+mod encapsulated;
+
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::{BufRead, BufReader, Read};
@@ -49,6 +51,7 @@ use dicom_object::mem::InMemElement;
 use dicom_object::{DefaultDicomObject, FileMetaTable, InMemDicomObject, OpenFileOptions, Tag};
 use glam::DVec3;
 
+use self::encapsulated::Codec;
 use super::Volume;
 use super::decode::clip;
 use super::orient::{self, FileFrame, reorient};
@@ -102,25 +105,28 @@ const READ: [(&str, &str, bool, bool); 3] = [
     ("1.2.840.10008.1.2.2", "explicit VR big endian", true, true),
 ];
 
-/// The names of the compressed syntaxes scanners and archives commonly write, for the message
-/// that refuses them.
-const COMPRESSED: [(&str, &str); 10] = [
+/// The names of the compressed syntaxes that are not read, for the message that refuses them:
+/// no pure-Rust decoder for JPEG-LS, high-throughput JPEG 2000 and JPEG XL is built, and a
+/// deflated data set would need its own length walk.
+const REFUSED: [(&str, &str); 9] = [
     (
         "1.2.840.10008.1.2.1.99",
         "deflated explicit VR little endian",
     ),
-    ("1.2.840.10008.1.2.4.50", "JPEG baseline"),
-    ("1.2.840.10008.1.2.4.51", "JPEG extended"),
-    ("1.2.840.10008.1.2.4.57", "JPEG lossless"),
-    (
-        "1.2.840.10008.1.2.4.70",
-        "JPEG lossless, first-order prediction",
-    ),
     ("1.2.840.10008.1.2.4.80", "JPEG-LS lossless"),
     ("1.2.840.10008.1.2.4.81", "JPEG-LS near-lossless"),
-    ("1.2.840.10008.1.2.4.90", "JPEG 2000 lossless"),
-    ("1.2.840.10008.1.2.4.91", "JPEG 2000"),
-    ("1.2.840.10008.1.2.5", "RLE lossless"),
+    (
+        "1.2.840.10008.1.2.4.201",
+        "high-throughput JPEG 2000 lossless",
+    ),
+    (
+        "1.2.840.10008.1.2.4.202",
+        "high-throughput JPEG 2000 lossless, RPCL",
+    ),
+    ("1.2.840.10008.1.2.4.203", "high-throughput JPEG 2000"),
+    ("1.2.840.10008.1.2.4.110", "JPEG XL lossless"),
+    ("1.2.840.10008.1.2.4.112", "JPEG XL"),
+    ("1.2.840.10008.1.2.8.1", "deflated image frame compression"),
 ];
 
 /// How far two slices' direction cosines may differ and still count as parallel: DICOM writes
@@ -143,6 +149,8 @@ struct Part {
     file: PathBuf,
     head: DefaultDicomObject,
     big_endian: bool,
+    /// The codec of compressed pixel data; `None` for the samples as they are.
+    codec: Option<&'static Codec>,
 }
 
 /// How a series' pixels are stored; every slice must share it.
@@ -174,6 +182,9 @@ struct Slice {
     spacing: [f64; 2],
     slope: f64,
     intercept: f64,
+    /// Whether its position is a frame's own (in its per-frame functional group), not the
+    /// file's or the shared groups'.
+    own_position: bool,
 }
 
 /// Whether `path` should be read as DICOM: a directory (a series), a `.dcm` or `.dicom` file,
@@ -245,19 +256,46 @@ pub fn read_dicom(path: &Path, series: Option<&str>, max_bytes: u64) -> Result<V
     // Checked before any pixel is read: the geometry is the headers'.
     orient::check(&frame).map_err(|m| bad(whole, m))?;
     let mut data = Vec::with_capacity(count);
-    let mut loaded: Option<(usize, Vec<u8>)> = None;
+    let mut loaded: Option<(usize, Pixels)> = None;
+    let mut lossy = None;
     for s in &slices {
         let part = &parts[s.part];
         if loaded.as_ref().is_none_or(|(i, _)| *i != s.part) {
             loaded = Some((s.part, pixel_data(part, &layout)?));
         }
-        let (_, bytes) = loaded.as_ref().expect("loaded just above");
-        let n = layout.frame_bytes() as usize;
-        decode(
-            &bytes[s.frame * n..(s.frame + 1) * n],
-            &layout,
-            s,
-            &mut data,
+        let (_, pixels) = loaded.as_ref().expect("loaded just above");
+        match pixels {
+            Pixels::Native(bytes) => {
+                let n = layout.frame_bytes() as usize;
+                decode(
+                    &bytes[s.frame * n..(s.frame + 1) * n],
+                    &layout,
+                    s,
+                    &mut data,
+                );
+            }
+            Pixels::Frames(codec, frames) => {
+                let frame = &frames[s.frame];
+                let photometric = text(&part.head, PHOTOMETRIC);
+                let bytes = encapsulated::decode(codec, &layout, &photometric, frame, s.frame)
+                    .map_err(|m| bad(&part.file, m))?;
+                if codec.lossy
+                    || codec.kind == encapsulated::Kind::Jpeg2000
+                        && encapsulated::jpeg2000_is_lossy(frame, &layout)
+                {
+                    lossy = Some(codec.name);
+                }
+                // Decoded frames are little-endian, as `layout` has it for compressed parts.
+                decode(&bytes, &layout, s, &mut data);
+            }
+        }
+    }
+    // Read all the same (a lossy series is still the scan), but said: an isosurface through
+    // lossy samples is where the codec's approximation puts it.
+    if let Some(name) = lossy {
+        eprintln!(
+            "isocast: warning: {}: its pixel data is compressed lossily ({name}): the samples are the decoder's approximation of the scanner's",
+            whole.display()
         );
     }
     debug_assert_eq!(data.len(), count);
@@ -314,20 +352,30 @@ fn header(file: &Path) -> Result<Option<Part>> {
         return Ok(None);
     }
     let syntax = meta.transfer_syntax();
-    let Some(&(_, _, explicit, big_endian)) = READ.iter().find(|(uid, ..)| *uid == syntax) else {
-        let name = COMPRESSED
-            .iter()
-            .find(|(uid, _)| *uid == syntax)
-            .map_or("not one this reader knows", |(_, n)| n);
-        let read: Vec<_> = READ.iter().map(|(_, n, ..)| *n).collect();
-        return Err(bad(
-            file,
-            format!(
-                "its transfer syntax is {} ({name}); only uncompressed data is read: {}",
-                clip(syntax),
-                read.join(", ")
-            ),
-        ));
+    let codec = encapsulated::codec(syntax);
+    let (explicit, big_endian) = match READ.iter().find(|(uid, ..)| *uid == syntax) {
+        Some(&(_, _, explicit, big_endian)) => (explicit, big_endian),
+        // Compressed syntaxes are all explicit VR little endian.
+        None if codec.is_some() => (true, false),
+        None => {
+            let name = REFUSED
+                .iter()
+                .find(|(uid, _)| *uid == syntax)
+                .map_or("not one this reader knows", |(_, n)| n);
+            let read: Vec<_> = READ
+                .iter()
+                .map(|(_, n, ..)| *n)
+                .chain(encapsulated::CODECS.iter().map(|c| c.name))
+                .collect();
+            return Err(bad(
+                file,
+                format!(
+                    "its transfer syntax is {} ({name}), which is not read; these are: {}",
+                    clip(syntax),
+                    read.join(", ")
+                ),
+            ));
+        }
     };
     Lengths::open(file, explicit, big_endian)?.walk_data_set(meta_end)?;
     let head = OpenFileOptions::new()
@@ -341,6 +389,7 @@ fn header(file: &Path) -> Result<Option<Part>> {
         file: file.to_path_buf(),
         head,
         big_endian,
+        codec,
     }))
 }
 
@@ -504,6 +553,7 @@ impl<'a> Lengths<'a> {
         let h = self.header(false)?;
         match h.length {
             Some(n) => self.value(&h, n, end, depth)?,
+            None if h.tag == (PIXEL_DATA.0, PIXEL_DATA.1) => self.fragments(end)?,
             // An undefined length: a sequence, an item or encapsulated pixel data, walked to
             // its delimiter.
             None => loop {
@@ -522,6 +572,44 @@ impl<'a> Lengths<'a> {
             },
         }
         Ok(h.tag)
+    }
+
+    /// Walks encapsulated pixel data to its sequence delimiter: items of defined length (the
+    /// offset table, then the fragments), whose bytes are not elements.
+    fn fragments(&mut self, end: u64) -> Result<()> {
+        loop {
+            let at = self.at;
+            if at >= end {
+                return Err(bad(
+                    self.file,
+                    "its encapsulated pixel data has no sequence delimiter (truncated)",
+                ));
+            }
+            let h = self.header(false)?;
+            match (h.tag, h.length) {
+                ((0xFFFE, 0xE0DD), _) => return Ok(()),
+                ((0xFFFE, 0xE000), Some(n)) => {
+                    let left = end.saturating_sub(self.at);
+                    if n as u64 > left {
+                        return Err(bad(
+                            self.file,
+                            format!(
+                                "the pixel data fragment at byte {at} says it holds {n} bytes, more than the {left} left (truncated or corrupt)"
+                            ),
+                        ));
+                    }
+                    self.skip(n as u64)?;
+                }
+                ((g, e), _) => {
+                    return Err(bad(
+                        self.file,
+                        format!(
+                            "its encapsulated pixel data holds ({g:04X},{e:04X}) at byte {at} where a fragment (an item of defined length) or the delimiter belongs"
+                        ),
+                    ));
+                }
+            }
+        }
     }
 
     /// Walks the file meta group after the preamble and `DICM`; returns where the data set
@@ -809,7 +897,12 @@ fn slices_of(i: usize, p: &Part) -> std::result::Result<Vec<Slice>, String> {
                 None => Ok(default),
                 Some(e) => numbers(Some(e), 1, name).map(|v| v[0]),
             };
+            let own_position = multi.is_some()
+                && h.get(PER_FRAME_GROUPS)
+                    .and_then(|e| e.items()?.get(f)?.get(PLANE_POSITION))
+                    .is_some();
             Ok(Slice {
+                own_position,
                 part: i,
                 frame: f,
                 position: DVec3::from_slice(&position),
@@ -893,13 +986,19 @@ fn stack(slices: &mut [Slice], parts: &[Part], whole: &Path) -> Result<FileFrame
             .iter()
             .position(|&g| g == least)
             .expect("the least is one of them");
+        let (a, b) = (&slices[i], &slices[i + 1]);
+        let why = if parts.len() == 1 && !a.own_position && !b.own_position {
+            "its frames carry no positions of their own (no PlanePositionSequence per frame), as a time series' or a cine loop's do not: they are not the slices of a volume"
+        } else {
+            "two series mixed, or a repeated slice"
+        };
         return Err(bad(
             whole,
             format!(
-                "two slices lie in one plane, {} mm along the normal: {} and {} (two series mixed, or a repeated slice)",
+                "two slices lie in one plane, {} mm along the normal: {} and {} ({why})",
                 along[i],
-                name(&slices[i]),
-                name(&slices[i + 1])
+                name(a),
+                name(b)
             ),
         ));
     }
@@ -949,15 +1048,43 @@ fn stack(slices: &mut [Slice], parts: &[Part], whole: &Path) -> Result<FileFrame
     })
 }
 
-/// The pixel data of `part`, all its frames, as the bytes the file stores them in.
-fn pixel_data(part: &Part, l: &Layout) -> Result<Vec<u8>> {
+/// A part's pixel data, all its frames: the bytes the file stores them in, or each frame's
+/// compressed bytes and their codec.
+enum Pixels {
+    Native(Vec<u8>),
+    Frames(&'static Codec, Vec<Vec<u8>>),
+}
+
+/// The pixel data of `part`.
+fn pixel_data(part: &Part, l: &Layout) -> Result<Pixels> {
     let file = &part.file;
-    let obj = OpenFileOptions::new()
+    let mut obj = OpenFileOptions::new()
         .open_file(file)
         .map_err(|e| bad(file, format!("is not a DICOM file that can be read: {e}")))?;
+    let frames = match part.head.get(NUMBER_OF_FRAMES) {
+        None => 1,
+        Some(_) => {
+            count(&part.head, NUMBER_OF_FRAMES, "NumberOfFrames").map_err(|m| bad(file, m))?
+        }
+    };
     let e = obj
-        .get(PIXEL_DATA)
+        .take(PIXEL_DATA)
         .ok_or_else(|| bad(file, "has no pixel data"))?;
+    if let Some(codec) = part.codec {
+        let dicom_core::value::Value::PixelSequence(seq) = e.into_value() else {
+            return Err(bad(
+                file,
+                format!(
+                    "its transfer syntax is {}, but its pixel data is not encapsulated",
+                    codec.name
+                ),
+            ));
+        };
+        let (offsets, fragments) = seq.into_parts();
+        let frames =
+            encapsulated::frames(&offsets, fragments, frames as usize).map_err(|m| bad(file, m))?;
+        return Ok(Pixels::Frames(codec, frames));
+    }
     let value = e.value().primitive().ok_or_else(|| {
         bad(
             file,
@@ -973,12 +1100,6 @@ fn pixel_data(part: &Part, l: &Layout) -> Result<Vec<u8>> {
         V::U16(w) if l.big_endian => w.iter().flat_map(|w| w.to_be_bytes()).collect(),
         V::U16(w) => w.iter().flat_map(|w| w.to_le_bytes()).collect(),
         _ => return Err(bad(file, "its pixel data is not of VR OB or OW")),
-    };
-    let frames = match part.head.get(NUMBER_OF_FRAMES) {
-        None => 1,
-        Some(_) => {
-            count(&part.head, NUMBER_OF_FRAMES, "NumberOfFrames").map_err(|m| bad(file, m))?
-        }
     };
     let want = l.frame_bytes() * frames as u64;
     // An odd length is padded to an even one.
@@ -996,7 +1117,7 @@ fn pixel_data(part: &Part, l: &Layout) -> Result<Vec<u8>> {
             ),
         ));
     }
-    Ok(bytes)
+    Ok(Pixels::Native(bytes))
 }
 
 /// Decodes one frame's `bytes` into `out`: the low `stored` bits of each sample, sign-extended
