@@ -27,6 +27,8 @@ const EXPLICIT_LE: &str = "1.2.840.10008.1.2.1";
 const IMPLICIT_LE: &str = "1.2.840.10008.1.2";
 const EXPLICIT_BE: &str = "1.2.840.10008.1.2.2";
 const RLE: &str = "1.2.840.10008.1.2.5";
+const JPEG_BASELINE: &str = "1.2.840.10008.1.2.4.50";
+const JPEG_LOSSLESS: &str = "1.2.840.10008.1.2.4.70";
 const CT_IMAGE: &str = "1.2.840.10008.5.1.4.1.1.2";
 const ENHANCED_CT: &str = "1.2.840.10008.5.1.4.1.1.2.1";
 
@@ -471,6 +473,164 @@ fn pydicom_series() -> Option<PathBuf> {
     Some(d)
 }
 
+/// The folder of pydicom's single test files, or `None` (skipped, as [`pydicom_series`]).
+fn pydicom_files() -> Option<PathBuf> {
+    Some(pydicom_series()?.parent()?.to_path_buf())
+}
+
+/// The image of `file` as a series of 3 slices 2 mm apart along its normal in `dir`, each with
+/// an instance UID of its own; a plane (axial at the origin, 1 mm pixels) where it has none.
+/// The pixel data is written back as it is, encapsulated or not.
+fn restack(file: &Path, dir: &Path) {
+    std::fs::create_dir_all(dir).unwrap();
+    for k in 0..3 {
+        let mut obj = dicom_object::open_file(file).unwrap();
+        let get = |obj: &dicom_object::DefaultDicomObject, g, e, default: &[f64]| {
+            // As text: some of pydicom's files hold these as bytes (VR UN).
+            let text = obj.element(Tag(g, e)).ok().and_then(|e| match e.vr() {
+                VR::UN => String::from_utf8(e.to_bytes().ok()?.to_vec()).ok(),
+                _ => Some(e.to_str().ok()?.into_owned()),
+            });
+            text.and_then(|t| {
+                t.trim_matches(|c: char| c.is_whitespace() || c == '\0')
+                    .split('\\')
+                    .map(|x| x.trim().parse().ok())
+                    .collect::<Option<Vec<f64>>>()
+            })
+            .unwrap_or(default.to_vec())
+        };
+        let o = get(&obj, 0x0020, 0x0037, &[1.0, 0.0, 0.0, 0.0, 1.0, 0.0]);
+        let p = DVec3::from_slice(&get(&obj, 0x0020, 0x0032, &[0.0; 3]));
+        let spacing = get(&obj, 0x0028, 0x0030, &[1.0, 1.0]);
+        let normal = DVec3::from_slice(&o[..3]).cross(DVec3::from_slice(&o[3..]));
+        let q = p + normal * 2.0 * k as f64;
+        obj.put(el(0x0020, 0x0037, VR::DS, ds(&o)));
+        obj.put(el(0x0020, 0x0032, VR::DS, ds(&q.to_array())));
+        obj.put(el(0x0028, 0x0030, VR::DS, ds(&spacing)));
+        let uid = format!("1.2.826.0.1.3680043.2.1125.9.{k}");
+        obj.put(el(0x0008, 0x0018, VR::UI, uid.as_str().into()));
+        obj.write_to_file(dir.join(format!("{k}.dcm"))).unwrap();
+    }
+}
+
+/// pydicom's compressed files with uncompressed twins (the same image, as pydicom's own
+/// tests hold them): each restacked into a series reads as its twin does, bit for bit.
+#[test]
+fn pydicoms_compressed_files_read_as_their_uncompressed_twins() {
+    let Some(d) = pydicom_files() else {
+        return;
+    };
+    let s = tmp("dicom-pydicom-twins");
+    restack(&d.join("MR_small.dcm"), &s.join("twin"));
+    let want = read_dicom(&s.join("twin"), None, 1 << 30).unwrap();
+    assert_eq!(want.dims, UVec3::new(64, 64, 3));
+    for file in ["MR_small_RLE.dcm", "MR_small_jp2klossless.dcm"] {
+        restack(&d.join(file), &s.join(file));
+        let vol = read_dicom(&s.join(file), None, 1 << 30).unwrap();
+        assert_eq!(
+            (vol.dims, vol.frame.spacing),
+            (want.dims, want.frame.spacing),
+            "{file}"
+        );
+        assert_eq!(vol.frame.origin, want.frame.origin, "{file}");
+        let bits = |v: &Volume| v.data.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&vol), bits(&want), "{file}: the twin's samples");
+    }
+}
+
+/// pydicom's lossy files: read, with one warning on stderr that says the samples are lossy;
+/// pydicom's files that are not read: refused with status 2 and one line naming the file and
+/// why (a syntax by its name, with the syntaxes read).
+#[test]
+fn pydicoms_lossy_files_warn_and_others_are_refused() {
+    let Some(d) = pydicom_files() else {
+        return;
+    };
+    let s = tmp("dicom-pydicom-compressed");
+    let run = |name: &str, path: &Path| {
+        let text = format!("[fields]\nv = {{ file = \"{}\" }}\n", path.display());
+        std::fs::write(s.join(format!("{name}.toml")), text).unwrap();
+        let o = isocast(
+            &[
+                "render",
+                &format!("{name}.toml"),
+                "--width",
+                "8",
+                "--height",
+                "8",
+            ],
+            &s,
+        );
+        (
+            o.status.code(),
+            String::from_utf8_lossy(&o.stderr).into_owned(),
+        )
+    };
+    for (file, word) in [
+        ("JPEG2000.dcm", "JPEG 2000"),
+        // The reversible wavelet, its layers cut: lossy as the file says.
+        ("693_J2KI.dcm", "LossyImageCompression 01"),
+    ] {
+        restack(&d.join(file), &s.join(file));
+        let (code, err) = run(file, &s.join(file));
+        assert_eq!(code, Some(0), "{file}: {err}");
+        let warning: Vec<_> = err.lines().filter(|l| l.contains("warning")).collect();
+        assert_eq!(warning.len(), 1, "{file}: {err}");
+        assert!(
+            warning[0].contains("lossily") && warning[0].contains(word),
+            "{file}: {err}"
+        );
+    }
+    for (file, restacked, words) in [
+        (
+            "MR_small_jpeg_ls_lossless.dcm",
+            true,
+            &["JPEG-LS lossless", "which is not read", "RLE lossless"][..],
+        ),
+        (
+            "image_dfl.dcm",
+            false,
+            &["deflated explicit VR little endian"],
+        ),
+        (
+            "JPGExtended.dcm",
+            true,
+            &["12-bit samples coded by the DCT"],
+        ),
+        ("SC_rgb_rle.dcm", true, &["colour", "3 samples"]),
+        ("SC_rgb_jpeg_gdcm.dcm", true, &["colour", "RGB"]),
+        (
+            "rtdose_rle_1frame.dcm",
+            true,
+            &["BitsAllocated is 32", "8 or 16"],
+        ),
+        // A dose grid's frames, placed by GridFrameOffsetVector, not by positions of their own.
+        (
+            "rtdose.dcm",
+            false,
+            &[
+                "one plane",
+                "no PlanePositionSequence per frame",
+                "time series",
+            ],
+        ),
+    ] {
+        let path = if restacked {
+            restack(&d.join(file), &s.join(file));
+            s.join(file)
+        } else {
+            d.join(file)
+        };
+        let (code, err) = run(file, &path);
+        assert_eq!(code, Some(2), "{file}: {err}");
+        assert_eq!(err.trim().lines().count(), 1, "{file}: one line: {err}");
+        assert!(err.contains(file), "{file}: names it: {err}");
+        for w in words {
+            assert!(err.contains(w), "{file}: expected '{w}' in: {err}");
+        }
+    }
+}
+
 /// pydicom's clean 5-slice CT series, read by pydicom itself (no numpy: the pixel bytes
 /// unpacked by Python's struct), stacked along the slices' normal by position and rescaled:
 /// isocast reads the same samples, in the same frame.
@@ -604,6 +764,16 @@ fn pydicoms_broken_series_are_refused() {
     }
 }
 
+/// The start of a JPEG stream up to its frame header `sof` (C0: baseline, C3: lossless) of
+/// `bits`-bit samples, `x` × `y` pixels, one component; no scan follows.
+fn jpeg_head(sof: u8, bits: u8, x: u16, y: u16) -> Vec<u8> {
+    let mut b = vec![0xFF, 0xD8, 0xFF, 0xE0, 0, 4, 0, 0, 0xFF, sof, 0, 11, bits];
+    b.extend(y.to_be_bytes());
+    b.extend(x.to_be_bytes());
+    b.extend([1, 1, 0x11, 0]);
+    b
+}
+
 /// A clean 2 × 2 × 3 series to break: slice `k` at z = k.
 fn small(k: usize) -> Image {
     Image {
@@ -661,8 +831,57 @@ fn hostile_series_exit_2_naming_what_is_wrong() {
         ("bits", "BitsAllocated", |i, _| {
             i.extra = vec![el(0x0028, 0x0100, VR::US, PrimitiveValue::from(12u16))]
         }),
-        ("jpeg", "JPEG baseline", |i, _| {
-            i.syntax = "1.2.840.10008.1.2.4.50"
+        ("rle", "", |i, _| i.syntax = RLE),
+        ("jpeg", "not encapsulated", |i, _| i.syntax = JPEG_BASELINE),
+        ("jpeg-ls", "JPEG-LS lossless", |i, _| {
+            i.syntax = "1.2.840.10008.1.2.4.80"
+        }),
+        (
+            "fragment-cut",
+            "shorter than its 64-byte header (truncated)",
+            |i, _| {
+                i.syntax = RLE;
+                i.extra = vec![encapsulated(vec![vec![2, 0, 0, 0]])];
+            },
+        ),
+        ("rle-size", "segment 1 decodes to 3 bytes", |i, _| {
+            i.syntax = RLE;
+            i.extra = vec![encapsulated(vec![rle(&[0, 1, 2])])];
+        }),
+        (
+            "rle-bits",
+            "1 segments, but one sample of 16 bits has 2",
+            |i, _| {
+                i.syntax = RLE;
+                let mut one = rle(&[0, 1, 2, 3]);
+                one[0] = 1;
+                i.extra = vec![encapsulated(vec![one])];
+            },
+        ),
+        (
+            "jpeg-bits",
+            "8-bit samples, decoded to 1 byte each, but BitsAllocated is 16",
+            |i, _| {
+                i.syntax = JPEG_BASELINE;
+                i.extra = vec![encapsulated(vec![jpeg_head(0xC0, 8, 2, 2)])];
+            },
+        ),
+        ("jpeg-size", "3 × 2 pixels", |i, _| {
+            i.syntax = JPEG_LOSSLESS;
+            i.extra = vec![encapsulated(vec![jpeg_head(0xC3, 16, 3, 2)])];
+        }),
+        ("jpeg-cut", "does not decode", |i, _| {
+            i.syntax = JPEG_LOSSLESS;
+            i.extra = vec![encapsulated(vec![jpeg_head(0xC3, 16, 2, 2)])];
+        }),
+        ("j2k-size", "JPEG 2000 data is 5 × 5 pixels", |i, _| {
+            i.syntax = "1.2.840.10008.1.2.4.90";
+            let mut siz = vec![0xFF, 0x4F, 0xFF, 0x51, 0, 41, 0, 0];
+            for v in [5u32, 5, 0, 0, 5, 5, 0, 0] {
+                siz.extend(v.to_be_bytes());
+            }
+            siz.extend([0, 1, 15, 1, 1]);
+            i.extra = vec![encapsulated(vec![siz])];
         }),
         ("short", "truncated", |i, _| i.pixels.truncate(2)),
         ("long", "bytes of pixel data", |i, _| {
@@ -751,6 +970,38 @@ fn hostile_series_exit_2_naming_what_is_wrong() {
     assert!(
         start.elapsed().as_secs() < 2,
         "refused without reserving it"
+    );
+    // A fragment that says it holds 2 GiB, in a file of a few hundred bytes: refused on its
+    // length by the walk over the encapsulated pixel data's items.
+    let long = d.join("fragment-long");
+    std::fs::create_dir_all(&long).unwrap();
+    for k in 0..3 {
+        let mut image = small(k);
+        image.syntax = RLE;
+        image.write(&long.join(format!("{k}.dcm")));
+    }
+    let mut bytes = std::fs::read(long.join("1.dcm")).unwrap();
+    // The pixel data's header, the empty offset table's, then the fragment's item header.
+    let at = bytes
+        .windows(12)
+        .position(|w| {
+            w == [
+                0xE0, 0x7F, 0x10, 0x00, b'O', b'B', 0, 0, 0xFF, 0xFF, 0xFF, 0xFF,
+            ]
+        })
+        .unwrap();
+    assert_eq!(
+        &bytes[at + 12..at + 24],
+        &[0xFE, 0xFF, 0x00, 0xE0, 0, 0, 0, 0, 0xFE, 0xFF, 0x00, 0xE0]
+    );
+    bytes[at + 24..at + 28].copy_from_slice(&0x8000_0000u32.to_le_bytes());
+    std::fs::write(long.join("1.dcm"), bytes).unwrap();
+    let text = "[fields]\nv = { file = \"fragment-long\" }\n";
+    scene_is_refused(&d, "render", "fragment-long.toml", text, "fragment at byte");
+    let err = read_dicom(&long, None, 1 << 20).unwrap_err().to_string();
+    assert!(
+        err.contains("1.dcm") && err.contains("2147483648 bytes"),
+        "{err}"
     );
     std::fs::create_dir_all(d.join("none")).unwrap();
     std::fs::write(d.join("none/notes.txt"), "hello").unwrap();

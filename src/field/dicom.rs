@@ -75,6 +75,7 @@ const BITS_STORED: Tag = Tag(0x0028, 0x0101);
 const HIGH_BIT: Tag = Tag(0x0028, 0x0102);
 const PIXEL_REPRESENTATION: Tag = Tag(0x0028, 0x0103);
 const INTERCEPT: Tag = Tag(0x0028, 0x1052);
+const LOSSY: Tag = Tag(0x0028, 0x2110);
 const SLOPE: Tag = Tag(0x0028, 0x1053);
 /// The functional groups of a multi-frame object, and the ones the stack needs.
 const SHARED_GROUPS: Tag = Tag(0x5200, 0x9229);
@@ -264,6 +265,9 @@ pub fn read_dicom(path: &Path, series: Option<&str>, max_bytes: u64) -> Result<V
             loaded = Some((s.part, pixel_data(part, &layout)?));
         }
         let (_, pixels) = loaded.as_ref().expect("loaded just above");
+        if text(&part.head, LOSSY) == "01" {
+            lossy = Some("LossyImageCompression 01");
+        }
         match pixels {
             Pixels::Native(bytes) => {
                 let n = layout.frame_bytes() as usize;
@@ -291,10 +295,12 @@ pub fn read_dicom(path: &Path, series: Option<&str>, max_bytes: u64) -> Result<V
         }
     }
     // Read all the same (a lossy series is still the scan), but said: an isosurface through
-    // lossy samples is where the codec's approximation puts it.
-    if let Some(name) = lossy {
+    // lossy samples is where the codec's approximation puts it. Lossy: a syntax that always
+    // is, JPEG 2000's irreversible wavelet, or a file that says its image was compressed
+    // lossily (at any time, as an uncompressed copy of a lossy one does).
+    if let Some(why) = lossy {
         eprintln!(
-            "isocast: warning: {}: its pixel data is compressed lossily ({name}): the samples are the decoder's approximation of the scanner's",
+            "isocast: warning: {}: its pixel data has been compressed lossily ({why}): the samples are the decoder's approximation of the scanner's",
             whole.display()
         );
     }

@@ -65,7 +65,7 @@ pub const CODECS: [Codec; 7] = [
     },
     Codec {
         uid: "1.2.840.10008.1.2.4.70",
-        name: "JPEG lossless, first-order prediction",
+        name: "JPEG lossless (first-order prediction)",
         kind: Kind::Jpeg,
         lossy: false,
     },
@@ -218,7 +218,11 @@ fn one_line(e: &dyn std::error::Error) -> String {
     let mut s = e.to_string();
     let mut cause = e.source();
     while let Some(c) = cause {
-        s += &format!(": {c}");
+        let c_text = c.to_string();
+        // Wrappers often repeat their cause's message.
+        if !s.ends_with(&c_text) {
+            s += &format!(": {c_text}");
+        }
         cause = c.source();
     }
     s.replace(['\n', '\r'], " ")
@@ -268,6 +272,12 @@ fn check_jpeg(d: &[u8], l: &Layout) -> Result<(), String> {
                 if n != 1 {
                     return Err(format!(
                         "its JPEG data has {n} components; one sample per pixel is read"
+                    ));
+                }
+                let lossless = [0xC3, 0xC7, 0xCB, 0xCF].contains(&marker);
+                if !lossless && p != 8 {
+                    return Err(format!(
+                        "its JPEG data has {p}-bit samples coded by the DCT (JPEG extended), which the JPEG decoder does not read (8-bit DCT and lossless JPEG are read)"
                     ));
                 }
                 let bytes = if p == 8 { 1 } else { 2 };
