@@ -1113,3 +1113,45 @@ fn bit_depths_signs_and_stored_bits_read_as_written() {
         }
     }
 }
+
+/// Not run by default: writes a 512 × 512 × 512 CT-like series (a sphere of soft tissue in
+/// air, with scanner-like noise) twice into `ISOCAST_DICOM_TIMING`, uncompressed and RLE, for
+/// timing the reader on them (`render DIR.toml --stats` prints `load_ms`).
+#[test]
+#[ignore]
+fn write_the_timing_series() {
+    let Ok(root) = std::env::var("ISOCAST_DICOM_TIMING") else {
+        eprintln!("skipped: ISOCAST_DICOM_TIMING is not set");
+        return;
+    };
+    let n = 512u32;
+    let mut rng = support::rng::Rng::new(7);
+    for syntax in [EXPLICIT_LE, RLE] {
+        let dir = Path::new(&root).join(if syntax == RLE { "rle" } else { "raw" });
+        std::fs::create_dir_all(&dir).unwrap();
+        for k in 0..n {
+            let mut pixels = Vec::with_capacity((n * n) as usize);
+            for j in 0..n {
+                for i in 0..n {
+                    let d = DVec3::new(i as f64, j as f64, k as f64) - DVec3::splat(255.5);
+                    let tissue = if d.length() < 200.0 { 1040.0 } else { 0.0 };
+                    pixels.push((tissue + (rng.f64() - 0.5) * 40.0) as i16);
+                }
+            }
+            let image = Image {
+                syntax,
+                series: "1.2.3".into(),
+                rows: n as u16,
+                columns: n as u16,
+                position: DVec3::new(0.0, 0.0, k as f64),
+                orientation: [DVec3::X, DVec3::Y],
+                spacing: [1.0, 1.0],
+                slope: 1.0,
+                intercept: -1024.0,
+                pixels,
+                extra: vec![],
+            };
+            image.write(&dir.join(format!("{k:04}.dcm")));
+        }
+    }
+}
