@@ -408,6 +408,60 @@ fn a_multi_frame_file_is_its_frames_stacked() {
     }
 }
 
+/// A JPEG baseline series (8-bit samples, coded by an encoder of its own project): read within
+/// the codec's error of the samples coded, with one warning that they are lossy.
+#[test]
+fn a_jpeg_baseline_series_reads_near_its_samples_with_a_warning() {
+    let d = tmp("dicom-jpeg");
+    let (n, slices) = (16u32, 3usize);
+    let sample = |i: u32, j: u32, k: usize| (40 + 8 * i + 4 * j + 10 * k as u32) as u8;
+    let us = |g, e, v: u16| el(g, e, VR::US, PrimitiveValue::from(v));
+    std::fs::create_dir_all(d.join("jpeg")).unwrap();
+    for k in 0..slices {
+        let pixels: Vec<u8> = (0..n * n).map(|p| sample(p % n, p / n, k)).collect();
+        let mut jpeg = Vec::new();
+        jpeg_encoder::Encoder::new(&mut jpeg, 100)
+            .encode(&pixels, n as u16, n as u16, jpeg_encoder::ColorType::Luma)
+            .unwrap();
+        let mut image = small(k);
+        (image.syntax, image.rows, image.columns) = (JPEG_BASELINE, n as u16, n as u16);
+        (image.slope, image.intercept) = (1.0, 0.0);
+        image.extra = vec![
+            us(0x0028, 0x0100, 8),
+            us(0x0028, 0x0101, 8),
+            us(0x0028, 0x0102, 7),
+            us(0x0028, 0x0103, 0),
+            encapsulated(vec![jpeg]),
+        ];
+        image.write(&d.join(format!("jpeg/{k}.dcm")));
+    }
+    let vol = read_dicom(&d.join("jpeg"), None, 1 << 20).unwrap();
+    assert_eq!(vol.dims, UVec3::new(n, n, slices as u32));
+    let mut worst = 0.0f32;
+    for k in 0..slices {
+        for j in 0..n {
+            for i in 0..n {
+                let at = (k as u32 * n * n + j * n + i) as usize;
+                worst = worst.max((vol.data[at] - sample(i, j, k) as f32).abs());
+            }
+        }
+    }
+    assert!(worst <= 4.0, "decoded within the codec's error: {worst}");
+    std::fs::write(
+        d.join("j.toml"),
+        "[fields]\nv = { file = \"jpeg\", iso = 100 }\n",
+    )
+    .unwrap();
+    let o = isocast(&["render", "j.toml", "--width", "8", "--height", "8"], &d);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "one warning: {err}");
+    assert!(
+        err.contains("warning") && err.contains("JPEG baseline") && err.contains("jpeg"),
+        "{err}"
+    );
+}
+
 /// An oblique series, the slices turned 30° about (1, 1, 1): the sphere it samples renders
 /// where the primitive's grid has it, within the bounds an axis-aligned grid half a voxel off
 /// the primitive's meets (as the NIfTI test has them).
@@ -772,6 +826,56 @@ fn jpeg_head(sof: u8, bits: u8, x: u16, y: u16) -> Vec<u8> {
     b.extend(x.to_be_bytes());
     b.extend([1, 1, 0x11, 0]);
     b
+}
+
+/// Compressed series with random bytes of their pixel data changed: each read is a volume or
+/// an error, never a panic, and no codec is left to fail on a frame that passed the checks
+/// (a caught codec panic says "its decoder failed").
+#[test]
+fn corrupted_compressed_frames_are_read_or_refused_never_panic() {
+    let d = tmp("dicom-corrupt");
+    let mut series = vec![];
+    // The RLE sphere, and a JPEG lossless one where pydicom's files are there: their codecs.
+    let l = Layout {
+        name: "axial",
+        size: DIMS,
+        node: |n| n,
+        axes: [0, 1, 2],
+        signs: [1.0; 3],
+    };
+    write_series(&d.join("rle"), &l, RLE);
+    series.push(d.join("rle"));
+    if let Some(p) = pydicom_files() {
+        restack(&p.join("MR_small_jp2klossless.dcm"), &d.join("j2k"));
+        series.push(d.join("j2k"));
+    }
+    let mut rng = support::rng::Rng::new(22);
+    for dir in &series {
+        let files: Vec<PathBuf> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| {
+                p.extension().is_some_and(|e| e == "dcm")
+                    || p.file_name().unwrap().to_string_lossy().starts_with("IM")
+            })
+            .collect();
+        let clean: Vec<Vec<u8>> = files.iter().map(|f| std::fs::read(f).unwrap()).collect();
+        for _ in 0..150 {
+            let k = rng.below(files.len());
+            let mut bytes = clean[k].clone();
+            // Past the header: the pixel data is the file's last part.
+            let from = bytes.len() / 3;
+            for _ in 0..1 + rng.below(6) {
+                let at = from + rng.below(bytes.len() - from);
+                bytes[at] = rng.below(256) as u8;
+            }
+            std::fs::write(&files[k], &bytes).unwrap();
+            if let Err(e) = read_dicom(dir, None, 1 << 30) {
+                assert!(!e.to_string().contains("decoder failed"), "{e}");
+            }
+            std::fs::write(&files[k], &clean[k]).unwrap();
+        }
+    }
 }
 
 /// A clean 2 × 2 × 3 series to break: slice `k` at z = k.

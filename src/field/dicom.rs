@@ -22,23 +22,33 @@
 //! series of them, the only one or the one the field's `series` key names; monochrome images of
 //! one sample per pixel, 8, 16 or 32 bits allocated, signed or unsigned, the low `BitsStored`
 //! bits (the others may hold overlays); implicit VR little endian, explicit VR little endian
-//! and explicit VR big endian.
+//! and explicit VR big endian; and the compressed syntaxes whose codecs are built (the
+//! `encapsulated` module: JPEG baseline and extended at 8 bits, JPEG lossless, JPEG 2000, RLE
+//! lossless; 8 or 16 bits allocated), decoded frame by frame into the same samples. Lossy
+//! pixel data (a JPEG DCT syntax, JPEG 2000's irreversible wavelet, or a file whose
+//! `LossyImageCompression` is `01`) is read, with one warning on stderr for the series.
 //!
 //! Refused, with a message naming the file or directory: no DICOM images at all, several
 //! series without `series` (the message lists them), a single slice, slices that are not
-//! parallel, two slices at one position, slices off the line through the first and the last,
-//! uneven spacing and missing slices (a gap), slices of different sizes or encodings, colour
-//! images, other bit depths, compressed transfer syntaxes (named: their codecs would come with
-//! `dicom-pixeldata`, whose JPEG, RLE and deflate decoders alone double the parser's build
-//! time), pixel data shorter or longer than the image, a DICOM file that does not parse, and a
-//! volume over the memory budget (weighed on the headers, before any pixel is read).
+//! parallel, two slices at one position (for a multi-frame file whose frames have no
+//! positions of their own, such as a time series, the message says so), slices off the line
+//! through the first and the last, uneven spacing and missing slices (a gap), slices of
+//! different sizes or encodings, colour images, other bit depths, the transfer syntaxes no
+//! codec is built for (named, with those read: JPEG-LS, high-throughput JPEG 2000, JPEG XL,
+//! deflate), compressed frames that do not decode or whose own header disagrees with the
+//! DICOM header (size, components, bit depth), pixel data shorter or longer than the image, a
+//! DICOM file that does not parse, and a volume over the memory budget (weighed on the
+//! headers, before any pixel is read or decoded).
 //!
 //! Invariants: every element length a file states is checked against the bytes the file has
-//! (walking its sequences and items) before the parser, which reserves what a length says,
-//! reads it; every slice's geometry is checked before any pixel data is read; the output is
-//! reserved once, for the sample count the headers give, after it is weighed against the
-//! budget; a file's pixel data is read once for each run of its frames in the stack (once in
-//! all, but for a directory that interleaves the frames of several multi-frame files).
+//! (walking its sequences and items, and the fragments of encapsulated pixel data) before the
+//! parser, which reserves what a length says, reads it; every slice's geometry is checked
+//! before any pixel data is read; the output is reserved once, for the sample count the
+//! headers give, after it is weighed against the budget; a file's pixel data is read once for
+//! each run of its frames in the stack (once in all, but for a directory that interleaves the
+//! frames of several multi-frame files); a compressed frame is decoded only once its own
+//! header matches the slice's, and what it decodes to is checked against Rows × Columns ×
+//! BitsAllocated before it is copied.
 
 mod encapsulated;
 

@@ -337,7 +337,8 @@ fn check_jpeg2000(d: &[u8], l: &Layout) -> Result<bool, String> {
     if tx == 0 || ty == 0 || tx0 > x0 || ty0 > y0 {
         return Err("its JPEG 2000 tiles do not cover the image".into());
     }
-    let tiles = x.saturating_sub(tx0).div_ceil(tx) * y.saturating_sub(ty0).div_ceil(ty);
+    let tiles =
+        (x.saturating_sub(tx0).div_ceil(tx)).saturating_mul(y.saturating_sub(ty0).div_ceil(ty));
     if tiles > MAX_TILES {
         return Err(format!(
             "its JPEG 2000 data is cut into {tiles} tiles, more than the {MAX_TILES} read"
