@@ -462,6 +462,110 @@ fn a_jpeg_baseline_series_reads_near_its_samples_with_a_warning() {
     );
 }
 
+/// Three 8 × 8 slices coded by libjpeg-turbo as lossless JPEG, predictor 1 (process 14 SV1),
+/// 16-bit: sample (i, j) of slice k is (997 i + 6007 j + 22381 k) mod 65536.
+const LOSSLESS_16: [&str; 3] = [
+    concat!(
+        "ffd8ffe000104a46494600010100000100010000ffc3000b100008000801011100ffc4001600010101000000",
+        "000000000000000000000a0d10ffda0008010100010000cf95f2be57caf95f2be5aeeef95f2be57caf95f2be",
+        "5aeeef95f2be57caf95f2be5aeeef95f2be57caf95f2be5aeeef95f2be57caf95f2be5aeeef95f2be57caf95",
+        "f2be5aeeef95f2be57caf95f2be5aeeef95f2be57caf95f2be5fffd9",
+    ),
+    concat!(
+        "ffd8ffe000104a46494600010100000100010000ffc3000b100008000801011100ffc4001600010101000000",
+        "000000000000000000000a0d0effda0008010100010000cbb63e57caf95f2be57caf96bbbbe57caf95f2be57",
+        "caf96bbbbe57caf95f2be57caf96bbbbe57caf95f2be57caf96bbbbe57caf95f2be57caf96bbbbe57caf95f2",
+        "be57caf96bbbbe57caf95f2be57caf96bbbbe57caf95f2be57caf97fffd9",
+    ),
+    concat!(
+        "ffd8ffe000104a46494600010100000100010000ffc3000b100008000801011100ffc4001600010101000000",
+        "000000000000000000000a0d0effda0008010100010000d76d3e57caf95f2be57caf96bbbbe57caf95f2be57",
+        "caf96bbbbe57caf95f2be57caf96bbbbe57caf95f2be57caf96bbbbe57caf95f2be57caf96bbbbe57caf95f2",
+        "be57caf96bbbbe57caf95f2be57caf96bbbbe57caf95f2be57caf97fffd9",
+    ),
+];
+
+/// The same as lossless JPEG, predictor 7 (process 14), 12-bit: the low 12 bits of the signed
+/// sample (37 i + 101 j + 211 k) mod 4096 − 2048.
+const LOSSLESS_12: [&str; 3] = [
+    concat!(
+        "ffd8ffe000104a46494600010100000100010000ffc3000b0c0008000801011100ffc4001600010101000000",
+        "00000000000000000000070600ffda0008010100070000d4b4b4b4b4b4b4aca8a8a8a8a8a8a8aca8a8a8a8a8",
+        "a8a8aca8a8a8a8a8a8a8aca8a8a8a8a8a8a8aca8a8a8a8a8a8a8aca8a8a8a8a8a8a8aca8a8a8a8a8a8a8bfff",
+        "d9",
+    ),
+    concat!(
+        "ffd8ffe000104a46494600010100000100010000ffc3000b0c0008000801011100ffc4001600010101000000",
+        "00000000000000000000070608ffda0008010100070000da74b4b4b4b4b4b4aca8a8a8a8a8a8a8aca8a8a8a8",
+        "a8a8a8aca8a8a8a8a8a8a8aca8a8a8a8a8a8a8aca8a8a8a8a8a8a8aca8a8a8a8a8a8a8aca8a8a8a8a8a8a8bf",
+        "ffd9",
+    ),
+    concat!(
+        "ffd8ffe000104a46494600010100000100010000ffc3000b0c0008000801011100ffc4001600010101000000",
+        "00000000000000000000070609ffda0008010100070000da6a5a5a5a5a5a5a56545454545454545654545454",
+        "545454565454545454545456545454545454545654545454545454565454545454545456545454545454545f",
+        "ffd9",
+    ),
+];
+
+/// Lossless JPEG slices coded by another project's encoder (libjpeg-turbo), 16-bit unsigned
+/// and 12-bit signed in 16 bits allocated: read as the samples coded, exactly.
+#[test]
+fn lossless_jpeg_series_read_as_the_samples_coded() {
+    let d = tmp("dicom-lossless-jpeg");
+    let unhex = |h: &str| -> Vec<u8> {
+        (0..h.len())
+            .step_by(2)
+            .map(|i| u8::from_str_radix(&h[i..i + 2], 16).unwrap())
+            .collect()
+    };
+    let us = |g, e, v: u16| el(g, e, VR::US, PrimitiveValue::from(v));
+    /// Name, syntax, the frames, bits stored, signed, and sample (i, j, k).
+    type Case = (
+        &'static str,
+        &'static str,
+        [&'static str; 3],
+        u16,
+        u16,
+        fn(i32, i32, i32) -> f32,
+    );
+    let cases: [Case; 2] = [
+        ("sv1-16", JPEG_LOSSLESS, LOSSLESS_16, 16, 0, |i, j, k| {
+            ((997 * i + 6007 * j + 22381 * k) % 65536) as f32
+        }),
+        (
+            "p14-12",
+            "1.2.840.10008.1.2.4.57",
+            LOSSLESS_12,
+            12,
+            1,
+            |i, j, k| ((37 * i + 101 * j + 211 * k) % 4096 - 2048) as f32,
+        ),
+    ];
+    for (name, syntax, frames, stored, signed, value) in cases {
+        let dir = d.join(name);
+        std::fs::create_dir_all(&dir).unwrap();
+        for (k, frame) in frames.iter().enumerate() {
+            let mut image = small(k);
+            (image.syntax, image.rows, image.columns) = (syntax, 8, 8);
+            (image.slope, image.intercept) = (1.0, 0.0);
+            image.extra = vec![
+                us(0x0028, 0x0101, stored),
+                us(0x0028, 0x0102, stored - 1),
+                us(0x0028, 0x0103, signed),
+                encapsulated(vec![unhex(frame)]),
+            ];
+            image.write(&dir.join(format!("{k}.dcm")));
+        }
+        let vol = read_dicom(&dir, None, 1 << 20).unwrap();
+        assert_eq!(vol.dims, UVec3::new(8, 8, 3), "{name}");
+        let want: Vec<f32> = (0..3)
+            .flat_map(|k| (0..8).flat_map(move |j| (0..8).map(move |i| value(i, j, k))))
+            .collect();
+        assert_eq!(vol.data, want, "{name}");
+    }
+}
+
 /// An oblique series, the slices turned 30° about (1, 1, 1): the sphere it samples renders
 /// where the primitive's grid has it, within the bounds an axis-aligned grid half a voxel off
 /// the primitive's meets (as the NIfTI test has them).
