@@ -12,12 +12,10 @@
 //! lies in a lattice plane, as `clip_box` keeps the cells on both sides of a plane the ray lies
 //! in.
 
-use glam::Vec3;
-
 use super::MacroGrid;
 use crate::accel::leaf::{Ranked, first_hit_in_run};
 use crate::accel::{Query, Scratch};
-use crate::ray::{GridRay, clip_range};
+use crate::ray::{GridRay, clip_box};
 
 /// One axis of a walk: the macrocell indices visited at the current event, from `first` to
 /// `cur` in walk order (`step` apart).
@@ -98,9 +96,14 @@ pub(super) fn walk(
     mut best: Option<Ranked>,
     s: &mut Scratch,
 ) -> Option<Ranked> {
-    let inv = Vec3::select(ray.dir.cmpeq(Vec3::ZERO), Vec3::ZERO, ray.dir.recip());
+    // `clip_box` itself, not `clip_range`: where a component's inverse is infinite (a
+    // subnormal one) and the origin lies on a face, `0 · ∞` is NaN, which `clip_box` (so
+    // `linear`) passes over and `clip_range`'s min would turn into an empty range.
     let [lo, hi] = g.bounds;
-    let (ta, tb) = clip_range(ray, inv, lo, hi, from, to);
+    let Some((enter, exit, _)) = clip_box(ray.origin, ray.dir, lo, hi) else {
+        return best;
+    };
+    let (ta, tb) = (enter.max(from), exit.min(to));
     if ta > tb || ta.is_nan() || tb.is_nan() {
         return best;
     }
