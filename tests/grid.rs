@@ -321,3 +321,52 @@ fn subnormal_components_with_the_origin_on_a_face_agree_with_linear() {
         assert!(hits > 500, "leaf {leaf}: the rays hit: {hits}");
     }
 }
+
+/// Rays with a NaN origin or direction (the trait is public; nothing in the renderer makes
+/// them) end, single and in packets, over a bounded range and over the whole line. The DDA
+/// went round for ever where every axis it moves on had a NaN origin and the range had no end:
+/// its crossing times are all NaN, the nearest is then the infinite exit of an axis it does
+/// not move on, and no axis steps.
+#[test]
+fn rays_with_nan_end() {
+    let (send, recv) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let scene = &scenes()[1];
+        for leaf in [1, 4] {
+            let p = pair(scene, leaf);
+            let settings = SampleSettings::new(4, Refine::Bisect);
+            let q = p.linear.query(&settings);
+            let mut s = Scratch::default();
+            let nan = f32::NAN;
+            let ray = |origin: [f32; 3], dir: [f32; 3]| GridRay {
+                origin: Vec3::from_array(origin),
+                dir: Vec3::from_array(dir),
+            };
+            let rays = [
+                ray([nan, 10.0, 11.0], [1.0, 0.0, 0.0]),
+                ray([nan, nan, 11.0], [0.6, -0.8, 0.0]),
+                ray([nan; 3], [0.6, 0.0, -0.8]),
+                ray([nan; 3], [0.48, 0.6, 0.64]),
+                ray([1.0, 10.0, 11.0], [nan, 0.0, 0.0]),
+                ray([1.0, 10.0, 11.0], [nan; 3]),
+                ray([1.0, 10.0, 11.0], [1.0, nan, 0.0]),
+                ray([1.0, nan, 11.0], [0.0, 1.0, 0.0]),
+            ];
+            let inf = f32::INFINITY;
+            for (a, b) in [(0.0, 50.0), (-inf, inf), (0.0, inf)] {
+                for r in &rays {
+                    p.grid.trace(q, r, a, b, &mut s);
+                }
+                let mixed = RayPacket::with_ranges(&rays, [a; LANES], [b; LANES], 255);
+                let same = RayPacket::with_ranges(&[rays[3]; LANES], [a; LANES], [b; LANES], 255);
+                for single_at in [0, 3] {
+                    p.grid.trace_packet(q, &mixed, single_at, &mut s);
+                    p.grid.trace_packet(q, &same, single_at, &mut s);
+                }
+            }
+        }
+        send.send(()).unwrap();
+    });
+    recv.recv_timeout(std::time::Duration::from_secs(20))
+        .expect("every walk ends");
+}

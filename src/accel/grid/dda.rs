@@ -224,6 +224,10 @@ pub(super) fn walk(
         }
         if stepped.iter().any(|&s| s) {
             visit(g, q, ray, [t0, t1], &next, stepped, &mut best, s);
+        } else if !leaving {
+            // No axis crosses at `t_next`: every axis that moves has NaN crossing times (a NaN
+            // origin) and `t_next` is a fixed axis's infinite exit; the walk would not move.
+            return best;
         }
         if leaving {
             return best;
