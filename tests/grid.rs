@@ -370,3 +370,34 @@ fn rays_with_nan_end() {
     recv.recv_timeout(std::time::Duration::from_secs(20))
         .expect("every walk ends");
 }
+
+/// Each macrocell's distance is the chessboard distance to the nearest occupied macrocell
+/// (capped at 255), found here by brute force: `validate` checks the distances against the
+/// builder's own sweeps, so it cannot see a wrong sweep, and a distance too large leaps over
+/// cells.
+#[test]
+fn empty_distances_are_chessboard_distances() {
+    for scene in scenes() {
+        for leaf in [1, 4, 9] {
+            let cells = isocast::cells::CellGrid::build(&scene);
+            let g = MacroGrid::build(&cells, leaf);
+            let d = g.lattice.dims.as_ivec3();
+            let at = |m: usize| {
+                let m = m as i32;
+                glam::IVec3::new(m % d.x, m / d.x % d.y, m / (d.x * d.y))
+            };
+            let occupied: Vec<_> = (0..g.lattice.len())
+                .filter(|&m| g.start[m + 1] > g.start[m])
+                .map(at)
+                .collect();
+            for m in 0..g.lattice.len() {
+                let want = occupied
+                    .iter()
+                    .map(|&o| (o - at(m)).abs().max_element())
+                    .min()
+                    .map_or(255, |x| x.min(255) as u8);
+                assert_eq!(g.empty[m], want, "{} leaf {leaf} macrocell {m}", scene.name);
+            }
+        }
+    }
+}
