@@ -2,7 +2,8 @@
 # isocast beside the renderers a user would pick for the same object, in one run, from one
 # camera: Embree's viewer on the dragon scan's triangles (`dragon_vrip.ply.gz`, 871k
 # triangles) and OpenVDB's vdb_render and isocast on OpenVDB's level set of it
-# (`dragon512.vdb`). Both peers are Debian packages:
+# (`dragon512.vdb`). Both peers are Debian packages, which the script installs where they are
+# missing and it runs as root with apt-get (else it names them and stops):
 #
 #   apt-get install embree-tools libopenvdb-tools
 #
@@ -38,6 +39,13 @@ isocast=${ISOCAST:-$here/target/release/isocast}
 for f in "$data/dragon512.vdb" "$data/dragon_vrip.ply.gz"; do
   [ -f "$f" ] || { echo "$0: $f: not found (set ISOCAST_DATA)" >&2; exit 2; }
 done
+if ! command -v viewer >/dev/null || ! command -v vdb_render >/dev/null; then
+  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+    echo "installing embree-tools and libopenvdb-tools" >&2
+    { apt-get install -y -qq embree-tools libopenvdb-tools ||
+      { apt-get update -qq && apt-get install -y -qq embree-tools libopenvdb-tools; }; } >/dev/null
+  fi
+fi
 for c in viewer vdb_render; do
   command -v $c >/dev/null || { echo "$0: $c not found: apt-get install embree-tools libopenvdb-tools" >&2; exit 2; }
 done
