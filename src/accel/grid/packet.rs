@@ -21,7 +21,7 @@ use crate::accel::leaf::{Nearest8, Ranked};
 use crate::accel::{Query, Scratch, trace_lanes};
 use crate::ray::packet::{clip_box8_with, finite_axes};
 use crate::ray::{PacketHits, RayPacket};
-use crate::simd::{F8, LANES, arr, bits, eq, finite, ge, le, lt, mask, min_lane, select, splat};
+use crate::simd::{F8, arr, bits, eq, finite, ge, le, lt, mask, min_lane, select, splat};
 
 pub(super) fn trace_packet(
     g: &MacroGrid,
@@ -60,8 +60,10 @@ pub(super) fn trace_packet(
     let n = g.lattice.dims[m] as i32;
     // The slices between the lanes' first and last, one more each side for rounding (a slice
     // no lane's segment meets costs a clip).
-    let mut k = (slice(g, p, m, tmin, live, true) - step).clamp(0, n - 1);
-    let end = (slice(g, p, m, tmax, live, false) + step).clamp(0, n - 1);
+    let (first, last) = slices(g, p, m, [tmin, tmax], live);
+    let (from, to) = if neg { (last, first) } else { (first, last) };
+    let mut k = (from - step).clamp(0, n - 1);
+    let end = (to + step).clamp(0, n - 1);
     let (o, inv) = (p.origin[m], p.inv[m]);
     let mut done = 0u32;
     let mut run = std::mem::take(&mut s.cell_run);
@@ -221,19 +223,19 @@ fn gather(
     (macros, nearest)
 }
 
-/// The slice of axis `m` the lanes of `lanes` are in at `t`: the first of them in walk order
-/// (`first`) or the last, from -1 to the slice count.
-fn slice(g: &MacroGrid, p: &RayPacket, m: usize, t: F8, lanes: u32, first: bool) -> i32 {
-    let x = p.origin[m] + t * p.dir[m];
-    let k = ((x - splat(g.origin[m])) / splat(g.size)).floor();
-    let neg = p.dir[m].as_array()[lanes.trailing_zeros() as usize] < 0.0;
-    let inf = splat(f32::INFINITY);
-    let k = if first != neg {
-        min_lane(select(mask(lanes), k, inf))
-    } else {
-        -min_lane(select(mask(lanes), -k, inf))
-    };
-    k.clamp(-1.0, g.lattice.dims[m] as f32) as i32
+/// The lowest and highest slice of axis `m` that the lanes of `lanes` are in at the ends of
+/// their ranges, from -1 to the slice count.
+fn slices(g: &MacroGrid, p: &RayPacket, m: usize, ends: [F8; 2], lanes: u32) -> (i32, i32) {
+    let (inf, lm) = (splat(f32::INFINITY), mask(lanes));
+    let (mut lo, mut hi) = (inf, inf);
+    for t in ends {
+        let x = p.origin[m] + t * p.dir[m];
+        let k = ((x - splat(g.origin[m])) / splat(g.size)).floor();
+        lo = lo.fast_min(select(lm, k, inf));
+        hi = hi.fast_min(select(lm, -k, inf));
+    }
+    let clamp = |k: f32| k.clamp(-1.0, g.lattice.dims[m] as f32) as i32;
+    (clamp(min_lane(lo)), clamp(-min_lane(hi)))
 }
 
 /// Finishes the lanes of `lanes` one by one by the DDA from `from`, keeping the hits the
@@ -249,7 +251,7 @@ fn finish(
 ) -> PacketHits {
     let mut out = best.hits(p.valid);
     let (from, enter) = (arr(from), arr(best.enter));
-    for (l, &from) in from.iter().enumerate().take(LANES) {
+    for (l, &from) in from.iter().enumerate() {
         if lanes & (1 << l) == 0 {
             continue;
         }
