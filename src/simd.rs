@@ -128,6 +128,16 @@ pub fn rotate_lanes(v: F8, r: usize) -> F8 {
     }
 }
 
+/// `x` with subnormal lanes made zero of their sign. A ray's direction goes through this
+/// where it is made ([`crate::ray::GridRay::new`], [`crate::ray::RayPacket::from_lanes`]): a
+/// subnormal component moves the ray by less than 2^-126 a unit of `t`, yet its inverse is
+/// infinite, and `0 · ∞` at a face through the origin is NaN, which the box clips resolve
+/// differently. As zero it takes the zero component's path, which every clip shares.
+#[inline(always)]
+pub fn flush_subnormal(x: F8) -> F8 {
+    select(lt(x.abs(), splat(f32::MIN_POSITIVE)), x & splat(-0.0), x)
+}
+
 /// Lane-wise `1 / d` with zero components mapped to an infinity of the same sign, so that no
 /// lane divides by zero.
 #[inline(always)]

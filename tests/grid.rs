@@ -81,6 +81,12 @@ fn check(p: &Pair, label: &str, rays: &[GridRay; LANES], t: [Option<(f32, f32)>;
             }
         }
         let packet = RayPacket::with_ranges(rays, t0, t1, valid);
+        // A packet makes subnormal direction components zero, as `GridRay::new` does, so its
+        // lanes are held to `linear` on its own rays.
+        let want: [Bits; LANES] = std::array::from_fn(|l| {
+            let r = packet.lane(l);
+            t[l].and_then(|(a, b)| bits(p.linear.accel.trace(lq, &r, a, b, &mut scratch)))
+        });
         for single_at in [0, 3] {
             let got = p
                 .grid
@@ -291,9 +297,9 @@ fn far_grazing_rays_agree_with_linear() {
 
 /// A subnormal direction component has an infinite inverse, and where the origin lies on a
 /// face of the cells' box, `0 · ∞` is NaN: `clip_box` (so `linear`) passes over it and keeps
-/// the cells, so the grid's walks must too (the DDA clipped its range to the box by
-/// `clip_range`, whose min of NaN emptied it; its packets clip by the 8-lane clip, which does
-/// the same).
+/// the cells, so the grid's DDA must too when handed such a ray as it is (it clipped its range
+/// to the box by `clip_range`, whose min of NaN emptied it). Packets make such components
+/// zero, and are held to `linear` on those rays.
 #[test]
 fn subnormal_components_with_the_origin_on_a_face_agree_with_linear() {
     let mut rng = Rng::new(7);

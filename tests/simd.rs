@@ -30,7 +30,7 @@ use isocast::sample::packet::first_hit_x8;
 use isocast::sample::{CellSampler, Refine, SampleSettings};
 use isocast::scene::{BUILTIN, CameraSpec, Scene};
 use isocast::shade::{NormalMethod, gradient_normals8, smooth_normals8};
-use isocast::simd::{F8, LANES, arr, gather_corners, inverse};
+use isocast::simd::{F8, LANES, arr, flush_subnormal, gather_corners, inverse};
 use isocast::traverse;
 use isocast::trilinear::{corners, gradient, interpolate};
 use support::*;
@@ -389,6 +389,46 @@ fn inverse_scalar(x: f32) -> f32 {
         f32::INFINITY.copysign(x)
     } else {
         1.0 / x
+    }
+}
+
+/// `flush_subnormal` on lanes and `GridRay::new` (its scalar twin, on each component) make
+/// exactly the subnormals zero, of their sign, and keep every other value's bits.
+#[test]
+fn subnormals_are_flushed_to_zero_of_their_sign() {
+    let mut rng = Rng::new(0xf1);
+    let xs: Vec<f32> = (0..24_000)
+        .map(|k| match k % 3 {
+            0 => f32::from_bits(rng.u64() as u32),
+            1 => f32::from_bits(rng.u64() as u32 & 0x807f_ffff), // subnormals and ±0
+            _ => f32::from_bits(rng.u64() as u32 & 0x80ff_ffff), // the smallest normals too
+        })
+        .chain([
+            f32::MIN_POSITIVE,
+            -f32::MIN_POSITIVE,
+            f32::from_bits(1),
+            0.0,
+            -0.0,
+        ])
+        .collect();
+    for chunk in xs.chunks(LANES) {
+        let v = lanes(|l| chunk.get(l).copied().unwrap_or(1.0));
+        for (l, got) in arr(flush_subnormal(v)).iter().enumerate() {
+            let x = arr(v)[l];
+            let want = if x.is_subnormal() {
+                0.0f32.copysign(x)
+            } else {
+                x
+            };
+            assert_eq!(got.to_bits(), want.to_bits(), "lane {l} of {x:e}");
+            let r = GridRay::new(Vec3::ZERO, Vec3::new(x, -x, 1.0));
+            let mine = [want.to_bits(), (-want).to_bits()];
+            assert_eq!(
+                [r.dir.x.to_bits(), r.dir.y.to_bits()],
+                mine,
+                "GridRay::new of {x:e}"
+            );
+        }
     }
 }
 

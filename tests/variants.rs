@@ -278,3 +278,90 @@ fn ties_at_cell_corners_and_faces_go_by_the_rule() {
     }
     assert!(ties > 1000, "the rays hit: {ties}");
 }
+
+/// A subnormal direction component has an infinite inverse, and with the origin on a cell's
+/// face `0 · ∞` is NaN, which `clip_box` (so `linear`) passed over and the trees' clips and the
+/// 8-lane clip took as an empty range. Rays and packets are now made with such components
+/// zero, so every structure and mode sees a ray lying in the face and agrees with `linear` to
+/// the bit; the packets hold the zero themselves.
+#[test]
+fn subnormal_direction_components_are_zero_for_every_structure() {
+    use glam::Vec3;
+    use isocast::accel::Scratch;
+    use isocast::ray::{GridRay, RayPacket, clip_box};
+    use isocast::sample::{Refine, SampleSettings};
+    use isocast::simd::{LANES, arr};
+    let tiny = [1e-40f32, -1e-40, 2e-39, -2e-39, f32::from_bits(1), 1.1e-38];
+    let mut rng = Rng::new(11);
+    let mut hits = 0;
+    for name in ["box-minus-sphere", "drilled-blocks", "sphere"] {
+        let scene = builtin(name);
+        for leaf in [1, 4] {
+            let isos = every_accel(&scene, leaf);
+            let cells = &isos[0].1.cells;
+            let max = cells.grid.grid_max().as_vec3();
+            let cell = cells.grid.cell as f32;
+            let linear = &isos.iter().find(|(n, _)| *n == "linear").unwrap().1;
+            for k in 0..200 {
+                // An origin on a face plane of a stored cell, outside the solid's box on the
+                // other axes, and a direction whose component across that plane is subnormal.
+                let c = rng.below(cells.len());
+                let a = rng.below(3);
+                let face = cells.lo[c][a] + cell * rng.below(2) as f32;
+                let target = cells.lo[c] + Vec3::splat(cell * 0.5);
+                let rays: [GridRay; LANES] = std::array::from_fn(|l| {
+                    let mut dir = rng.unit().as_vec3();
+                    dir[a] = 0.0;
+                    let dir = dir.normalize();
+                    let mut origin = target - dir * rng.range(20.0, 90.0) as f32;
+                    origin[a] = face;
+                    let mut dir = dir;
+                    dir[a] = tiny[(l + k) % tiny.len()];
+                    GridRay { origin, dir }
+                });
+                let (mut t0, mut t1, mut valid) = ([0.0; LANES], [0.0; LANES], 0);
+                for (l, r) in rays.iter().enumerate() {
+                    let r = GridRay::new(r.origin, r.dir);
+                    assert_eq!(r.dir[a], 0.0, "GridRay::new keeps {:?}", rays[l].dir);
+                    if let Some((enter, exit, _)) = clip_box(r.origin, r.dir, Vec3::ZERO, max) {
+                        (t0[l], t1[l]) = (enter.max(0.0), exit);
+                        valid |= ((t0[l] <= exit) as u32) << l;
+                    }
+                }
+                let p = RayPacket::with_ranges(&rays, t0, t1, valid);
+                for (l, d) in arr(p.dir[a]).iter().enumerate() {
+                    assert_eq!(*d, 0.0, "the packet keeps lane {l}'s {:?}", rays[l].dir);
+                    assert_eq!(
+                        d.is_sign_negative(),
+                        rays[l].dir[a] < 0.0,
+                        "lane {l}'s sign"
+                    );
+                }
+                let settings = SampleSettings::new(10, [Refine::Bisect, Refine::Exact][k % 2]);
+                let mut scratch = Scratch::default();
+                let single = isocast::traverse::find("single").unwrap().trace;
+                let want = single(&*linear.accel, linear.query(&settings), &p, &mut scratch).hits();
+                for (accel, iso) in &isos {
+                    for t in TRAVERSALS {
+                        let q = iso.query(&settings);
+                        let got = (t.trace)(&*iso.accel, q, &p, &mut scratch).hits();
+                        for l in 0..LANES {
+                            let bits = |h: Option<isocast::ray::Hit>| {
+                                h.map(|h| (h.t.to_bits(), h.cell, h.entered_inside))
+                            };
+                            assert_eq!(
+                                bits(got[l]),
+                                bits(want[l]),
+                                "{name} leaf {leaf} ray {k} lane {l} {accel} {}: {:?}",
+                                t.name,
+                                rays[l]
+                            );
+                        }
+                    }
+                }
+                hits += want.iter().flatten().count();
+            }
+        }
+    }
+    assert!(hits > 500, "the rays hit: {hits}");
+}

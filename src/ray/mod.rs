@@ -27,18 +27,32 @@ pub struct Ray {
 
 impl Ray {
     pub fn to_grid(&self, frame: &Frame) -> GridRay {
-        GridRay {
-            origin: frame.point_to_grid(self.origin).as_vec3(),
-            dir: frame.dir_to_grid(self.dir).as_vec3(),
-        }
+        GridRay::new(
+            frame.point_to_grid(self.origin).as_vec3(),
+            frame.dir_to_grid(self.dir).as_vec3(),
+        )
     }
 }
 
-/// A ray in grid space: `origin + t * dir`, with `t` in world units.
+/// A ray in grid space: `origin + t * dir`, with `t` in world units. Rays made by
+/// [`GridRay::new`] (and every packet) have no subnormal direction component: the walks of
+/// every structure take such a component as the zero it is nearly, the same way.
 #[derive(Clone, Copy, Debug)]
 pub struct GridRay {
     pub origin: Vec3,
     pub dir: Vec3,
+}
+
+impl GridRay {
+    /// The ray with subnormal direction components made zero of their sign
+    /// ([`crate::simd::flush_subnormal`]).
+    pub fn new(origin: Vec3, dir: Vec3) -> GridRay {
+        let tiny = dir.abs().cmplt(Vec3::splat(f32::MIN_POSITIVE));
+        GridRay {
+            origin,
+            dir: Vec3::select(tiny, Vec3::ZERO.copysign(dir), dir),
+        }
+    }
 }
 
 /// Where a ray meets an axis-aligned box, without dividing by zero direction components.

@@ -8,7 +8,7 @@ use glam::Vec3;
 use super::{Camera, GridRay};
 use crate::field::Frame;
 use crate::field::frame::DirToGrid;
-use crate::simd::{F8, LANES, bits, eq, finite, ge, inverse, le, select, splat};
+use crate::simd::{F8, LANES, bits, eq, finite, flush_subnormal, ge, inverse, le, select, splat};
 
 /// Eight grid-space rays on lanes, with their inverse directions, the `t` range of each that
 /// is to be searched (clipped to the grid box), and which lanes hold a ray at all (`valid`).
@@ -54,7 +54,8 @@ impl RayPacket {
         RayPacket::from_lanes(origin, dir, t0, t1, valid)
     }
 
-    /// A packet from lanes.
+    /// A packet from lanes; subnormal direction components become zero
+    /// ([`crate::simd::flush_subnormal`]).
     #[inline]
     pub fn from_lanes(
         origin: [F8; 3],
@@ -63,6 +64,7 @@ impl RayPacket {
         t1: [f32; LANES],
         valid: u32,
     ) -> RayPacket {
+        let dir = dir.map(flush_subnormal);
         RayPacket {
             origin,
             dir,

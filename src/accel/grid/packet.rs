@@ -21,7 +21,7 @@ use crate::accel::leaf::{Nearest8, Ranked};
 use crate::accel::{Query, Scratch, trace_lanes};
 use crate::ray::packet::{clip_box8_with, finite_axes};
 use crate::ray::{PacketHits, RayPacket};
-use crate::simd::{F8, arr, bits, eq, finite, ge, le, lt, mask, min_lane, select, splat};
+use crate::simd::{F8, arr, bits, finite, ge, le, lt, mask, min_lane, select, splat};
 
 pub(super) fn trace_packet(
     g: &MacroGrid,
@@ -33,13 +33,7 @@ pub(super) fn trace_packet(
     if p.valid == 0 {
         return PacketHits::none();
     }
-    // A lane with a subnormal component (not zero, infinite inverse) goes lane by lane: where
-    // its origin lies on a cell's face, the 8-lane clip's `0 · ∞` = NaN empties that cell's
-    // range, while `clip_box` (so `linear` and the DDA) keeps it.
-    let tiny = (0..3).fold(0, |t, a| {
-        t | !bits(finite(p.inv[a])) & !bits(eq(p.dir[a], splat(0.0)))
-    });
-    let Some(m) = major_axis(p).filter(|_| tiny & p.valid == 0) else {
+    let Some(m) = major_axis(p) else {
         return trace_lanes(g, q, p, s);
     };
     crate::count!(s.counters.rays += p.valid.count_ones());
