@@ -23,10 +23,8 @@ use super::{Query, Scratch};
 use crate::cells::CellGrid;
 use crate::ray::{GridRay, Hit, PacketHits, RayPacket, clip_box};
 use crate::sample::CellSampler;
-use crate::sample::Refine;
-use crate::sample::exact::lanes::same_form;
-use crate::sample::packet::{exact_cells_x8, first_hit_x8, lane_form, scalar_lanes};
-use crate::simd::{F8, LANES, arr, bits, eq, le, lt, mask, min_lane, select, splat};
+use crate::sample::packet::{first_hit_x8, scalar_lanes};
+use crate::simd::{F8, arr, bits, bits_above, eq, le, lt, mask, min_lane, select, splat};
 use crate::stats::Counters;
 
 /// A hit with the entry `t` of the ray's segment in the hit cell, which orders it by the rule.
@@ -235,130 +233,41 @@ impl Nearest8 {
             }
         }
         sort_cells(order);
-        let exact = settings.refine == Refine::Exact;
-        // The exact search's lanes may each be in a cell of their own: cells next in order
-        // whose lanes no cell of the pending call has, and of its form, join that call.
-        let mut call = Call::default();
         for i in 0..scratch.packet_cells.len() {
             let (_, cell, k) = scratch.packet_cells[i];
             let (a, b) = scratch.packet_segs[k as usize];
-            let mut want = live & bits(le(a, b)) & bits(le(a, self.enter));
+            let want = live & bits(le(a, b)) & bits(le(a, self.enter));
             if want == 0 {
                 continue;
             }
-            if call.want != 0 {
-                // A lane of `want` is in no cell of the call, so its hit so far (and `want`)
-                // is the same whether the call runs before this cell or with it.
-                if call.joins && want & call.want == 0 && same_form(cells, call.cell[0], cell) {
-                    call.add(cell, (a, b), want);
-                    continue;
-                }
-                self.run_call(q, p, &call, single_at, scratch);
-                want &= bits(le(a, self.enter));
-                if want == 0 {
-                    call.want = 0;
-                    continue;
-                }
-            }
-            call = Call::new(cell, (a, b), want, exact && lane_form(cells, cell));
-        }
-        if call.want != 0 {
-            self.run_call(q, p, &call, single_at, scratch);
-        }
-    }
-
-    /// Samples the cells of `call` for its lanes and keeps each lane's first hit by the rule.
-    #[inline(always)]
-    fn run_call(&mut self, q: Query, p: &RayPacket, call: &Call, single_at: u32, s: &mut Scratch) {
-        let (cells, settings) = (q.cells, q.settings);
-        let (want, a, b) = (call.want, call.a, call.b);
-        crate::count!(s.counters.cells += want.count_ones());
-        crate::count!(s.counters.samples += want.count_ones() * settings.samples);
-        let h = if !call.many {
-            let cell = call.cell[0];
-            if want.count_ones() <= single_at {
+            crate::count!(scratch.counters.cells += want.count_ones());
+            crate::count!(scratch.counters.samples += want.count_ones() * settings.samples);
+            let h = if want.count_ones() <= single_at {
                 scalar_lanes(cells, cell, p, a, b, want, settings)
             } else {
-                first_hit_x8(cells, cell, p, a, b, want, settings, &mut s.corners)
+                first_hit_x8(cells, cell, p, a, b, want, settings, &mut scratch.corners)
+            };
+            if h.hit == 0 {
+                continue;
             }
-        } else if want.count_ones() <= single_at {
-            let mut h = PacketHits::none();
-            for l in (0..LANES).filter(|l| want & (1 << l) != 0) {
-                let one = scalar_lanes(cells, call.cell[l], p, a, b, 1 << l, settings);
-                h.set(l, one.lane(l));
+            let ta = F8::from(h.t);
+            // The rule: the cell entered first, then the lower index.
+            let better = lt(a, self.enter) | (eq(a, self.enter) & bits_above(self.cell, cell));
+            let take = bits(better) & h.hit;
+            if take == 0 {
+                continue;
             }
-            h
-        } else {
-            exact_cells_x8(cells, &call.cell, p, (a, b), want, settings.any_hit)
-        };
-        if h.hit == 0 {
-            return;
-        }
-        // The rule: the cell entered first, then the lower index.
-        let cell = F8::from(call.cell.map(f32::from_bits));
-        let better = lt(a, self.enter) | (eq(a, self.enter) & above(self.cell, cell));
-        let take = bits(better) & h.hit;
-        if take == 0 {
-            return;
-        }
-        let m = mask(take);
-        self.t = select(m, F8::from(h.t), self.t);
-        self.enter = select(m, a, self.enter);
-        self.cell = select(m, cell, self.cell);
-        self.entered = (self.entered & !take) | (h.entered & take);
-        self.graded = (self.graded & !take) | (h.graded & take);
-        for (g, &hg) in self.grad.iter_mut().zip(&h.grad) {
-            *g = select(m, hg, *g);
-        }
-    }
-}
-
-/// One call of a packet's cell sampling: the lanes of `want`, lane `l` in cell `cell[l]` over
-/// `[a, b]`; more than one cell only for the exact search (`many`).
-#[derive(Default)]
-struct Call {
-    cell: [u32; LANES],
-    a: F8,
-    b: F8,
-    want: u32,
-    /// Whether cells of its form may join (the exact search over a cell with a program).
-    joins: bool,
-    many: bool,
-}
-
-impl Call {
-    #[inline(always)]
-    fn new(cell: u32, (a, b): (F8, F8), want: u32, joins: bool) -> Call {
-        Call {
-            cell: [cell; LANES],
-            a,
-            b,
-            want,
-            joins,
-            many: false,
-        }
-    }
-
-    #[inline(always)]
-    fn add(&mut self, cell: u32, (a, b): (F8, F8), want: u32) {
-        let m = mask(want);
-        for (l, c) in self.cell.iter_mut().enumerate() {
-            if want & (1 << l) != 0 {
-                *c = cell;
+            let m = mask(take);
+            self.t = select(m, ta, self.t);
+            self.enter = select(m, a, self.enter);
+            self.cell = select(m, F8::from(f32::from_bits(cell)), self.cell);
+            self.entered = (self.entered & !take) | (h.entered & take);
+            self.graded = (self.graded & !take) | (h.graded & take);
+            for (g, &hg) in self.grad.iter_mut().zip(&h.grad) {
+                *g = select(m, hg, *g);
             }
         }
-        self.a = select(m, a, self.a);
-        self.b = select(m, b, self.b);
-        self.want |= want;
-        self.many = true;
     }
-}
-
-/// Per lane, whether the cell index in `v` is above the one in `x` (both as float bits).
-#[inline(always)]
-fn above(v: F8, x: F8) -> F8 {
-    let (v, x): (wide::i32x8, wide::i32x8) = (bytemuck::cast(v), bytemuck::cast(x));
-    bytemuck::cast(v.simd_gt(x))
 }
 
 impl Default for Nearest8 {

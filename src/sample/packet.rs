@@ -15,7 +15,7 @@ use crate::csg::{Op, Short};
 use crate::simd::{F8, LANES, arr, bits, eq, gather_corners, ge, le, lt, mask, select, splat};
 
 use super::corners::{CACHED, Corners8, load_voxels, locate8};
-use super::exact::lanes::{LaneCells, exact_x8};
+use super::exact::lanes::exact_x8;
 use super::lanes::{interpolate8, slot_gradient8};
 
 use super::{
@@ -169,10 +169,10 @@ pub fn first_hit_x8(
         // Working arrays sized to the cell's slots, so that no call clears more than it uses.
         let (c, r, any) = (cells, rays, s.any_hit);
         return match slots.len() {
-            1 => exact_x8(&LaneCells::<1>::one(c, cell), r, (a, b), want, any),
-            2 => exact_x8(&LaneCells::<2>::one(c, cell), r, (a, b), want, any),
-            3 | 4 => exact_x8(&LaneCells::<4>::one(c, cell), r, (a, b), want, any),
-            _ => exact_x8(&LaneCells::<SLOTS>::one(c, cell), r, (a, b), want, any),
+            1 => exact_x8(&CellLanes::<1>::new(c, cell), r, (a, b), want, any),
+            2 => exact_x8(&CellLanes::<2>::new(c, cell), r, (a, b), want, any),
+            3 | 4 => exact_x8(&CellLanes::<4>::new(c, cell), r, (a, b), want, any),
+            _ => exact_x8(&CellLanes::<SLOTS>::new(c, cell), r, (a, b), want, any),
         };
     }
     // The adaptive search branches per lane (its step lengths), which lanes cannot share: its
@@ -184,34 +184,6 @@ pub fn first_hit_x8(
     let mut h = with_form!(prog, slots.len(), |e| smp.first_hit(e, a, b, want, s));
     h.cell = [cell; LANES];
     h
-}
-
-/// Whether the exact search can take cell `cell` on lanes of other cells ([`exact_cells_x8`]):
-/// it has a program and at most [`SLOTS`] slots.
-#[inline]
-pub fn lane_form(cells: &CellGrid, cell: u32) -> bool {
-    !cells.program(cell).is_empty() && cells.cell_slots(cell).len() <= SLOTS
-}
-
-/// The exact search for the lanes of `want`, lane `l` in cell `cell[l]` over its segment
-/// `[a, b]`: cells of one form ([`crate::sample::exact::lanes::same_form`]) for which
-/// [`lane_form`] holds (lanes not wanted name any of them). Each lane's answer is the one
-/// [`first_hit_x8`] gives it in its own cell, bit for bit.
-pub fn exact_cells_x8(
-    cells: &CellGrid,
-    cell: &[u32; LANES],
-    rays: &RayPacket,
-    (a, b): (F8, F8),
-    want: u32,
-    any: bool,
-) -> PacketHits {
-    let (c, r, cell) = (cells, rays, *cell);
-    match cells.cell_slots(cell[0]).len() {
-        1 => exact_x8(&LaneCells::<1>::new(c, cell), r, (a, b), want, any),
-        2 => exact_x8(&LaneCells::<2>::new(c, cell), r, (a, b), want, any),
-        3 | 4 => exact_x8(&LaneCells::<4>::new(c, cell), r, (a, b), want, any),
-        _ => exact_x8(&LaneCells::<SLOTS>::new(c, cell), r, (a, b), want, any),
-    }
 }
 
 /// The lanes of `want` one by one with the scalar sampler: the fallback for cells with many
@@ -313,7 +285,7 @@ struct Sampler8<'a> {
 }
 
 /// The lane twin of [`super::Skip`], in its operation order.
-pub(crate) struct Skip8 {
+pub(super) struct Skip8 {
     slack: F8,
     inv: F8,
 }
@@ -328,27 +300,21 @@ impl Skip8 {
         step: F8,
         hi: f32,
     ) -> Skip8 {
-        Skip8::lanes(bound.to_array().map(splat), rays, a, b, step, splat(hi))
-    }
-
-    /// [`Skip8::new`] with each lane's own gradient bound and largest grid coordinate.
-    #[inline]
-    pub(crate) fn lanes(bound: [F8; 3], rays: &RayPacket, a: F8, b: F8, step: F8, hi: F8) -> Skip8 {
         let (o, d) = (rays.origin.map(|x| x.abs()), rays.dir.map(|x| x.abs()));
-        let rate = bound[0] * d[0] + bound[1] * d[1] + bound[2] * d[2];
+        let rate = splat(bound.x) * d[0] + splat(bound.y) * d[1] + splat(bound.z) * d[2];
         let reach = splat(1.0)
             + o[0].max(o[1]).max(o[2])
             + d[0].max(d[1]).max(d[2]) * a.abs().max(b.abs())
-            + hi;
+            + splat(hi);
         Skip8 {
-            slack: (bound[0] + bound[1] + bound[2]) * reach * splat(SKIP_SLACK),
+            slack: splat(bound.x + bound.y + bound.z) * reach * splat(SKIP_SLACK),
             inv: splat(1.0) / (rate * step.abs() * splat(1.0 + 4.0 * SKIP_SLACK)),
         }
     }
 
     /// The twin of [`super::Skip::reach`].
     #[inline]
-    pub(crate) fn reach(&self, v: F8) -> F8 {
+    pub(super) fn reach(&self, v: F8) -> F8 {
         let q = (v - v * splat(SKIP_SLACK) - self.slack) * self.inv;
         select(lt(splat(0.0), q), q, splat(0.0))
     }

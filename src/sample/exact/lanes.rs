@@ -9,129 +9,12 @@
 //! control flow is the scalar one's, so the results agree to the bit.
 
 use super::{ROOT_STEPS, ROOT_TOL, cubic_along, horner};
-use crate::cells::CellGrid;
 use crate::csg::Op;
 use crate::csg::lanes::run8;
 use crate::ray::{PacketHits, RayPacket};
-use crate::sample::corners::locate8;
 use crate::sample::lanes::interpolate8;
-use crate::sample::packet::Skip8;
+use crate::sample::packet::{CellLanes, Skip8};
 use crate::simd::{F8, LANES, arr, bits, eq, gather_corners, ge, le, lt, mask, select, splat};
-
-/// The cells of a packet's lanes for the exact search: lane `l` searches cell `cell[l]`. All
-/// the cells have the same program over slots of the same fields ([`same_form`]), so the lanes
-/// run one program, each on its own cell's blocks, box, open voxels and gradient bound: one
-/// call serves lanes that a leaf's cells split between them. One cell for every lane
-/// ([`LaneCells::one`]) is the other use.
-pub struct LaneCells<'a, const N: usize> {
-    pub cells: &'a CellGrid,
-    pub cell: [u32; LANES],
-    pub prog: &'a [Op],
-    /// Per slot, its field's slab, and each lane's block offset in it.
-    slabs: [&'a [f32]; N],
-    offset: [[u32; LANES]; N],
-    n: usize,
-    lo: [F8; 3],
-    ext: [F8; 3],
-    last: [F8; 3],
-    bound: [F8; 3],
-    hi: F8,
-}
-
-/// Whether cells `a` and `b` have the same program over slots of the same fields, so that
-/// one [`LaneCells`] can hold both.
-#[inline]
-pub fn same_form(cells: &CellGrid, a: u32, b: u32) -> bool {
-    let (sa, sb) = (cells.cell_slots(a), cells.cell_slots(b));
-    cells.program(a) == cells.program(b)
-        && sa.len() == sb.len()
-        && sa.iter().zip(sb).all(|(x, y)| x.field == y.field)
-}
-
-impl<'a, const N: usize> LaneCells<'a, N> {
-    /// Cell `cell[l]` for lane `l`; the cells are of one form ([`same_form`]), with a program
-    /// and at most `N` slots.
-    #[inline(always)]
-    pub fn new(cells: &'a CellGrid, cell: [u32; LANES]) -> Self {
-        let first = cells.cell_slots(cell[0]);
-        debug_assert!(first.len() <= N);
-        debug_assert!(cell.iter().all(|&c| same_form(cells, cell[0], c)));
-        let mut slabs: [&[f32]; N] = [&[]; N];
-        let mut offset = [[0; LANES]; N];
-        for (k, slot) in first.iter().enumerate() {
-            slabs[k] = &cells.slabs[slot.field as usize];
-            for (o, &c) in offset[k].iter_mut().zip(&cell) {
-                *o = cells.cell_slots(c)[k].offset;
-            }
-        }
-        let (mut lo, mut ext, mut last, mut bound) = (
-            [[0.0; LANES]; 3],
-            [[0.0; LANES]; 3],
-            [[0.0; LANES]; 3],
-            [[0.0; LANES]; 3],
-        );
-        let mut hi = [0.0; LANES];
-        for (l, &c) in cell.iter().enumerate() {
-            let c = c as usize;
-            let (cl, ch, g) = (cells.lo[c], cells.hi[c], cells.gradient_bound[c]);
-            let e = ch - cl;
-            let m = e - glam::Vec3::ONE;
-            for a in 0..3 {
-                (lo[a][l], ext[a][l], last[a][l], bound[a][l]) = (cl[a], e[a], m[a], g[a]);
-            }
-            hi[l] = ch.max_element();
-        }
-        LaneCells {
-            cells,
-            cell,
-            prog: cells.program(cell[0]),
-            slabs,
-            offset,
-            n: first.len(),
-            lo: lo.map(F8::from),
-            ext: ext.map(F8::from),
-            last: last.map(F8::from),
-            bound: bound.map(F8::from),
-            hi: F8::from(hi),
-        }
-    }
-
-    /// Cell `cell` for every lane (it has a program and at most `N` slots).
-    #[inline(always)]
-    pub fn one(cells: &'a CellGrid, cell: u32) -> Self {
-        let c = cell as usize;
-        let slots = cells.cell_slots(cell);
-        debug_assert!(slots.len() <= N);
-        let mut slabs: [&[f32]; N] = [&[]; N];
-        let mut offset = [[0; LANES]; N];
-        for (k, slot) in slots.iter().enumerate() {
-            slabs[k] = &cells.slabs[slot.field as usize];
-            offset[k] = [slot.offset; LANES];
-        }
-        let ext = cells.hi[c] - cells.lo[c];
-        let splat3 = |v: glam::Vec3| v.to_array().map(splat);
-        LaneCells {
-            cells,
-            cell: [cell; LANES],
-            prog: cells.program(cell),
-            slabs,
-            offset,
-            n: slots.len(),
-            lo: splat3(cells.lo[c]),
-            ext: splat3(ext),
-            last: splat3(ext - glam::Vec3::ONE),
-            bound: splat3(cells.gradient_bound[c]),
-            hi: splat(cells.hi[c].max_element()),
-        }
-    }
-
-    /// The corners of slot `k` per lane at block index `idx[l]` of lane `l`'s block.
-    #[inline(always)]
-    fn corners(&self, k: usize, idx: &[u32; LANES]) -> [F8; 8] {
-        let at: [u32; LANES] = std::array::from_fn(|l| self.offset[k][l] + idx[l]);
-        gather_corners(self.slabs[k], &at, self.cells.side)
-    }
-}
 
 /// A cubic on lanes, the twin of [`super::Cubic`].
 #[derive(Clone, Copy)]
@@ -234,40 +117,48 @@ fn changes(f: &[F8; 4], j: usize) -> F8 {
 /// `want` over their segments `[a, b]` (with `any`, see `SampleSettings::any_hit`). No
 /// gradient is handed over.
 pub fn exact_x8<const N: usize>(
-    c: &LaneCells<N>,
+    c: &CellLanes<N>,
     rays: &RayPacket,
     (a, b): (F8, F8),
     want: u32,
     any: bool,
 ) -> PacketHits {
-    let (cells, prog, n) = (c.cells, c.prog, c.n);
+    let (cells, cell, prog) = (c.cells, c.cell, c.prog);
+    let blocks = c.blocks();
+    let (n, side) = (blocks.len(), c.side);
     let zero = splat(0.0);
     let one = splat(1.0);
     // Lanes not wanted get the segment [0, 0], so that all their points are finite.
     let wm = mask(want);
     let (t0, t1) = (select(wm, a, zero), select(wm, b, zero));
-    let (lo, last) = (c.lo, c.last);
-    let side_f = splat(cells.side as f32);
+    let (lo, last, side_f) = (c.lo, c.last, c.side_f);
 
     // The segment's start, as `CellSampler::value` takes it.
-    let (base0, f0) = locate8(rays, t0, &c.lo, &c.ext, &c.last, side_f);
+    let (base0, f0) = c.locate(rays, t0);
     let idx0: [u32; LANES] = bytemuck::cast(base0.fast_trunc_int());
     let mut vals = [zero; N];
-    for (k, v) in vals[..n].iter_mut().enumerate() {
-        *v = interpolate8(&c.corners(k, &idx0), f0);
+    for (v, bl) in vals.iter_mut().zip(blocks) {
+        *v = interpolate8(&gather_corners(bl, &idx0, side), f0);
     }
     let value = run8(prog, &vals[..n]);
     let entered = bits(le(value, zero)) & want;
     let mut out = PacketHits {
         t: arr(t0),
         hit: entered,
-        cell: c.cell,
+        cell: [cell; LANES],
         entered,
         graded: 0,
         grad: [zero; 3],
     };
     // The cell's gradient bound proves each lane outside for a while: its walk starts there.
-    let skip = Skip8::lanes(c.bound, rays, t0, t1, one, c.hi);
+    let skip = Skip8::new(
+        cells.gradient_bound[cell as usize],
+        rays,
+        t0,
+        t1,
+        one,
+        cells.hi[cell as usize].max_element(),
+    );
     let reach = skip.reach(value);
     let t0 = t0 + reach;
     let past = bits(ge(t0, t1) & lt(zero, reach));
@@ -297,7 +188,7 @@ pub fn exact_x8<const N: usize>(
     let mut ta = t0;
     let mut t_hit = t0;
     let cell_f = splat(cells.grid.cell as f32);
-    let words: [usize; LANES] = c.cell.map(|x| x as usize * cells.open_words);
+    let open_bits = cells.open_bits(cell);
     let mut cubics = [Cubic8([zero; 4]); N];
     let lone = match prog {
         [Op(s)] => Some(*s as usize),
@@ -315,16 +206,15 @@ pub fn exact_x8<const N: usize>(
         let bit: [u32; LANES] = bytemuck::cast(bit.fast_trunc_int());
         let mut open = 0u32;
         for (l, &v) in bit.iter().enumerate() {
-            let word = cells.open[words[l] + v as usize / 64];
-            open |= (((word >> (v % 64)) & 1) as u32) << l;
+            open |= (((open_bits[v as usize / 64] >> (v % 64)) & 1) as u32) << l;
         }
         open &= walking;
         if open != 0 {
             let base = vox[0] + side_f * (vox[1] + side_f * vox[2]);
             let idx: [u32; LANES] = bytemuck::cast(base.fast_trunc_int());
             let p: [F8; 3] = std::array::from_fn(|k| o[k] + d[k] * ta - vox[k]);
-            for (k, cubic) in cubics[..n].iter_mut().enumerate() {
-                *cubic = Cubic8::along(&c.corners(k, &idx), p, d);
+            for (cubic, bl) in cubics.iter_mut().zip(blocks) {
+                *cubic = Cubic8::along(&gather_corners(bl, &idx, side), p, d);
             }
             let len = tb - ta;
             let (found, s) = first_root_inside::<N>(prog, lone, &cubics[..n], len, open, any);
