@@ -424,3 +424,38 @@ fn pynrrds_test_files_read_as_pynrrd_reads_them() {
         assert!(err.contains(file) && err.contains(word), "{file}: {err}");
     }
 }
+
+/// `info` shows a rotated grid's axes (spacing alone hides the rotation) and prints no axes
+/// line for a grid along the world's axes.
+#[test]
+fn info_shows_a_rotated_grids_axes() {
+    let d = tmp("nrrd-info-axes");
+    let samples: Vec<u8> = (0..4 * 4 * 4).map(|i: u32| (i * 7 % 251) as u8).collect();
+    for (name, directions, axes) in [
+        (
+            "rotated.nrrd",
+            "(0.6,0.8,0) (-1.6,1.2,0) (0,0,0.5)",
+            Some(
+                "axes         i (0.6, 0.8, 0), j (-1.6, 1.2, 0), k (0, 0, 0.5) (world step per node)",
+            ),
+        ),
+        ("aligned.nrrd", "(1,0,0) (0,2,0) (0,0,0.5)", None),
+    ] {
+        let mut bytes = format!(
+            "NRRD0004\ntype: uchar\ndimension: 3\nsizes: 4 4 4\nspace: right-anterior-superior\nspace directions: {directions}\nspace origin: (1,2,3)\nencoding: raw\n\n"
+        )
+        .into_bytes();
+        bytes.extend(&samples);
+        std::fs::write(d.join(name), bytes).unwrap();
+        let scene = one_field_scene(&d, "file", name);
+        let o = isocast(&["info", &scene, "--iso", "100"], &d);
+        let out = String::from_utf8_lossy(&o.stdout);
+        assert!(
+            o.status.success(),
+            "{name}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let line = out.lines().find(|l| l.starts_with("axes"));
+        assert_eq!(line, axes, "{name}: {out}");
+    }
+}

@@ -577,6 +577,20 @@ fn info(a: SceneArgs) -> Result<()> {
         g.frame.spacing.to_array(),
         g.cell
     );
+    if !g.frame.is_axis_aligned() {
+        // Spacing alone hides a rotated or sheared grid: each index axis's world step.
+        let m = g.frame.matrix();
+        let step = |a: usize| {
+            let c = m.col(a);
+            format!("({}, {}, {})", c.x, c.y, c.z)
+        };
+        println!(
+            "axes         i {}, j {}, k {} (world step per node)",
+            step(0),
+            step(1),
+            step(2)
+        );
+    }
     for f in &scene.fields {
         let kind = match &f.source {
             isocast::field::Source::Primitive(p) => p.kind().to_string(),
