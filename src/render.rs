@@ -581,7 +581,7 @@ fn depth_shade(depth: &[f32], rgb: &mut [[u8; 3]], background: Vec3) {
 
 /// The pool of `threads` workers, started once per thread count and kept for the process:
 /// starting threads for every frame put their start-up into short frames' times.
-fn thread_pool(threads: usize) -> Result<Arc<rayon::ThreadPool>> {
+pub fn thread_pool(threads: usize) -> Result<Arc<rayon::ThreadPool>> {
     static POOLS: Mutex<Vec<(usize, Arc<rayon::ThreadPool>)>> = Mutex::new(Vec::new());
     let mut pools = POOLS.lock().unwrap_or_else(|e| e.into_inner());
     if let Some((_, p)) = pools.iter().find(|(n, _)| *n == threads) {

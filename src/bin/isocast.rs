@@ -648,16 +648,22 @@ fn info(a: SceneArgs) -> Result<()> {
     Ok(())
 }
 
+/// Loads, builds and renders on the `--threads` workers, so that no stage uses more cores than
+/// asked for.
 fn render(a: RenderArgs) -> Result<()> {
-    let (scene, load_ms) = load(&a.scene)?;
-    let (accel, traversal) = traverse::resolve(a.scene.accel.as_deref(), &a.traversal)?;
-    let (refine, normals, shade) = (a.refine, a.normal_method, a.shade);
-    check_size(a.width, a.height)?;
     let threads = a.threads.unwrap_or_else(|| {
         std::thread::available_parallelism()
             .map(|n| n.get())
             .unwrap_or(1)
     });
+    isocast::render::thread_pool(threads)?.install(|| render_with(a, threads))
+}
+
+fn render_with(a: RenderArgs, threads: usize) -> Result<()> {
+    let (scene, load_ms) = load(&a.scene)?;
+    let (accel, traversal) = traverse::resolve(a.scene.accel.as_deref(), &a.traversal)?;
+    let (refine, normals, shade) = (a.refine, a.normal_method, a.shade);
+    check_size(a.width, a.height)?;
     if a.background.min_element() < 0.0 || a.background.max_element() > 1.0 {
         return Err(Error::Usage(
             "--background components must be from 0 to 1".into(),
