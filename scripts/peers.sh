@@ -13,7 +13,8 @@
 # the table gives each one's median over the rounds, in ms per frame and Mrays/s (one primary
 # ray per pixel), and its ratio to isocast's first structure. What each time covers:
 # - isocast: `bench`'s render_ms, tracing and shading of the frame (median of 5 after a
-#   warm-up), for each structure named by --accel (default kd) with the packet traversal.
+#   warm-up), for each structure named by --accel (default kd-sah, the default structure)
+#   with the packet traversal.
 # - Embree: the viewer's --benchmark average frame time after 2 skipped frames (its own
 #   shading, BVH built before).
 # - vdb_render: the time it prints for "ray-tracing", which includes making its intersector
@@ -22,7 +23,7 @@
 # Data: ISOCAST_DATA (default ../shared/data, as for isocast). Exit status 2 on bad usage or
 # when a peer or file is missing.
 set -euo pipefail
-size=1024 threads=2 rounds=3 accel=kd out=""
+size=1024 threads=2 rounds=3 accel=kd-sah out=""
 while [ $# -gt 0 ]; do
   case $1 in
     --size) size=$2; shift 2 ;;

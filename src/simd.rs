@@ -103,6 +103,21 @@ pub fn broadcast_lane(v: F8, l: usize) -> F8 {
     }
 }
 
+/// Per lane, bit `index[l]` of `word` (each index below 64), as a lane mask: the open-voxel
+/// test of a cell whose voxel bits fit one word, in registers rather than a load a lane.
+#[inline(always)]
+pub fn word_bits(word: u64, index: [u32; LANES]) -> u32 {
+    use wide::u32x8;
+    let i = u32x8::from(index);
+    // Both halves shifted by the index's low five bits; the sixth bit picks the half.
+    let low5 = i & u32x8::splat(31);
+    let lo: u32x8 = u32x8::splat(word as u32) >> low5;
+    let hi: u32x8 = u32x8::splat((word >> 32) as u32) >> low5;
+    let high: u32x8 = u32x8::splat(0) - ((i >> 5u32) & u32x8::splat(1));
+    let bit: u32x8 = ((lo & !high) | (hi & high)) << 31u32;
+    bit.to_bitmask()
+}
+
 /// Lane `l` of the result is lane `(l - r) mod 8` of `v` (`r < LANES`).
 #[inline(always)]
 pub fn rotate_lanes(v: F8, r: usize) -> F8 {

@@ -30,7 +30,7 @@ use isocast::sample::packet::first_hit_x8;
 use isocast::sample::{CellSampler, Refine, SampleSettings};
 use isocast::scene::{BUILTIN, CameraSpec, Scene};
 use isocast::shade::{NormalMethod, gradient_normals8, smooth_normals8};
-use isocast::simd::{F8, LANES, arr, flush_subnormal, gather_corners, inverse};
+use isocast::simd::{F8, LANES, arr, flush_subnormal, gather_corners, inverse, word_bits};
 use isocast::traverse;
 use isocast::trilinear::{corners, gradient, interpolate};
 use support::*;
@@ -389,6 +389,31 @@ fn inverse_scalar(x: f32) -> f32 {
         f32::INFINITY.copysign(x)
     } else {
         1.0 / x
+    }
+}
+
+/// `word_bits` gives, lane by lane, the bit a shift of the word gives (the exact search's
+/// open-voxel test for cells whose bits fit one word), for every index on every lane.
+#[test]
+fn word_bits_match_shifts() {
+    let mut rng = Rng::new(0xb17);
+    let words = [
+        0u64,
+        u64::MAX,
+        1,
+        1 << 63,
+        1 << 31,
+        1 << 32,
+        0x5555_5555_5555_5555,
+    ];
+    for k in 0..4000 {
+        let word = words.get(k).copied().unwrap_or_else(|| rng.u64());
+        let index: [u32; LANES] = std::array::from_fn(|l| match k % 3 {
+            0 => ((k * LANES + l) % 64) as u32,
+            _ => rng.below(64) as u32,
+        });
+        let want = (0..LANES).fold(0, |m, l| m | (((word >> index[l]) & 1) as u32) << l);
+        assert_eq!(word_bits(word, index), want, "{word:#x} at {index:?}");
     }
 }
 

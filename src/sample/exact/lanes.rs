@@ -14,7 +14,9 @@ use crate::csg::lanes::run8;
 use crate::ray::{PacketHits, RayPacket};
 use crate::sample::lanes::interpolate8;
 use crate::sample::packet::{CellLanes, Skip8};
-use crate::simd::{F8, LANES, arr, bits, eq, gather_corners, ge, le, lt, mask, select, splat};
+use crate::simd::{
+    F8, LANES, arr, bits, eq, gather_corners, ge, le, lt, mask, select, splat, word_bits,
+};
 
 /// A cubic on lanes, the twin of [`super::Cubic`].
 #[derive(Clone, Copy)]
@@ -205,8 +207,12 @@ pub fn exact_x8<const N: usize>(
         let bit = vox[0] + cell_f * (vox[1] + cell_f * vox[2]);
         let bit: [u32; LANES] = bytemuck::cast(bit.fast_trunc_int());
         let mut open = 0u32;
-        for (l, &v) in bit.iter().enumerate() {
-            open |= (((open_bits[v as usize / 64] >> (v % 64)) & 1) as u32) << l;
+        if let [word] = open_bits {
+            open = word_bits(*word, bit);
+        } else {
+            for (l, &v) in bit.iter().enumerate() {
+                open |= (((open_bits[v as usize / 64] >> (v % 64)) & 1) as u32) << l;
+            }
         }
         open &= walking;
         if open != 0 {
