@@ -145,9 +145,10 @@ pub fn rotate_lanes(v: F8, r: usize) -> F8 {
 
 /// `x` with subnormal lanes made zero of their sign. A ray's direction goes through this
 /// where it is made ([`crate::ray::GridRay::new`], [`crate::ray::RayPacket::from_lanes`]): a
-/// subnormal component moves the ray by less than 2^-126 a unit of `t`, yet its inverse is
-/// infinite, and `0 · ∞` at a face through the origin is NaN, which the box clips resolve
-/// differently. As zero it takes the zero component's path, which every clip shares.
+/// subnormal component moves the ray by less than 2^-126 a unit of `t`, yet below about
+/// 2.9e-39 its inverse is infinite, and `0 · ∞` at a face through the origin is NaN, which the
+/// box clips resolve differently. As zero it takes the zero component's path, which every clip
+/// shares; all subnormals go, so that no bound between them needs to be right.
 #[inline(always)]
 pub fn flush_subnormal(x: F8) -> F8 {
     select(lt(x.abs(), splat(f32::MIN_POSITIVE)), x & splat(-0.0), x)

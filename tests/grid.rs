@@ -295,7 +295,7 @@ fn far_grazing_rays_agree_with_linear() {
     assert!(hits > 200, "the rays hit: {hits}");
 }
 
-/// A subnormal direction component has an infinite inverse, and where the origin lies on a
+/// A small subnormal direction component has an infinite inverse, and where the origin lies on a
 /// face of the cells' box, `0 · ∞` is NaN: `clip_box` (so `linear`) passes over it and keeps
 /// the cells, so the grid's DDA must too when handed such a ray as it is (it clipped its range
 /// to the box by `clip_range`, whose min of NaN emptied it). Packets make such components

@@ -279,7 +279,7 @@ fn ties_at_cell_corners_and_faces_go_by_the_rule() {
     assert!(ties > 1000, "the rays hit: {ties}");
 }
 
-/// A subnormal direction component has an infinite inverse, and with the origin on a cell's
+/// A small subnormal direction component has an infinite inverse, and with the origin on a cell's
 /// face `0 · ∞` is NaN, which `clip_box` (so `linear`) passed over and the trees' clips and the
 /// 8-lane clip took as an empty range. Rays and packets are now made with such components
 /// zero, so every structure and mode sees a ray lying in the face and agrees with `linear` to
