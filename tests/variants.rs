@@ -191,6 +191,37 @@ fn maps_not_kept_change_nothing_but_the_maps() {
     }
 }
 
+/// Every structure with every traversal gives packet `p` (of `rays`) the hits `linear` gives
+/// it traced one ray at a time: `t`, cell and entry flag, to the bit. Returns how many lanes hit.
+fn packet_agrees(
+    label: &str,
+    isos: &[(&str, Isosurface)],
+    p: &isocast::ray::RayPacket,
+    settings: &isocast::sample::SampleSettings,
+    rays: &[isocast::ray::GridRay],
+) -> usize {
+    let mut scratch = isocast::accel::Scratch::default();
+    let linear = &isos.iter().find(|(n, _)| *n == "linear").unwrap().1;
+    let single = isocast::traverse::find("single").unwrap().trace;
+    let want = single(&*linear.accel, linear.query(settings), p, &mut scratch).hits();
+    let bits = |h: Option<isocast::ray::Hit>| h.map(|h| (h.t.to_bits(), h.cell, h.entered_inside));
+    for (accel, iso) in isos {
+        for t in TRAVERSALS {
+            let got = (t.trace)(&*iso.accel, iso.query(settings), p, &mut scratch).hits();
+            for (l, (g, w)) in got.iter().zip(&want).enumerate() {
+                assert_eq!(
+                    bits(*g),
+                    bits(*w),
+                    "{label} lane {l} {accel} {}: {:?}",
+                    t.name,
+                    rays[l]
+                );
+            }
+        }
+    }
+    want.iter().flatten().count()
+}
+
 /// Rays aimed exactly at cell corners and edge midpoints (where up to eight cells meet and a
 /// ray enters several at one `t`), and rays lying in cell faces: every structure and mode picks
 /// the cell the rule picks, so `t`, cell and entry flag equal `linear`'s, traced one at a time,
@@ -198,7 +229,6 @@ fn maps_not_kept_change_nothing_but_the_maps() {
 #[test]
 fn ties_at_cell_corners_and_faces_go_by_the_rule() {
     use glam::Vec3;
-    use isocast::accel::Scratch;
     use isocast::ray::{GridRay, RayPacket, clip_box};
     use isocast::sample::{Refine, SampleSettings};
     use isocast::simd::LANES;
@@ -250,29 +280,8 @@ fn ties_at_cell_corners_and_faces_go_by_the_rule() {
                     [4, 10][k % 2],
                     [Refine::Bisect, Refine::Exact, Refine::None][k % 3],
                 );
-                let mut scratch = Scratch::default();
-                let linear = &isos.iter().find(|(n, _)| *n == "linear").unwrap().1;
-                let single = isocast::traverse::find("single").unwrap().trace;
-                let want = single(&*linear.accel, linear.query(&settings), &p, &mut scratch).hits();
-                for (accel, iso) in &isos {
-                    for t in TRAVERSALS {
-                        let q = iso.query(&settings);
-                        let got = (t.trace)(&*iso.accel, q, &p, &mut scratch).hits();
-                        for l in 0..LANES {
-                            let bits = |h: Option<isocast::ray::Hit>| {
-                                h.map(|h| (h.t.to_bits(), h.cell, h.entered_inside))
-                            };
-                            assert_eq!(
-                                bits(got[l]),
-                                bits(want[l]),
-                                "{name} leaf {leaf} ray {k} lane {l} {accel} {}: {:?}",
-                                t.name,
-                                rays[l]
-                            );
-                        }
-                    }
-                }
-                ties += want.iter().flatten().count();
+                let label = format!("{name} leaf {leaf} ray {k}");
+                ties += packet_agrees(&label, &isos, &p, &settings, &rays);
             }
         }
     }
@@ -287,7 +296,6 @@ fn ties_at_cell_corners_and_faces_go_by_the_rule() {
 #[test]
 fn subnormal_direction_components_are_zero_for_every_structure() {
     use glam::Vec3;
-    use isocast::accel::Scratch;
     use isocast::ray::{GridRay, RayPacket, clip_box};
     use isocast::sample::{Refine, SampleSettings};
     use isocast::simd::{LANES, arr};
@@ -301,10 +309,10 @@ fn subnormal_direction_components_are_zero_for_every_structure() {
             let cells = &isos[0].1.cells;
             let max = cells.grid.grid_max().as_vec3();
             let cell = cells.grid.cell as f32;
-            let linear = &isos.iter().find(|(n, _)| *n == "linear").unwrap().1;
             for k in 0..200 {
-                // An origin on a face plane of a stored cell, outside the solid's box on the
-                // other axes, and a direction whose component across that plane is subnormal.
+                // An origin on a face plane of a stored cell, 20 to 90 back from the cell's
+                // centre within that plane, and a direction whose component across it is
+                // subnormal.
                 let c = rng.below(cells.len());
                 let a = rng.below(3);
                 let face = cells.lo[c][a] + cell * rng.below(2) as f32;
@@ -338,28 +346,8 @@ fn subnormal_direction_components_are_zero_for_every_structure() {
                     );
                 }
                 let settings = SampleSettings::new(10, [Refine::Bisect, Refine::Exact][k % 2]);
-                let mut scratch = Scratch::default();
-                let single = isocast::traverse::find("single").unwrap().trace;
-                let want = single(&*linear.accel, linear.query(&settings), &p, &mut scratch).hits();
-                for (accel, iso) in &isos {
-                    for t in TRAVERSALS {
-                        let q = iso.query(&settings);
-                        let got = (t.trace)(&*iso.accel, q, &p, &mut scratch).hits();
-                        for l in 0..LANES {
-                            let bits = |h: Option<isocast::ray::Hit>| {
-                                h.map(|h| (h.t.to_bits(), h.cell, h.entered_inside))
-                            };
-                            assert_eq!(
-                                bits(got[l]),
-                                bits(want[l]),
-                                "{name} leaf {leaf} ray {k} lane {l} {accel} {}: {:?}",
-                                t.name,
-                                rays[l]
-                            );
-                        }
-                    }
-                }
-                hits += want.iter().flatten().count();
+                let label = format!("{name} leaf {leaf} ray {k}");
+                hits += packet_agrees(&label, &isos, &p, &settings, &rays);
             }
         }
     }
