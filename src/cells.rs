@@ -379,6 +379,19 @@ impl CellGrid {
         &self.slots[self.slot_start[c] as usize..self.slot_start[c + 1] as usize]
     }
 
+    /// Asks the cache for what sampling `cell` reads first (its gradient bound, open-voxel
+    /// bits and sample blocks), so that the loads of the cells of a leaf overlap rather than
+    /// each cell's waiting in turn when it is sampled.
+    #[inline]
+    pub fn prefetch(&self, cell: u32) {
+        let c = cell as usize;
+        crate::simd::prefetch(&self.gradient_bound[c..c + 1]);
+        crate::simd::prefetch(self.open_bits(cell));
+        for &slot in self.cell_slots(cell) {
+            crate::simd::prefetch(self.block(slot));
+        }
+    }
+
     /// The block of node samples of one slot.
     #[inline]
     pub fn block(&self, slot: Slot) -> &[f32] {

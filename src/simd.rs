@@ -103,6 +103,26 @@ pub fn broadcast_lane(v: F8, l: usize) -> F8 {
     }
 }
 
+/// Asks the cache for every 64-byte line of `data`, ahead of its use: a hint, with no effect on
+/// any value (and none at all where the target has no prefetch instruction).
+#[inline(always)]
+pub fn prefetch<T>(data: &[T]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+        let start = data.as_ptr() as usize;
+        let end = start + std::mem::size_of_val(data);
+        let mut line = start & !63;
+        while line < end {
+            // SAFETY: a prefetch only hints the cache; it reads nothing and cannot fault.
+            unsafe { _mm_prefetch::<_MM_HINT_T0>(line as *const i8) };
+            line += 64;
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = data;
+}
+
 /// Per lane, bit `index[l]` of `word` (each index below 64), as a lane mask: the open-voxel
 /// test of a cell whose voxel bits fit one word, in registers rather than a load a lane.
 #[inline(always)]
