@@ -72,6 +72,11 @@ pub struct CellGrid {
     /// One bit per cell of the grid: set for the unstored cells that are wholly inside.
     pub interior: Vec<u64>,
     pub map: FxHashMap<u64, u32>,
+    /// Whether the walks ask the cache for a leaf's cells ahead of sampling them
+    /// ([`CellGrid::prefetch`]): only where the cells outgrow a core's cache
+    /// ([`PREFETCH_BYTES`]); below that they stay cached from frame to frame and the requests
+    /// are only cost.
+    pub fetch_ahead: bool,
 }
 
 /// What the builder found for one cell before it is laid out.
@@ -82,6 +87,11 @@ struct Built {
     blocks: Vec<f32>,
     open: Vec<u64>,
 }
+
+/// Cells of more bytes than this (more than a core's second-level cache holds on the CPUs
+/// of today) are fetched ahead by the walks; measured on `dragon-vdb` (24 MB of cells) it
+/// pays, on the built-in scenes (under 1 MB) it costs.
+pub const PREFETCH_BYTES: usize = 4 << 20;
 
 /// Bytes a stored cell's record takes in the laid-out grid besides its samples and bits:
 /// `coord`, `lo`, `hi`, `gradient_bound`, `slot_start`, `prog_start` (as `memory_bytes` counts).
@@ -270,6 +280,7 @@ impl CellGrid {
             open: Vec::with_capacity(count * open_words),
             interior: vec![0; (n.x as usize * n.y as usize * n.z as usize).div_ceil(64)],
             map: FxHashMap::with_capacity_and_hasher(count, Default::default()),
+            fetch_ahead: false,
             grid,
         };
         cg.slot_start.push(0);
@@ -306,6 +317,7 @@ impl CellGrid {
             cg.slot_start.push(cg.slots.len() as u32);
             cg.prog_start.push(cg.ops.len() as u32);
         }
+        cg.fetch_ahead = cg.memory_bytes() > PREFETCH_BYTES;
         Ok(cg)
     }
 

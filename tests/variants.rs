@@ -353,3 +353,32 @@ fn subnormal_direction_components_are_zero_for_every_structure() {
     }
     assert!(hits > 500, "the rays hit: {hits}");
 }
+
+/// Asking the cache for a leaf's cells ahead of sampling them (done only for large cell
+/// sets) reads every cell's records and slots on the way: on or off, every structure and mode
+/// gives the same image, on scenes of one and of several fields a cell.
+#[test]
+fn fetching_cells_ahead_changes_nothing() {
+    for name in ["box-minus-sphere", "thin-sheet", "sphere-minus-cylinders"] {
+        let scene = builtin(name);
+        let cam = camera_for(&scene, None, 48, 40);
+        for (accel, mut iso) in every_accel(&scene, 4) {
+            assert!(
+                !iso.cells.fetch_ahead,
+                "{name}: a built-in scene's cells are small"
+            );
+            for t in TRAVERSALS {
+                let o = options(48, 40, t.name);
+                let off = render(&iso, &scene, &cam, &o);
+                iso.cells.fetch_ahead = true;
+                let on = render(&iso, &scene, &cam, &o);
+                iso.cells.fetch_ahead = false;
+                agree(
+                    &format!("{name} {accel} {} fetching ahead", t.name),
+                    &off,
+                    &on,
+                );
+            }
+        }
+    }
+}

@@ -228,7 +228,9 @@ impl Nearest8 {
             let b = exit.min(t1);
             let key = min_lane(select(lm & le(a, b), a, inf));
             if key < f32::INFINITY {
-                cells.prefetch(cell);
+                if cells.fetch_ahead {
+                    cells.prefetch(cell);
+                }
                 order.push((key, cell, segs.len() as u32));
                 segs.push((a, b));
             }

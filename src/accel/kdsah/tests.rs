@@ -40,6 +40,7 @@ fn cell_set(per_axis: UVec3, coords: &[UVec3]) -> CellGrid {
         open: Vec::new(),
         interior: Vec::new(),
         map: Default::default(),
+        fetch_ahead: false,
     }
 }
 
