@@ -22,6 +22,8 @@
 //!   so that an eye there knows it is inside.
 //! - `map`: cell coordinate → cell index, for neighbours (central differences across cells,
 //!   node samples outside a cell's own block: `node_value`).
+//! - `fetch_ahead`: set where the cells outgrow a core's cache, so that the walks fetch a
+//!   leaf's cells ahead of sampling them (`prefetch`); it changes no value.
 //!
 //! Invariant: every slot of a cell is read by its program; every program is non-constant
 //! unless its cell is a solid boundary cell.
