@@ -38,6 +38,13 @@ pub const N5_LEN: usize = 32768;
 /// closes inside the grid and the central-difference normals see past it.
 pub const MARGIN: i32 = 2;
 
+/// What covers an 8³ region of index space: a leaf (its index), or a tile (its value).
+#[derive(Clone, Copy)]
+enum Region {
+    Leaf(u32),
+    Tile(f32),
+}
+
 /// A float grid's tree in index space.
 #[derive(Debug)]
 pub struct Tree {
@@ -114,41 +121,77 @@ impl Tree {
     }
 
     /// The values at index `lo + (x, y, z)` for `x, y, z < side`, each coordinate clamped to
-    /// `hi`, x fastest: what [`value`](Self::value) gives at each, with one lookup per run of
-    /// a row within one leaf (or one tile-covered 8³ region: tiles are at least that big)
-    /// instead of one per node.
+    /// `hi`, x fastest: what [`value`](Self::value) gives at each, with one lookup per 8³
+    /// region the block meets (a leaf, or the tile that covers the region: tiles are at least
+    /// that big) instead of one per node. The clamped coordinates and the runs of a row that
+    /// share a region are worked out once for the block, and the regions met so far are kept
+    /// in a short list (a cell's block meets at most 2³), so that a row costs a load and a
+    /// store a node.
     pub fn block(&self, lo: IVec3, hi: IVec3, side: usize, out: &mut [f32]) {
         debug_assert_eq!(out.len(), side * side * side);
+        const MOST: usize = 64;
         let at = |a: usize, d: usize| (lo[a] + d as i32).min(hi[a]);
+        if side > MOST {
+            let mut i = 0;
+            for z in 0..side {
+                for y in 0..side {
+                    for x in 0..side {
+                        out[i] = self.value(IVec3::new(at(0, x), at(1, y), at(2, z)));
+                        i += 1;
+                    }
+                }
+            }
+            return;
+        }
+        // Along x: each node's offset in its leaf, and the runs of nodes in one region.
+        let mut x_off = [0usize; MOST];
+        let mut runs = [(0usize, 0usize, 0i32); MOST];
+        let mut n_runs = 0;
+        for (d, off) in x_off[..side].iter_mut().enumerate() {
+            let x = at(0, d);
+            *off = ((x & 7) << 6) as usize;
+            if n_runs > 0 && runs[n_runs - 1].2 == x & !7 {
+                runs[n_runs - 1].1 = d + 1;
+            } else {
+                runs[n_runs] = (d, d + 1, x & !7);
+                n_runs += 1;
+            }
+        }
+        // Regions already looked up: a leaf's index, or the value of the tile over it.
+        let mut seen = [(IVec3::ZERO, Region::Tile(0.0)); 8];
+        let mut n_seen = 0;
+        let mut region_of = |region: IVec3| -> Region {
+            if let Some(&(_, r)) = seen[..n_seen].iter().find(|(g, _)| *g == region) {
+                return r;
+            }
+            let r = match self.leaves.get(&region) {
+                Some(&l) => Region::Leaf(l),
+                None => Region::Tile(self.tile_value(region)),
+            };
+            if n_seen < seen.len() {
+                seen[n_seen] = (region, r);
+                n_seen += 1;
+            }
+            r
+        };
         let mut i = 0;
         for z in 0..side {
+            let cz = at(2, z);
             for y in 0..side {
-                let (cy, cz) = (at(1, y), at(2, z));
-                let mut x = 0;
-                while x < side {
-                    let c = IVec3::new(at(0, x), cy, cz);
-                    let region = c & IVec3::splat(!7);
-                    // The nodes of this row that lie in the same region.
-                    let mut end = x + 1;
-                    while end < side && at(0, end) & !7 == region.x {
-                        end += 1;
-                    }
-                    match self.leaves.get(&region) {
-                        Some(&l) => {
+                let cy = at(1, y);
+                let yz = ((cy & 7) << 3 | (cz & 7)) as usize;
+                for &(x0, x1, rx) in &runs[..n_runs] {
+                    let row = &mut out[i..i + x1 - x0];
+                    match region_of(IVec3::new(rx, cy & !7, cz & !7)) {
+                        Region::Leaf(l) => {
                             let leaf = &self.leaf_values[l as usize * LEAF_LEN..][..LEAF_LEN];
-                            let yz = ((cy & 7) << 3 | (cz & 7)) as usize;
-                            for d in x..end {
-                                out[i] = leaf[((at(0, d) & 7) << 6) as usize | yz];
-                                i += 1;
+                            for (o, &off) in row.iter_mut().zip(&x_off[x0..x1]) {
+                                *o = leaf[off | yz];
                             }
                         }
-                        None => {
-                            let v = self.tile_value(c);
-                            out[i..i + end - x].fill(v);
-                            i += end - x;
-                        }
+                        Region::Tile(v) => row.fill(v),
                     }
-                    x = end;
+                    i += x1 - x0;
                 }
             }
         }
