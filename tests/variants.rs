@@ -4,10 +4,12 @@
 
 mod support;
 
+use glam::Vec3;
 use isocast::accel::{ACCELS, Isosurface};
-use isocast::ray::Camera;
+use isocast::ray::{Camera, GridRay, RayPacket, clip_box};
 use isocast::render::Frame;
 use isocast::scene::Scene;
+use isocast::simd::LANES;
 use isocast::traverse::TRAVERSALS;
 use support::*;
 
@@ -196,9 +198,9 @@ fn maps_not_kept_change_nothing_but_the_maps() {
 fn packet_agrees(
     label: &str,
     isos: &[(&str, Isosurface)],
-    p: &isocast::ray::RayPacket,
+    p: &RayPacket,
     settings: &isocast::sample::SampleSettings,
-    rays: &[isocast::ray::GridRay],
+    rays: &[GridRay],
 ) -> usize {
     let mut scratch = isocast::accel::Scratch::default();
     let linear = &isos.iter().find(|(n, _)| *n == "linear").unwrap().1;
@@ -228,10 +230,7 @@ fn packet_agrees(
 /// to the bit.
 #[test]
 fn ties_at_cell_corners_and_faces_go_by_the_rule() {
-    use glam::Vec3;
-    use isocast::ray::{GridRay, RayPacket, clip_box};
     use isocast::sample::{Refine, SampleSettings};
-    use isocast::simd::LANES;
     let mut rng = Rng::new(5);
     let mut ties = 0;
     for name in [
@@ -268,14 +267,7 @@ fn ties_at_cell_corners_and_faces_go_by_the_rule() {
                         dir,
                     }
                 });
-                let (mut t0, mut t1, mut valid) = ([0.0; LANES], [0.0; LANES], 0);
-                for (l, r) in rays.iter().enumerate() {
-                    if let Some((enter, exit, _)) = clip_box(r.origin, r.dir, Vec3::ZERO, max) {
-                        (t0[l], t1[l]) = (enter.max(0.0), exit);
-                        valid |= ((t0[l] <= exit) as u32) << l;
-                    }
-                }
-                let p = RayPacket::with_ranges(&rays, t0, t1, valid);
+                let p = clipped_packet(&rays, max);
                 let settings = SampleSettings::new(
                     [4, 10][k % 2],
                     [Refine::Bisect, Refine::Exact, Refine::None][k % 3],
@@ -288,6 +280,20 @@ fn ties_at_cell_corners_and_faces_go_by_the_rule() {
     assert!(ties > 1000, "the rays hit: {ties}");
 }
 
+/// The packet of `rays`, each lane's range its segment of the grid box `[0, max]` from `t = 0`
+/// on (clipped as `GridRay::new` makes the ray, as the renderer clips it).
+fn clipped_packet(rays: &[GridRay; LANES], max: Vec3) -> RayPacket {
+    let (mut t0, mut t1, mut valid) = ([0.0; LANES], [0.0; LANES], 0);
+    for (l, r) in rays.iter().enumerate() {
+        let r = GridRay::new(r.origin, r.dir);
+        if let Some((enter, exit, _)) = clip_box(r.origin, r.dir, Vec3::ZERO, max) {
+            (t0[l], t1[l]) = (enter.max(0.0), exit);
+            valid |= ((t0[l] <= exit) as u32) << l;
+        }
+    }
+    RayPacket::with_ranges(rays, t0, t1, valid)
+}
+
 /// A small subnormal direction component has an infinite inverse, and with the origin on a cell's
 /// face `0 · ∞` is NaN, which `clip_box` (so `linear`) passed over and the trees' clips and the
 /// 8-lane clip took as an empty range. Rays and packets are now made with such components
@@ -295,10 +301,8 @@ fn ties_at_cell_corners_and_faces_go_by_the_rule() {
 /// the bit; the packets hold the zero themselves.
 #[test]
 fn subnormal_direction_components_are_zero_for_every_structure() {
-    use glam::Vec3;
-    use isocast::ray::{GridRay, RayPacket, clip_box};
     use isocast::sample::{Refine, SampleSettings};
-    use isocast::simd::{LANES, arr};
+    use isocast::simd::arr;
     let tiny = [1e-40f32, -1e-40, 2e-39, -2e-39, f32::from_bits(1), 1.1e-38];
     let mut rng = Rng::new(11);
     let mut hits = 0;
@@ -327,16 +331,11 @@ fn subnormal_direction_components_are_zero_for_every_structure() {
                     dir[a] = tiny[(l + k) % tiny.len()];
                     GridRay { origin, dir }
                 });
-                let (mut t0, mut t1, mut valid) = ([0.0; LANES], [0.0; LANES], 0);
-                for (l, r) in rays.iter().enumerate() {
-                    let r = GridRay::new(r.origin, r.dir);
-                    assert_eq!(r.dir[a], 0.0, "GridRay::new keeps {:?}", rays[l].dir);
-                    if let Some((enter, exit, _)) = clip_box(r.origin, r.dir, Vec3::ZERO, max) {
-                        (t0[l], t1[l]) = (enter.max(0.0), exit);
-                        valid |= ((t0[l] <= exit) as u32) << l;
-                    }
+                for r in &rays {
+                    let made = GridRay::new(r.origin, r.dir);
+                    assert_eq!(made.dir[a], 0.0, "GridRay::new keeps {:?}", r.dir);
                 }
-                let p = RayPacket::with_ranges(&rays, t0, t1, valid);
+                let p = clipped_packet(&rays, max);
                 for (l, d) in arr(p.dir[a]).iter().enumerate() {
                     assert_eq!(*d, 0.0, "the packet keeps lane {l}'s {:?}", rays[l].dir);
                     assert_eq!(
