@@ -863,8 +863,13 @@ fn a_block_of_nodes_is_the_nodes_one_by_one() {
     for path in files {
         let v = Vdb::read(&path, None, 1 << 32).expect("reads");
         let dims = v.dims;
-        for _ in 0..2000 {
-            let side = 2 + rng.below(9);
+        for k in 0..2000 {
+            // A few blocks of the largest cell's side, which meet more than 2³ regions.
+            let side = if k < 4 {
+                isocast::field::MAX_CELL as usize + 1
+            } else {
+                2 + rng.below(9)
+            };
             let lo = glam::UVec3::new(
                 rng.below(dims.x as usize) as u32,
                 rng.below(dims.y as usize) as u32,

@@ -124,25 +124,13 @@ impl Tree {
     /// `hi`, x fastest: what [`value`](Self::value) gives at each, with one lookup per 8³
     /// region the block meets (a leaf, or the tile that covers the region: tiles are at least
     /// that big) instead of one per node. The clamped coordinates and the runs of a row that
-    /// share a region are worked out once for the block, and the regions met so far are kept
-    /// in a short list (a cell's block meets at most 2³), so that a row costs a load and a
-    /// store a node.
+    /// share a region are worked out once for the block, and the first 2³ regions met are kept
+    /// in a short list (all that a block of at most 9 nodes a side can meet), so that a row
+    /// costs a load and a store a node. `side` is at most a cell's, `MAX_CELL + 1`.
     pub fn block(&self, lo: IVec3, hi: IVec3, side: usize, out: &mut [f32]) {
         debug_assert_eq!(out.len(), side * side * side);
-        const MOST: usize = 64;
+        const MOST: usize = super::MAX_CELL as usize + 1;
         let at = |a: usize, d: usize| (lo[a] + d as i32).min(hi[a]);
-        if side > MOST {
-            let mut i = 0;
-            for z in 0..side {
-                for y in 0..side {
-                    for x in 0..side {
-                        out[i] = self.value(IVec3::new(at(0, x), at(1, y), at(2, z)));
-                        i += 1;
-                    }
-                }
-            }
-            return;
-        }
         // Along x: each node's offset in its leaf, and the runs of nodes in one region.
         let mut x_off = [0usize; MOST];
         let mut runs = [(0usize, 0usize, 0i32); MOST];
