@@ -899,3 +899,75 @@ fn a_block_of_nodes_is_the_nodes_one_by_one() {
         }
     }
 }
+
+/// A tree's range over a box holds every value in it, and is exact on a box that is one 4³
+/// octant of index space: the range is kept per octant of a leaf, not per leaf, so a cell's
+/// bound is no looser than the octants it meets (on the test sphere and, when the data is
+/// there, the OpenVDB dragon, for boxes anywhere, across leaves and tiles).
+#[test]
+fn a_range_holds_its_box_and_is_exact_on_an_octant() {
+    let mut files = vec![data("sphere.vdb")];
+    files.extend(data_file("dragon512.vdb"));
+    let mut rng = support::Rng::new(0x0c7a);
+    for path in files {
+        let v = Vdb::read(&path, None, 1 << 32).expect("reads");
+        let dims = v.dims.as_ivec3();
+        let (mut octants, mut narrower) = (0, 0);
+        for k in 0..4000 {
+            let (lo, hi) = if k % 2 == 0 {
+                // Any box of up to 9 nodes a side inside the grid.
+                let lo = glam::IVec3::new(
+                    rng.below(dims.x as usize) as i32,
+                    rng.below(dims.y as usize) as i32,
+                    rng.below(dims.z as usize) as i32,
+                );
+                let size = glam::IVec3::new(
+                    rng.below(9) as i32,
+                    rng.below(9) as i32,
+                    rng.below(9) as i32,
+                );
+                (lo, (lo + size).min(dims - 1))
+            } else {
+                // One octant of index space (a multiple of 4 there), where it fits the grid.
+                let at = glam::IVec3::new(
+                    rng.below(dims.x as usize) as i32,
+                    rng.below(dims.y as usize) as i32,
+                    rng.below(dims.z as usize) as i32,
+                );
+                let lo = ((v.offset + at) & glam::IVec3::splat(!3)) - v.offset;
+                let hi = lo + 3;
+                if lo.min_element() < 0 || hi.cmpge(dims).any() {
+                    continue;
+                }
+                (lo, hi)
+            };
+            let (a, b) = v.range(lo.as_uvec3(), hi.as_uvec3());
+            let (mut min, mut max) = (f32::INFINITY, f32::NEG_INFINITY);
+            for z in lo.z..=hi.z {
+                for y in lo.y..=hi.y {
+                    for x in lo.x..=hi.x {
+                        let w = v.value(x as u32, y as u32, z as u32);
+                        min = min.min(w);
+                        max = max.max(w);
+                    }
+                }
+            }
+            let what = format!("{}: box {lo} to {hi}", path.display());
+            assert!(
+                a <= min && max <= b,
+                "{what}: range {a}..{b}, values {min}..{max}"
+            );
+            if k % 2 == 1 {
+                assert_eq!((a, b), (min, max), "{what}: one octant's range is exact");
+                octants += 1;
+                narrower += (a < b) as u32;
+            }
+        }
+        assert!(octants > 1000, "{}: {octants} octants", path.display());
+        assert!(
+            narrower > 0,
+            "{}: some octants are not constant",
+            path.display()
+        );
+    }
+}

@@ -1,8 +1,9 @@
 //! OpenVDB level sets and fog volumes (`.vdb` files) as fields, kept sparse.
 //!
-//! The tree stays as the file has it: each 8³ leaf's values in one block, found by the leaf's
-//! origin in a hash map, and for every region without a leaf the value of the tile that covers
-//! it (a 16³ or 32³ internal node's tile, a root tile, or the background). Inactive voxels and
+//! The tree stays as the file has it: each 8³ leaf's values in one block, found through the
+//! slot of its lower internal node (found by origin in a hash map, as the upper nodes and root
+//! tiles are), and for every region without a leaf the value of the tile that covers it (a
+//! 16³ or 32³ internal node's tile, a root tile, or the background). Inactive voxels and
 //! tiles keep the values OpenVDB gives them, so the inside of a level set stays negative
 //! without any dense grid: a 512³ level set costs its narrow band, not 512³ floats.
 //!
@@ -14,9 +15,10 @@
 //! index `offset`, and its frame is the tree's moved there.
 //!
 //! Invariants: `leaf_values` holds `LEAF_LEN` values per leaf in OpenVDB order (x slowest,
-//! z fastest), `leaf_range[l]` their minimum and maximum; `node4_values` / `node5_values`
-//! hold `N4_LEN` / `N5_LEN` tile values per internal node, valid where the node has no child;
-//! every value is finite.
+//! z fastest), `leaf_range[l]` the minimum and maximum of each of its 4³ octants;
+//! `node4_values` / `node5_values` hold `N4_LEN` / `N5_LEN` tile values per internal node,
+//! valid where the node has no child; `node4_leaf` holds `N4_LEN` slots per lower internal
+//! node, the leaf in each or [`NO_LEAF`]; every value is finite.
 
 mod read;
 
@@ -38,11 +40,66 @@ pub const N5_LEN: usize = 32768;
 /// closes inside the grid and the central-difference normals see past it.
 pub const MARGIN: i32 = 2;
 
+/// A lower internal node's slot that holds a tile, not a leaf.
+pub(crate) const NO_LEAF: u32 = u32::MAX;
+
 /// What covers an 8³ region of index space: a leaf (its index), or a tile (its value).
 #[derive(Clone, Copy)]
 enum Region {
     Leaf(u32),
     Tile(f32),
+}
+
+/// What covers a 128³ block of index space: a lower internal node (its index), or a tile.
+#[derive(Clone, Copy)]
+enum Upper {
+    Node4(u32),
+    Tile(f32),
+}
+
+/// The slot of index `c` in its lower internal node (16³ slots of 8³, x slowest).
+pub(crate) fn n4_slot(c: IVec3) -> usize {
+    (((c.x & 127) >> 3) << 8 | ((c.y & 127) >> 3) << 4 | (c.z & 127) >> 3) as usize
+}
+
+/// The octant of the leaf's run of 4 values `r` (offsets `4r..4r + 4`, OpenVDB order, which
+/// keeps z fastest, so a run is in one octant): bit 2 for x ≥ 4, bit 1 for y, bit 0 for z.
+pub(crate) fn octant_of_run(r: usize) -> usize {
+    (r >> 4 & 4) | (r >> 2 & 2) | (r & 1)
+}
+
+/// Finds the regions of a box with one hash lookup per 128³ block it meets, not one or more
+/// per region: it keeps the last block's lower internal node (or tile).
+struct Regions<'a> {
+    tree: &'a Tree,
+    /// The 128³ block looked up last; `IVec3::ONE`, not a multiple of 128, before the first.
+    key: IVec3,
+    upper: Upper,
+}
+
+impl Regions<'_> {
+    /// What covers the 8³ region at `origin` (a multiple of 8).
+    #[inline]
+    fn at(&mut self, origin: IVec3) -> Region {
+        let key = origin & IVec3::splat(!127);
+        if key != self.key {
+            self.key = key;
+            self.upper = match self.tree.node4.get(&key) {
+                Some(&n) => Upper::Node4(n),
+                None => Upper::Tile(self.tree.upper_value(key)),
+            };
+        }
+        match self.upper {
+            Upper::Node4(n) => {
+                let i = n as usize * N4_LEN + n4_slot(origin);
+                match self.tree.node4_leaf[i] {
+                    NO_LEAF => Region::Tile(self.tree.node4_values[i]),
+                    l => Region::Leaf(l),
+                }
+            }
+            Upper::Tile(v) => Region::Tile(v),
+        }
+    }
 }
 
 /// A float grid's tree in index space.
@@ -54,11 +111,11 @@ pub struct Tree {
     pub background: f32,
     /// Where index (0, 0, 0) is and how each index axis steps in the world.
     pub frame: Frame,
-    leaves: FxHashMap<IVec3, u32>,
     leaf_values: Vec<f32>,
-    leaf_range: Vec<(f32, f32)>,
+    leaf_range: Vec<[(f32, f32); 8]>,
     node4: FxHashMap<IVec3, u32>,
     node4_values: Vec<f32>,
+    node4_leaf: Vec<u32>,
     node5: FxHashMap<IVec3, u32>,
     node5_values: Vec<f32>,
     root_tiles: FxHashMap<IVec3, f32>,
@@ -78,36 +135,42 @@ impl Tree {
         self.leaf_range.len()
     }
 
-    /// Bytes the tree holds: node values, leaf ranges and the hash maps' buckets (key, value
-    /// and control byte each).
+    /// Bytes the tree holds: node values, leaf ranges, the lower nodes' leaf slots and the
+    /// hash maps' buckets (key, value and control byte each).
     pub fn memory_bytes(&self) -> usize {
-        let buckets = self.leaves.capacity()
-            + self.node4.capacity()
-            + self.node5.capacity()
-            + self.root_tiles.capacity();
-        (self.leaf_values.len() + self.node4_values.len() + self.node5_values.len()) * 4
-            + self.leaf_range.len() * 8
+        let buckets = self.node4.capacity() + self.node5.capacity() + self.root_tiles.capacity();
+        (self.leaf_values.len()
+            + self.node4_values.len()
+            + self.node4_leaf.len()
+            + self.node5_values.len())
+            * 4
+            + self.leaf_range.len() * 64
             + buckets * (12 + 4 + 1)
+    }
+
+    fn regions(&self) -> Regions<'_> {
+        Regions {
+            tree: self,
+            key: IVec3::ONE,
+            upper: Upper::Tile(0.0),
+        }
     }
 
     /// The value at index `c`.
     #[inline]
     pub fn value(&self, c: IVec3) -> f32 {
-        match self.leaves.get(&(c & IVec3::splat(!7))) {
-            Some(&l) => {
+        match self.regions().at(c & IVec3::splat(!7)) {
+            Region::Leaf(l) => {
                 let n = ((c.x & 7) << 6 | (c.y & 7) << 3 | (c.z & 7)) as usize;
                 self.leaf_values[l as usize * LEAF_LEN + n]
             }
-            None => self.tile_value(c),
+            Region::Tile(v) => v,
         }
     }
 
-    /// The value at index `c` from the nodes above the leaves: right wherever `c` has no leaf.
-    fn tile_value(&self, c: IVec3) -> f32 {
-        if let Some(&n) = self.node4.get(&(c & IVec3::splat(!127))) {
-            let i = (((c.x & 127) >> 3) << 8 | ((c.y & 127) >> 3) << 4 | (c.z & 127) >> 3) as usize;
-            return self.node4_values[n as usize * N4_LEN + i];
-        }
+    /// The value of the 128³ block at `c` (a multiple of 128) where it has no lower internal
+    /// node: an upper node's tile, a root tile or the background.
+    fn upper_value(&self, c: IVec3) -> f32 {
         let root = c & IVec3::splat(!4095);
         if let Some(&n) = self.node5.get(&root) {
             let i =
@@ -121,12 +184,11 @@ impl Tree {
     }
 
     /// The values at index `lo + (x, y, z)` for `x, y, z < side`, each coordinate clamped to
-    /// `hi`, x fastest: what [`value`](Self::value) gives at each, with one lookup per 8³
-    /// region the block meets (a leaf, or the tile that covers the region: tiles are at least
-    /// that big) instead of one per node. The clamped coordinates and the runs of a row that
-    /// share a region are worked out once for the block, and the first 2³ regions met are kept
-    /// in a short list (all that a block of at most 9 nodes a side can meet), so that a row
-    /// costs a load and a store a node. `side` is at most a cell's, `MAX_CELL + 1`.
+    /// `hi`, x fastest: what [`value`](Self::value) gives at each, with one lookup per run of
+    /// a row in one 8³ region (a leaf, or the tile that covers the region: tiles are at least
+    /// that big) instead of one per node. The clamped coordinates and the runs are worked out
+    /// once for the block, so that a row costs a load and a store a node. `side` is at most a
+    /// cell's, `MAX_CELL + 1`.
     pub fn block(&self, lo: IVec3, hi: IVec3, side: usize, out: &mut [f32]) {
         debug_assert_eq!(out.len(), side * side * side);
         const MOST: usize = super::MAX_CELL as usize + 1;
@@ -145,23 +207,7 @@ impl Tree {
                 n_runs += 1;
             }
         }
-        // Regions already looked up: a leaf's index, or the value of the tile over it.
-        let mut seen = [(IVec3::ZERO, Region::Tile(0.0)); 8];
-        let mut n_seen = 0;
-        let mut region_of = |region: IVec3| -> Region {
-            if let Some(&(_, r)) = seen[..n_seen].iter().find(|(g, _)| *g == region) {
-                return r;
-            }
-            let r = match self.leaves.get(&region) {
-                Some(&l) => Region::Leaf(l),
-                None => Region::Tile(self.tile_value(region)),
-            };
-            if n_seen < seen.len() {
-                seen[n_seen] = (region, r);
-                n_seen += 1;
-            }
-            r
-        };
+        let mut regions = self.regions();
         let mut i = 0;
         for z in 0..side {
             let cz = at(2, z);
@@ -170,7 +216,7 @@ impl Tree {
                 let yz = ((cy & 7) << 3 | (cz & 7)) as usize;
                 for &(x0, x1, rx) in &runs[..n_runs] {
                     let row = &mut out[i..i + x1 - x0];
-                    match region_of(IVec3::new(rx, cy & !7, cz & !7)) {
+                    match regions.at(IVec3::new(rx, cy & !7, cz & !7)) {
                         Region::Leaf(l) => {
                             let leaf = &self.leaf_values[l as usize * LEAF_LEN..][..LEAF_LEN];
                             for (o, &off) in row.iter_mut().zip(&x_off[x0..x1]) {
@@ -185,24 +231,39 @@ impl Tree {
         }
     }
 
-    /// The minimum and maximum over the index box `lo..=hi`, from whole leaves and tiles: a
-    /// box that meets no leaf is settled by its tiles alone, without reading a voxel.
+    /// A minimum and maximum over the index box `lo..=hi`, from the 4³ octants of leaves and
+    /// from tiles that it meets: a box that meets no leaf is settled by its tiles alone,
+    /// without reading a voxel.
     pub fn range(&self, lo: IVec3, hi: IVec3) -> (f32, f32) {
-        let (b0, b1) = (lo >> 3i32, hi >> 3i32);
+        let (b0, b1) = (lo >> 3i32, (hi >> 3i32) + 1);
         let (mut min, mut max) = (f32::INFINITY, f32::NEG_INFINITY);
-        for z in b0.z..=b1.z {
-            for y in b0.y..=b1.y {
-                for x in b0.x..=b1.x {
+        let mut regions = self.regions();
+        // Exclusive ranges: inclusive ones cost a check an iteration.
+        for z in b0.z..b1.z {
+            for y in b0.y..b1.y {
+                for x in b0.x..b1.x {
                     let origin = IVec3::new(x, y, z) << 3i32;
-                    let (a, b) = match self.leaves.get(&origin) {
-                        Some(&l) => self.leaf_range[l as usize],
-                        None => {
-                            let v = self.tile_value(origin);
-                            (v, v)
+                    match regions.at(origin) {
+                        Region::Leaf(l) => {
+                            // The octants the box meets, by their bit along each axis.
+                            let o0 = ((lo - origin).max(IVec3::ZERO) >> 2i32).as_uvec3();
+                            let o1 = ((hi - origin).min(IVec3::splat(7)) >> 2i32).as_uvec3() + 1;
+                            let octants = &self.leaf_range[l as usize];
+                            for ox in o0.x..o1.x {
+                                for oy in o0.y..o1.y {
+                                    for oz in o0.z..o1.z {
+                                        let (a, b) = octants[(ox << 2 | oy << 1 | oz) as usize];
+                                        min = min.min(a);
+                                        max = max.max(b);
+                                    }
+                                }
+                            }
                         }
-                    };
-                    min = min.min(a);
-                    max = max.max(b);
+                        Region::Tile(v) => {
+                            min = min.min(v);
+                            max = max.max(v);
+                        }
+                    }
                 }
             }
         }

@@ -21,7 +21,7 @@ use glam::{DVec3, IVec3};
 use rayon::prelude::*;
 use rustc_hash::FxHashMap;
 
-use super::{LEAF_LEN, N4_LEN, N5_LEN, Tree};
+use super::{LEAF_LEN, N4_LEN, N5_LEN, NO_LEAF, Tree, n4_slot, octant_of_run};
 use crate::field::Frame;
 use crate::field::orient::{self, FileFrame};
 
@@ -341,11 +341,11 @@ pub fn grid(data: &[u8], version: u32, gd: &Descriptor, budget: u64) -> Result<T
         class,
         background,
         frame,
-        leaves: FxHashMap::default(),
         leaf_values: vec![],
         leaf_range: vec![],
         node4: FxHashMap::default(),
         node4_values: vec![],
+        node4_leaf: vec![],
         node5: FxHashMap::default(),
         node5_values: vec![],
         root_tiles: FxHashMap::default(),
@@ -387,7 +387,8 @@ pub fn grid(data: &[u8], version: u32, gd: &Descriptor, budget: u64) -> Result<T
             let leaves = internal(&mut b, &codec, &mut budget, &mut tree, o4, 4)?;
             for o3 in leaves {
                 b.take(64, "a leaf mask")?;
-                budget.spend(LEAF_LEN as u64 * 4 + 32)?;
+                // Its values and its octants' ranges.
+                budget.spend(LEAF_LEN as u64 * 4 + 64)?;
                 leaf_order.push(o3);
             }
         }
@@ -437,24 +438,27 @@ pub fn grid(data: &[u8], version: u32, gd: &Descriptor, budget: u64) -> Result<T
     if let Some(e) = unfound {
         return Err(e);
     }
-    tree.leaves.reserve(stored.len());
+    tree.node4_leaf = vec![NO_LEAF; tree.node4_values.len()];
     for ((origin, _, _), s) in stored.iter().zip(&decoded) {
         if s.active > 0 {
             tree.extend_active(*origin + s.active_min, 1);
             tree.extend_active(*origin + s.active_max, 1);
             tree.active_voxels += s.active;
         }
-        tree.leaves.insert(*origin, tree.leaf_range.len() as u32);
+        // Every leaf was read as a child of a lower internal node, which is in the map.
+        let n = tree.node4[&(*origin & IVec3::splat(!127))];
+        tree.node4_leaf[n as usize * N4_LEN + n4_slot(*origin)] = tree.leaf_range.len() as u32;
         tree.leaf_range.push(s.range);
     }
     Ok(tree)
 }
 
-/// What the serial part of the reading keeps of a decoded leaf: its value range, and the box
+/// What the serial part of the reading keeps of a decoded leaf: its octants' ranges, and the box
 /// (in the leaf's own coordinates) and number of its active voxels.
 #[derive(Clone, Copy, Debug, Default)]
 struct LeafSummary {
-    range: (f32, f32),
+    /// The minimum and maximum of each octant.
+    range: [(f32, f32); 8],
     active_min: IVec3,
     active_max: IVec3,
     active: u64,
@@ -475,13 +479,24 @@ fn decode_leaf(
             origin.to_array()
         ));
     }
-    let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
-    for &v in out.iter() {
-        lo = lo.min(v);
-        hi = hi.max(v);
+    // Four lanes of minima and maxima an octant, folded at the end, so that a run of 4 is
+    // one vector compare each way (the values are finite: no NaN to order).
+    let mut lo = [[f32::INFINITY; 4]; 8];
+    let mut hi = [[f32::NEG_INFINITY; 4]; 8];
+    for (r, run) in out.chunks_exact(4).enumerate() {
+        let o = octant_of_run(r);
+        for k in 0..4 {
+            let v = run[k];
+            lo[o][k] = if v < lo[o][k] { v } else { lo[o][k] };
+            hi[o][k] = if v > hi[o][k] { v } else { hi[o][k] };
+        }
     }
+    let range: [(f32, f32); 8] = std::array::from_fn(|o| {
+        let fold = |l: [f32; 4], f: fn(f32, f32) -> f32| l.into_iter().reduce(f).unwrap_or(0.0);
+        (fold(lo[o], f32::min), fold(hi[o], f32::max))
+    });
     let mut s = LeafSummary {
-        range: (lo, hi),
+        range,
         active_min: IVec3::MAX,
         active_max: IVec3::MIN,
         active: 0,
@@ -608,7 +623,8 @@ fn internal(
     };
     let child_mask = b.mask(len / 64, what)?;
     let value_mask = b.mask(len / 64, what)?;
-    budget.spend(len as u64 * 4 + 32)?;
+    // Its tile values, and a lower node's leaf slots.
+    budget.spend(len as u64 * if level == 4 { 8 } else { 4 } + 32)?;
     let table = if level == 5 {
         &mut tree.node5_values
     } else {
