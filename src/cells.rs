@@ -99,6 +99,24 @@ pub const PREFETCH_BYTES: usize = 4 << 20;
 /// `coord`, `lo`, `hi`, `gradient_bound`, `slot_start`, `prog_start` (as `memory_bytes` counts).
 const RECORD_BYTES: usize = 12 + 12 + 12 + 12 + 4 + 4;
 
+/// Cells along x taken together by the build's first look: a run that the fields' cheap bounds
+/// settle as outside is passed over whole.
+const RUN: u32 = 8;
+
+/// Whether the box `lo..=hi` is outside the solid by the fields' cheap bounds alone. Then so is
+/// every cell in it, and none is stored or interior: a cell's bound holds its nodes, which the
+/// box's bound holds too, so a field the box settles settles the same way in the cell, and the
+/// expression's classes only sharpen from box to cell. `class` is scratch, a slot a field.
+fn run_outside(scene: &Scene, grid: &Grid, lo: UVec3, hi: UVec3, class: &mut [Class]) -> bool {
+    for (f, field) in scene.fields.iter().enumerate() {
+        class[f] = match field.bound(grid, lo, hi) {
+            Some((a, b)) => Class::of(a, b),
+            None => return false,
+        };
+    }
+    matches!(scene.csg.simplify(class), Simplified::Outside)
+}
+
 /// Bytes the neighbour map of `cells` entries takes: hashbrown's buckets (a power of two at
 /// least 8/7 of the entries) of key, value and control byte.
 fn map_bytes(cells: usize) -> usize {
@@ -177,67 +195,77 @@ impl CellGrid {
                 let mut sampled = vec![false; nf];
                 let mut class = vec![Class::Mixed; nf];
                 for cy in 0..n.y {
-                    for cx in 0..n.x {
-                        let coord = UVec3::new(cx, cy, cz);
-                        let lo = coord * grid.cell;
-                        let hi = (lo + UVec3::splat(grid.cell)).min(grid.dims - UVec3::ONE);
-                        for (f, field) in scene.fields.iter().enumerate() {
-                            sampled[f] = false;
-                            let cheap = field.bound(&grid, lo, hi);
-                            bounds[f] = match cheap {
-                                Some(b) if Class::of(b.0, b.1) != Class::Mixed => b,
-                                _ => {
-                                    sampled[f] = true;
-                                    let blk = &mut blocks[f * block_len..(f + 1) * block_len];
-                                    sample_block(field, &grid, lo, hi, side, blk)
-                                }
-                            };
-                            class[f] = Class::of(bounds[f].0, bounds[f].1);
+                    for x0 in (0..n.x).step_by(RUN as usize) {
+                        let x1 = (x0 + RUN).min(n.x);
+                        let lo = UVec3::new(x0, cy, cz) * grid.cell;
+                        let hi = (UVec3::new(x1, cy + 1, cz + 1) * grid.cell)
+                            .min(grid.dims - UVec3::ONE);
+                        if run_outside(scene, &grid, lo, hi, &mut class) {
+                            continue;
                         }
-                        let on_boundary =
-                            lo.cmpeq(UVec3::ZERO).any() || hi.cmpeq(grid.dims - UVec3::ONE).any();
-                        match scene.csg.simplify(&class) {
-                            Simplified::Outside => {}
-                            Simplified::Inside => {
-                                if on_boundary {
+                        for cx in x0..x1 {
+                            let coord = UVec3::new(cx, cy, cz);
+                            let lo = coord * grid.cell;
+                            let hi = (lo + UVec3::splat(grid.cell)).min(grid.dims - UVec3::ONE);
+                            for (f, field) in scene.fields.iter().enumerate() {
+                                sampled[f] = false;
+                                let cheap = field.bound(&grid, lo, hi);
+                                bounds[f] = match cheap {
+                                    Some(b) if Class::of(b.0, b.1) != Class::Mixed => b,
+                                    _ => {
+                                        sampled[f] = true;
+                                        let blk = &mut blocks[f * block_len..(f + 1) * block_len];
+                                        sample_block(field, &grid, lo, hi, side, blk)
+                                    }
+                                };
+                                class[f] = Class::of(bounds[f].0, bounds[f].1);
+                            }
+                            let on_boundary = lo.cmpeq(UVec3::ZERO).any()
+                                || hi.cmpeq(grid.dims - UVec3::ONE).any();
+                            match scene.csg.simplify(&class) {
+                                Simplified::Outside => {}
+                                Simplified::Inside => {
+                                    if on_boundary {
+                                        let b = Built {
+                                            coord,
+                                            fields: vec![],
+                                            ops: vec![],
+                                            blocks: vec![],
+                                            open: vec![0; open_words],
+                                        };
+                                        if keep(&b) {
+                                            out.push(b);
+                                        }
+                                    } else {
+                                        // Its coordinate, in a list that may double.
+                                        held.fetch_add(2 * 12, Ordering::Relaxed);
+                                        interior.push(coord);
+                                    }
+                                }
+                                Simplified::Expr(e) => {
+                                    let mut used = vec![];
+                                    e.fields(&mut used);
+                                    let mut ops = vec![];
+                                    e.compile(&used, &mut ops);
+                                    let mut cell_blocks =
+                                        Vec::with_capacity(used.len() * block_len);
+                                    for &f in &used {
+                                        debug_assert!(sampled[f], "a mixed field was sampled");
+                                        cell_blocks.extend_from_slice(
+                                            &blocks[f * block_len..(f + 1) * block_len],
+                                        );
+                                    }
+                                    let open = open_voxels(&ops, &cell_blocks, hi - lo, &grid);
                                     let b = Built {
                                         coord,
-                                        fields: vec![],
-                                        ops: vec![],
-                                        blocks: vec![],
-                                        open: vec![0; open_words],
+                                        fields: used,
+                                        ops,
+                                        blocks: cell_blocks,
+                                        open,
                                     };
                                     if keep(&b) {
                                         out.push(b);
                                     }
-                                } else {
-                                    // Its coordinate, in a list that may double.
-                                    held.fetch_add(2 * 12, Ordering::Relaxed);
-                                    interior.push(coord);
-                                }
-                            }
-                            Simplified::Expr(e) => {
-                                let mut used = vec![];
-                                e.fields(&mut used);
-                                let mut ops = vec![];
-                                e.compile(&used, &mut ops);
-                                let mut cell_blocks = Vec::with_capacity(used.len() * block_len);
-                                for &f in &used {
-                                    debug_assert!(sampled[f], "a mixed field was sampled");
-                                    cell_blocks.extend_from_slice(
-                                        &blocks[f * block_len..(f + 1) * block_len],
-                                    );
-                                }
-                                let open = open_voxels(&ops, &cell_blocks, hi - lo, &grid);
-                                let b = Built {
-                                    coord,
-                                    fields: used,
-                                    ops,
-                                    blocks: cell_blocks,
-                                    open,
-                                };
-                                if keep(&b) {
-                                    out.push(b);
                                 }
                             }
                         }

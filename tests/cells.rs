@@ -4,10 +4,12 @@
 
 mod support;
 
+use std::path::Path;
+
 use glam::{UVec3, Vec3};
 use isocast::cells::CellGrid;
-use isocast::csg::Op;
-use isocast::scene::Scene;
+use isocast::csg::{Class, Op, Simplified};
+use isocast::scene::{LoadLimits, Scene};
 use isocast::trilinear;
 use support::*;
 
@@ -145,6 +147,81 @@ fn cells_left_out_contain_no_surface() {
         }
         assert!(left_out > 0, "{}: the grid is sparse", scene.name);
     }
+}
+
+/// The cells stored, and those marked wholly inside, are exactly what a look at each cell's
+/// own node values finds: a cell is stored where the CSG expression over its fields' node
+/// ranges can change sign, or where it is inside and touches the grid box; it is interior
+/// where it is inside elsewhere. This holds the build's shortcuts (cheap bounds, runs of cells
+/// passed over whole) to the plain rule, on the built-in and random scenes, the OpenVDB test
+/// sphere and, when the data is there, the OpenVDB dragon and the bunny's distance field.
+#[test]
+fn the_cells_stored_are_those_a_cell_by_cell_look_finds() {
+    let mut all = scenes();
+    all.push(parse(&format!(
+        "[fields]\ns = {{ file = \"{}\" }}\n",
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("tests/data/sphere.vdb")
+            .display()
+    )));
+    for name in ["dragon-vdb", "bunny"] {
+        let d = isocast::scene::data::find(name).unwrap();
+        if has_data(d.file) {
+            all.push(Scene::load_data(d, &data_dir(), &LoadLimits::default()).unwrap());
+        }
+    }
+    let mut interior = 0;
+    for scene in all {
+        let cells = CellGrid::build(&scene);
+        let g = &scene.grid;
+        let n = g.cells_per_axis();
+        let mut stored = 0;
+        for z in 0..n.z {
+            for y in 0..n.y {
+                for x in 0..n.x {
+                    let coord = UVec3::new(x, y, z);
+                    let lo = coord * g.cell;
+                    let hi = (lo + UVec3::splat(g.cell)).min(g.dims - UVec3::ONE);
+                    let class: Vec<Class> = scene
+                        .fields
+                        .iter()
+                        .map(|f| {
+                            let (mut a, mut b) = (f32::INFINITY, f32::NEG_INFINITY);
+                            for k in lo.z..=hi.z {
+                                for j in lo.y..=hi.y {
+                                    for i in lo.x..=hi.x {
+                                        let v = f.node_value(g, i, j, k);
+                                        a = a.min(v);
+                                        b = b.max(v);
+                                    }
+                                }
+                            }
+                            Class::of(a, b)
+                        })
+                        .collect();
+                    let on_box = lo.cmpeq(UVec3::ZERO).any() || hi.cmpeq(g.dims - 1).any();
+                    let (want_stored, want_interior) = match scene.csg.simplify(&class) {
+                        Simplified::Outside => (false, false),
+                        Simplified::Inside => (on_box, !on_box),
+                        Simplified::Expr(_) => (true, false),
+                    };
+                    let is_stored = cells.map.contains_key(&cells.key(coord));
+                    let centre = (lo + hi).as_vec3() * 0.5;
+                    assert_eq!(
+                        (is_stored, cells.in_interior(centre)),
+                        (want_stored, want_interior),
+                        "{}: cell {coord} (stored, interior)",
+                        scene.name
+                    );
+                    stored += want_stored as usize;
+                    interior += want_interior as usize;
+                }
+            }
+        }
+        assert_eq!(stored, cells.len(), "{}", scene.name);
+        assert!(stored > 0, "{}: some cells are stored", scene.name);
+    }
+    assert!(interior > 0, "some scenes have cells wholly inside");
 }
 
 /// Every registered structure passes its own check (which includes its leaf maximum) at every
