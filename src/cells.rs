@@ -30,6 +30,10 @@
 //!
 //! The build holds at most the bytes it is given ([`CellGrid::build_within`], `--max-memory`),
 //! counting each cell as it is found, and refuses with the peak it would need.
+//!
+//! The build runs on all cores: each z-layer of cells is found and laid out by one task, and
+//! the layers are joined in z order (their samples copied in parallel), so the cells and their
+//! order do not depend on the thread count.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
@@ -90,6 +94,78 @@ struct Built {
     open: Vec<u64>,
 }
 
+/// One z-layer's cells laid out as the grid lays them out, so that the grid is the layers
+/// joined in order: a slot's offset counts from the layer's own part of its field's slab, and
+/// `slot_end` / `prog_end` (each cell's end) from the layer's own slots and ops.
+struct Layer {
+    coord: Vec<UVec3>,
+    slot_end: Vec<u32>,
+    slots: Vec<Slot>,
+    prog_end: Vec<u32>,
+    ops: Vec<Op>,
+    slabs: Vec<Vec<f32>>,
+    gradient_bound: Vec<Vec3>,
+    open: Vec<u64>,
+    /// The layer's unstored cells that are wholly inside.
+    interior: Vec<UVec3>,
+}
+
+impl Layer {
+    /// Lays out the cells a layer found, each array at its exact size, dropping each cell's
+    /// own arrays once copied: so the layer never holds more than its cells as found (which
+    /// is what the build counts for them), and the layers are laid out on all cores.
+    fn lay_out(found: Vec<Built>, interior: Vec<UVec3>, nf: usize, side: usize) -> Layer {
+        let block_len = side * side * side;
+        let mut slab_len = vec![0usize; nf];
+        let (mut slots, mut ops, mut open) = (0, 0, 0);
+        for b in &found {
+            for &f in &b.fields {
+                slab_len[f] += block_len;
+            }
+            slots += b.fields.len();
+            ops += b.ops.len();
+            open += b.open.len();
+        }
+        let n = found.len();
+        let mut l = Layer {
+            coord: Vec::with_capacity(n),
+            slot_end: Vec::with_capacity(n),
+            slots: Vec::with_capacity(slots),
+            prog_end: Vec::with_capacity(n),
+            ops: Vec::with_capacity(ops),
+            slabs: slab_len
+                .iter()
+                .map(|&len| Vec::with_capacity(len))
+                .collect(),
+            gradient_bound: Vec::with_capacity(n),
+            open: Vec::with_capacity(open),
+            interior,
+        };
+        for b in found {
+            l.coord.push(b.coord);
+            for (s, &f) in b.fields.iter().enumerate() {
+                let slab = &mut l.slabs[f];
+                l.slots.push(Slot {
+                    field: f as u32,
+                    offset: slab.len() as u32,
+                });
+                slab.extend_from_slice(&b.blocks[s * block_len..(s + 1) * block_len]);
+            }
+            l.gradient_bound.push(
+                b.blocks
+                    .chunks_exact(block_len)
+                    .map(|blk| edge_bound(blk, side))
+                    .fold(Vec3::ZERO, Vec3::max),
+            );
+            l.ops.extend_from_slice(&b.ops);
+            l.open.extend_from_slice(&b.open);
+            l.slot_end.push(l.slots.len() as u32);
+            l.prog_end.push(l.ops.len() as u32);
+        }
+        l
+    }
+}
+
 /// Cells of more bytes than this (more than a core's second-level cache holds on the CPUs
 /// of today) are fetched ahead by the walks; measured on `dragon-vdb` (24 MB of cells) it
 /// pays, on the built-in scenes (under 1 MB) it costs.
@@ -115,6 +191,16 @@ fn run_outside(scene: &Scene, grid: &Grid, lo: UVec3, hi: UVec3, class: &mut [Cl
         };
     }
     matches!(scene.csg.simplify(class), Simplified::Outside)
+}
+
+/// `slice` cut into consecutive parts of the given lengths (which sum to at most its length).
+fn split_by<T>(mut slice: &mut [T], lens: impl Iterator<Item = usize>) -> Vec<&mut [T]> {
+    lens.map(|n| {
+        let (part, rest) = std::mem::take(&mut slice).split_at_mut(n);
+        slice = rest;
+        part
+    })
+    .collect()
 }
 
 /// Bytes the neighbour map of `cells` entries takes: hashbrown's buckets (a power of two at
@@ -185,7 +271,7 @@ impl CellGrid {
 
         // Each z-layer of cells is independent; layers are concatenated in order, so the cell
         // order (z, then y, then x) does not depend on the thread count.
-        let layers: Vec<(Vec<Built>, Vec<UVec3>)> = (0..n.z)
+        let layers: Vec<Layer> = (0..n.z)
             .into_par_iter()
             .map(|cz| {
                 let mut out = vec![];
@@ -271,7 +357,7 @@ impl CellGrid {
                         }
                     }
                 }
-                (out, interior)
+                Layer::lay_out(out, interior, nf, side)
             })
             .collect();
 
@@ -282,15 +368,10 @@ impl CellGrid {
             return Err(need);
         }
         let count = found;
-        let mut slab_len = vec![0usize; nf];
-        let (mut slot_count, mut op_count) = (0, 0);
-        for b in layers.iter().flat_map(|l| &l.0) {
-            for &f in &b.fields {
-                slab_len[f] += block_len;
-            }
-            slot_count += b.fields.len();
-            op_count += b.ops.len();
-        }
+        let total = |len: fn(&Layer) -> usize| layers.iter().map(len).sum::<usize>();
+        let slab_len: Vec<usize> = (0..nf)
+            .map(|f| layers.iter().map(|l| l.slabs[f].len()).sum())
+            .collect();
         // Laid out at their final sizes, so that no array doubles on the way (a doubling
         // slab held half again its size at the peak).
         let mut cg = CellGrid {
@@ -301,10 +382,10 @@ impl CellGrid {
             lo: Vec::with_capacity(count),
             hi: Vec::with_capacity(count),
             slot_start: Vec::with_capacity(count + 1),
-            slots: Vec::with_capacity(slot_count),
+            slots: Vec::with_capacity(total(|l| l.slots.len())),
             prog_start: Vec::with_capacity(count + 1),
-            ops: Vec::with_capacity(op_count),
-            slabs: slab_len.iter().map(|&l| Vec::with_capacity(l)).collect(),
+            ops: Vec::with_capacity(total(|l| l.ops.len())),
+            slabs: vec![],
             gradient_bound: Vec::with_capacity(count),
             open_words,
             open: Vec::with_capacity(count * open_words),
@@ -313,39 +394,56 @@ impl CellGrid {
             fetch_ahead: false,
             grid,
         };
+        // The samples, nearly all the bytes, are copied on all cores, each layer's part of a
+        // slab into its place.
+        cg.slabs = slab_len
+            .iter()
+            .enumerate()
+            .map(|(f, &len)| {
+                let mut slab = vec![0.0f32; len];
+                let parts = split_by(&mut slab, layers.iter().map(|l| l.slabs[f].len()));
+                parts
+                    .into_par_iter()
+                    .zip(&layers)
+                    .for_each(|(part, l)| part.copy_from_slice(&l.slabs[f]));
+                slab
+            })
+            .collect();
+        let mut slab_at = vec![0u32; nf];
         cg.slot_start.push(0);
         cg.prog_start.push(0);
-        for &c in layers.iter().flat_map(|l| &l.1) {
-            let k = cg.key(c) as usize;
-            cg.interior[k / 64] |= 1 << (k % 64);
-        }
-        for b in layers.into_iter().flat_map(|l| l.0) {
-            let index = cg.coord.len() as u32;
-            let lo = b.coord * cg.grid.cell;
-            let hi = (lo + UVec3::splat(cg.grid.cell)).min(cg.grid.dims - UVec3::ONE);
-            cg.map.insert(cg.key(b.coord), index);
-            cg.coord.push(b.coord);
-            cg.lo.push(lo.as_vec3());
-            cg.hi.push(hi.as_vec3());
-            for (s, &f) in b.fields.iter().enumerate() {
-                let slab = &mut cg.slabs[f];
-                let offset = u32::try_from(slab.len()).expect("slab offsets fit in u32");
-                slab.extend_from_slice(&b.blocks[s * block_len..(s + 1) * block_len]);
-                cg.slots.push(Slot {
-                    field: f as u32,
-                    offset,
-                });
+        for l in layers {
+            for &c in &l.interior {
+                let k = cg.key(c) as usize;
+                cg.interior[k / 64] |= 1 << (k % 64);
             }
-            cg.gradient_bound.push(
-                b.blocks
-                    .chunks_exact(block_len)
-                    .map(|blk| edge_bound(blk, side))
-                    .fold(Vec3::ZERO, Vec3::max),
-            );
-            cg.ops.extend_from_slice(&b.ops);
-            cg.open.extend_from_slice(&b.open);
-            cg.slot_start.push(cg.slots.len() as u32);
-            cg.prog_start.push(cg.ops.len() as u32);
+            let first = cg.coord.len() as u32;
+            for (i, &c) in l.coord.iter().enumerate() {
+                let lo = c * cg.grid.cell;
+                let hi = (lo + UVec3::splat(cg.grid.cell)).min(cg.grid.dims - UVec3::ONE);
+                cg.map.insert(cg.key(c), first + i as u32);
+                cg.lo.push(lo.as_vec3());
+                cg.hi.push(hi.as_vec3());
+            }
+            let (slot_at, op_at) = (cg.slots.len() as u32, cg.ops.len() as u32);
+            cg.coord.extend_from_slice(&l.coord);
+            cg.slots.extend(l.slots.iter().map(|s| {
+                Slot {
+                    field: s.field,
+                    offset: slab_at[s.field as usize]
+                        .checked_add(s.offset)
+                        .expect("slab offsets fit in u32"),
+                }
+            }));
+            cg.slot_start
+                .extend(l.slot_end.iter().map(|&e| slot_at + e));
+            cg.prog_start.extend(l.prog_end.iter().map(|&e| op_at + e));
+            cg.ops.extend_from_slice(&l.ops);
+            for (at, part) in slab_at.iter_mut().zip(&l.slabs) {
+                *at = u32::try_from(*at as usize + part.len()).expect("slab offsets fit in u32");
+            }
+            cg.gradient_bound.extend_from_slice(&l.gradient_bound);
+            cg.open.extend_from_slice(&l.open);
         }
         cg.fetch_ahead = cg.memory_bytes() > PREFETCH_BYTES;
         Ok(cg)
