@@ -184,48 +184,57 @@ impl Tree {
     }
 
     /// The values at index `lo + (x, y, z)` for `x, y, z < side`, each coordinate clamped to
-    /// `hi`, x fastest: what [`value`](Self::value) gives at each, with one lookup per run of
-    /// a row in one 8³ region (a leaf, or the tile that covers the region: tiles are at least
+    /// `hi`, x fastest: what [`value`](Self::value) gives at each, with one lookup per 8³
+    /// region the block meets (a leaf, or the tile that covers the region: tiles are at least
     /// that big) instead of one per node. The clamped coordinates and the runs are worked out
-    /// once for the block, so that a row costs a load and a store a node. `side` is at most a
+    /// once for the block, so that a node costs a load and a store. `side` is at most a
     /// cell's, `MAX_CELL + 1`.
     pub fn block(&self, lo: IVec3, hi: IVec3, side: usize, out: &mut [f32]) {
         debug_assert_eq!(out.len(), side * side * side);
         const MOST: usize = super::MAX_CELL as usize + 1;
-        let at = |a: usize, d: usize| (lo[a] + d as i32).min(hi[a]);
-        // Along x: each node's offset in its leaf, and the runs of nodes in one region.
-        let mut x_off = [0usize; MOST];
-        let mut runs = [(0usize, 0usize, 0i32); MOST];
-        let mut n_runs = 0;
-        for (d, off) in x_off[..side].iter_mut().enumerate() {
-            let x = at(0, d);
-            *off = ((x & 7) << 6) as usize;
-            if n_runs > 0 && runs[n_runs - 1].2 == x & !7 {
-                runs[n_runs - 1].1 = d + 1;
-            } else {
-                runs[n_runs] = (d, d + 1, x & !7);
-                n_runs += 1;
+        // Along each axis: each node's clamped coordinate within its 8³ region (`pos`), and
+        // the runs of nodes that lie in one region (`runs`: first node, end, region origin).
+        let mut pos = [[0usize; MOST]; 3];
+        let mut runs = [[(0usize, 0usize, 0i32); MOST]; 3];
+        let mut n_runs = [0usize; 3];
+        for a in 0..3 {
+            for (d, p) in pos[a][..side].iter_mut().enumerate() {
+                let c = (lo[a] + d as i32).min(hi[a]);
+                *p = (c & 7) as usize;
+                let (r, n) = (&mut runs[a], &mut n_runs[a]);
+                if *n > 0 && r[*n - 1].2 == c & !7 {
+                    r[*n - 1].1 = d + 1;
+                } else {
+                    r[*n] = (d, d + 1, c & !7);
+                    *n += 1;
+                }
             }
         }
+        // One lookup per region the block meets (at most 2³ for a cell of up to 8 voxels),
+        // then its part of the block row by row.
         let mut regions = self.regions();
-        let mut i = 0;
-        for z in 0..side {
-            let cz = at(2, z);
-            for y in 0..side {
-                let cy = at(1, y);
-                let yz = ((cy & 7) << 3 | (cz & 7)) as usize;
-                for &(x0, x1, rx) in &runs[..n_runs] {
-                    let row = &mut out[i..i + x1 - x0];
-                    match regions.at(IVec3::new(rx, cy & !7, cz & !7)) {
-                        Region::Leaf(l) => {
-                            let leaf = &self.leaf_values[l as usize * LEAF_LEN..][..LEAF_LEN];
-                            for (o, &off) in row.iter_mut().zip(&x_off[x0..x1]) {
-                                *o = leaf[off | yz];
+        for &(z0, z1, rz) in &runs[2][..n_runs[2]] {
+            for &(y0, y1, ry) in &runs[1][..n_runs[1]] {
+                for &(x0, x1, rx) in &runs[0][..n_runs[0]] {
+                    let region = regions.at(IVec3::new(rx, ry, rz));
+                    for z in z0..z1 {
+                        for y in y0..y1 {
+                            let i = (z * side + y) * side;
+                            let row = &mut out[i + x0..i + x1];
+                            match region {
+                                Region::Leaf(l) => {
+                                    // A leaf holds its values x slowest, z fastest.
+                                    let leaf =
+                                        &self.leaf_values[l as usize * LEAF_LEN..][..LEAF_LEN];
+                                    let yz = pos[1][y] << 3 | pos[2][z];
+                                    for (o, &px) in row.iter_mut().zip(&pos[0][x0..x1]) {
+                                        *o = leaf[px << 6 | yz];
+                                    }
+                                }
+                                Region::Tile(v) => row.fill(v),
                             }
                         }
-                        Region::Tile(v) => row.fill(v),
                     }
-                    i += x1 - x0;
                 }
             }
         }
