@@ -637,24 +637,19 @@ fn open_voxels(ops: &[Op], blocks: &[f32], ext: UVec3, grid: &Grid) -> Vec<u64> 
 /// The largest absolute difference between neighbouring nodes of a block along each axis: the
 /// trilinear gradient along an axis interpolates those differences, so it never exceeds them.
 fn edge_bound(block: &[f32], side: usize) -> Vec3 {
+    // Each axis's neighbours as pairs of equal slices offset by the axis's stride, so the
+    // loops run without a branch a node. `f32::max` skips NaN, as a lone comparison would.
+    let largest =
+        |a: &[f32], b: &[f32], m: f32| a.iter().zip(b).fold(m, |m, (&u, &v)| m.max((v - u).abs()));
+    let (row, slab) = (side, side * side);
     let mut m = Vec3::ZERO;
-    let at = |x: usize, y: usize, z: usize| block[x + side * (y + side * z)];
-    for z in 0..side {
-        for y in 0..side {
-            for x in 0..side {
-                let v = at(x, y, z);
-                if x + 1 < side {
-                    m.x = m.x.max((at(x + 1, y, z) - v).abs());
-                }
-                if y + 1 < side {
-                    m.y = m.y.max((at(x, y + 1, z) - v).abs());
-                }
-                if z + 1 < side {
-                    m.z = m.z.max((at(x, y, z + 1) - v).abs());
-                }
-            }
-        }
+    for r in block.chunks_exact(row) {
+        m.x = largest(&r[..row - 1], &r[1..], m.x);
     }
+    for s in block.chunks_exact(slab) {
+        m.y = largest(&s[..slab - row], &s[row..], m.y);
+    }
+    m.z = largest(&block[..block.len() - slab], &block[slab..], m.z);
     m
 }
 
@@ -676,4 +671,54 @@ fn sample_block(
         max = max.max(v);
     }
     (min, max)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The edge bound is the largest difference of neighbours taken node by node, NaN skipped.
+    #[test]
+    fn edge_bound_is_the_largest_neighbour_difference() {
+        let mut seed = 0x5eed_u64;
+        let mut next = move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 40) as f32 / (1u64 << 24) as f32
+        };
+        for side in 2..=9 {
+            for k in 0..20 {
+                let block: Vec<f32> = (0..side * side * side)
+                    .map(|_| match next() {
+                        u if k % 4 == 3 && u < 0.05 => f32::NAN,
+                        u => (u - 0.5) * 8.0,
+                    })
+                    .collect();
+                let at = |x: usize, y: usize, z: usize| block[x + side * (y + side * z)];
+                let mut want = Vec3::ZERO;
+                for z in 0..side {
+                    for y in 0..side {
+                        for x in 0..side {
+                            let v = at(x, y, z);
+                            if x + 1 < side {
+                                want.x = want.x.max((at(x + 1, y, z) - v).abs());
+                            }
+                            if y + 1 < side {
+                                want.y = want.y.max((at(x, y + 1, z) - v).abs());
+                            }
+                            if z + 1 < side {
+                                want.z = want.z.max((at(x, y, z + 1) - v).abs());
+                            }
+                        }
+                    }
+                }
+                let got = edge_bound(&block, side);
+                assert_eq!(
+                    got.to_array().map(f32::to_bits),
+                    want.to_array().map(f32::to_bits)
+                );
+            }
+        }
+    }
 }
