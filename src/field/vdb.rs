@@ -194,13 +194,15 @@ impl Tree {
         const MOST: usize = super::MAX_CELL as usize + 1;
         // Along each axis: each node's clamped coordinate within its 8³ region (`pos`), and
         // the runs of nodes that lie in one region (`runs`: first node, end, region origin).
-        let mut pos = [[0usize; MOST]; 3];
-        let mut runs = [[(0usize, 0usize, 0i32); MOST]; 3];
+        // (Kept small: these are set up for every block, and 65 nodes meet at most 9 regions.)
+        const RUNS: usize = MOST.div_ceil(8) + 1;
+        let mut pos = [[0u8; MOST]; 3];
+        let mut runs = [[(0usize, 0usize, 0i32); RUNS]; 3];
         let mut n_runs = [0usize; 3];
         for a in 0..3 {
             for (d, p) in pos[a][..side].iter_mut().enumerate() {
                 let c = (lo[a] + d as i32).min(hi[a]);
-                *p = (c & 7) as usize;
+                *p = (c & 7) as u8;
                 let (r, n) = (&mut runs[a], &mut n_runs[a]);
                 if *n > 0 && r[*n - 1].2 == c & !7 {
                     r[*n - 1].1 = d + 1;
@@ -226,9 +228,9 @@ impl Tree {
                                     // A leaf holds its values x slowest, z fastest.
                                     let leaf =
                                         &self.leaf_values[l as usize * LEAF_LEN..][..LEAF_LEN];
-                                    let yz = pos[1][y] << 3 | pos[2][z];
+                                    let yz = (pos[1][y] << 3 | pos[2][z]) as usize;
                                     for (o, &px) in row.iter_mut().zip(&pos[0][x0..x1]) {
-                                        *o = leaf[px << 6 | yz];
+                                        *o = leaf[(px as usize) << 6 | yz];
                                     }
                                 }
                                 Region::Tile(v) => row.fill(v),
