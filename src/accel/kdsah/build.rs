@@ -51,11 +51,7 @@ impl KdSahTree {
             )));
         }
         let n = cells.len();
-        let order = std::array::from_fn(|axis| {
-            let mut list: Vec<u32> = (0..n as u32).collect();
-            list.sort_unstable_by_key(|&c| (cells.coord[c as usize][axis], c));
-            list
-        });
+        let order = std::array::from_fn(|axis| by_coordinate(cells, axis));
         let mut b = Builder {
             cells,
             leaf_cells,
@@ -204,6 +200,32 @@ impl Builder<'_> {
         }
         k
     }
+}
+
+/// The cells sorted along `axis` by coordinate, then index: a counting sort over the cell
+/// coordinates (a few hundred at most) that takes the cells in index order, so ties keep it.
+pub(super) fn by_coordinate(cells: &CellGrid, axis: usize) -> Vec<u32> {
+    let span = cells
+        .coord
+        .iter()
+        .map(|c| c[axis] as usize + 1)
+        .max()
+        .unwrap_or(0);
+    // `start[k]`: where the next cell of coordinate k goes.
+    let mut start = vec![0u32; span + 1];
+    for c in &cells.coord {
+        start[c[axis] as usize + 1] += 1;
+    }
+    for k in 1..=span {
+        start[k] += start[k - 1];
+    }
+    let mut list = vec![0u32; cells.len()];
+    for (i, c) in cells.coord.iter().enumerate() {
+        let at = &mut start[c[axis] as usize];
+        list[*at as usize] = i as u32;
+        *at += 1;
+    }
+    list
 }
 
 /// The cost of a split of a node whose box has surface area `area` into sides whose boxes have

@@ -4,7 +4,7 @@
 use glam::{DVec3, UVec3, Vec3};
 
 use super::KdSahTree;
-use super::build::{COST_CELL, COST_STEP, EMPTY_BONUS, split_cost, surface_area};
+use super::build::{COST_CELL, COST_STEP, EMPTY_BONUS, by_coordinate, split_cost, surface_area};
 use crate::accel::Accel;
 use crate::accel::kd::KdNode;
 use crate::cells::CellGrid;
@@ -221,4 +221,27 @@ fn validate_catches_broken_trees() {
     let mut t = fresh();
     t.depth += 1;
     broken(t, "the depth misreported");
+}
+
+/// The counting sort the builder starts from orders cells along each axis as a sort by
+/// coordinate, then index, does: on cells in no order, with repeated coordinates.
+#[test]
+fn cells_are_ordered_by_coordinate_then_index() {
+    let mut seed = 0x0d3_u64;
+    let mut below = move |n: u32| {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((seed >> 33) % n as u64) as u32
+    };
+    let coords: Vec<UVec3> = (0..500)
+        .map(|_| UVec3::new(below(7), below(30), below(3)))
+        .collect();
+    let cells = cell_set(UVec3::new(7, 30, 3), &coords);
+    for axis in 0..3 {
+        let mut want: Vec<u32> = (0..coords.len() as u32).collect();
+        want.sort_by_key(|&c| (coords[c as usize][axis], c));
+        assert_eq!(by_coordinate(&cells, axis), want, "axis {axis}");
+    }
+    assert!(by_coordinate(&cell_set(UVec3::ONE, &[]), 0).is_empty());
 }
