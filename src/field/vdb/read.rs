@@ -868,6 +868,34 @@ fn unzip(packed: &[u8], bytes: usize) -> Result<Vec<u8>, Msg> {
     Ok(out)
 }
 
+/// Undoes Blosc's byte shuffle of a block: `src` holds byte `i` of every item, for each `i`
+/// in turn, then the bytes past the last whole item as they were; `out` gets the items back.
+fn unshuffle(src: &[u8], out: &mut [u8], typesize: usize) {
+    let n = src.len() / typesize;
+    let whole = n * typesize;
+    if typesize == 4 {
+        // Floats, nearly all the data: one pass over the four byte planes at once.
+        let (p0, rest) = src.split_at(n);
+        let (p1, rest) = rest.split_at(n);
+        let (p2, p3) = rest.split_at(n);
+        let planes = p0.iter().zip(p1).zip(p2).zip(&p3[..n]);
+        for (w, (((&a, &b), &c), &d)) in out[..whole].chunks_exact_mut(4).zip(planes) {
+            w.copy_from_slice(&[a, b, c, d]);
+        }
+    } else {
+        for (i, plane) in src[..whole]
+            .chunks_exact(n.max(1))
+            .enumerate()
+            .take(typesize)
+        {
+            for (w, &b) in out[..whole].chunks_exact_mut(typesize).zip(plane) {
+                w[i] = b;
+            }
+        }
+    }
+    out[whole..].copy_from_slice(&src[whole..]);
+}
+
 /// Decodes a Blosc 1 buffer (the format c-blosc 1.x writes): a 16-byte header, then either
 /// the bytes as they are or blocks, each split into streams compressed with LZ4 or zlib and
 /// byte-shuffled by the type size. OpenVDB writes LZ4 with byte shuffle.
@@ -958,15 +986,35 @@ fn blosc(src: &[u8], bytes: usize) -> Result<Vec<u8>, Msg> {
             }
         }
         if shuffle {
-            let n = bsize / typesize;
-            let o = &mut out[start..start + bsize];
-            for j in 0..n {
-                for i in 0..typesize {
-                    o[j * typesize + i] = tmp[i * n + j];
-                }
-            }
-            o[n * typesize..].copy_from_slice(&tmp[n * typesize..bsize]);
+            unshuffle(&tmp[..bsize], &mut out[start..start + bsize], typesize);
         }
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The unshuffle puts byte `i` of item `j` back from `i n + j`, as the format defines,
+    /// for floats and other item sizes, with and without bytes past the last whole item.
+    #[test]
+    fn unshuffle_is_the_byte_transpose() {
+        for typesize in 1..=9 {
+            for len in [0, 1, 3, 4, 17, 64, 255, 1024] {
+                let src: Vec<u8> = (0..len).map(|k| (k * 37 + typesize) as u8).collect();
+                let n = len / typesize;
+                let mut want = vec![0u8; len];
+                for j in 0..n {
+                    for i in 0..typesize {
+                        want[j * typesize + i] = src[i * n + j];
+                    }
+                }
+                want[n * typesize..].copy_from_slice(&src[n * typesize..]);
+                let mut got = vec![0u8; len];
+                unshuffle(&src, &mut got, typesize);
+                assert_eq!(got, want, "type size {typesize}, {len} bytes");
+            }
+        }
+    }
 }
