@@ -495,18 +495,34 @@ fn decode_leaf(
         let fold = |l: [f32; 4], f: fn(f32, f32) -> f32| l.into_iter().reduce(f).unwrap_or(0.0);
         (fold(lo[o], f32::min), fold(hi[o], f32::max))
     });
-    let mut s = LeafSummary {
+    let (active_min, active_max) = active_box(mask);
+    Ok(LeafSummary {
         range,
-        active_min: IVec3::MAX,
-        active_max: IVec3::MIN,
-        active: 0,
+        active_min,
+        active_max,
+        active: mask.iter().map(|w| w.count_ones() as u64).sum(),
+    })
+}
+
+/// The box of a leaf's set mask bits (voxel `x << 6 | y << 3 | z`, so word `x`, byte `y`, bit
+/// `z`), read off the words without visiting each bit; `(IVec3::MAX, IVec3::MIN)` for none.
+fn active_box(mask: &[u64]) -> (IVec3, IVec3) {
+    let (Some(x0), Some(x1)) = (
+        mask.iter().position(|&w| w != 0),
+        mask.iter().rposition(|&w| w != 0),
+    ) else {
+        return (IVec3::MAX, IVec3::MIN);
     };
-    for c in set_bits(mask).map(leaf_coord) {
-        s.active_min = s.active_min.min(c);
-        s.active_max = s.active_max.max(c);
-        s.active += 1;
-    }
-    Ok(s)
+    let any = mask.iter().fold(0u64, |a, &w| a | w);
+    // Bit y: some voxel of row y is set; bit z: some voxel of column z is.
+    let ys = (0..8).fold(0u8, |a, y| a | u8::from(any >> (8 * y) & 0xff != 0) << y);
+    let zs = (0..8).fold(0u8, |a, y| a | (any >> (8 * y)) as u8);
+    let first = |b: u8| b.trailing_zeros() as i32;
+    let last = |b: u8| 7 - b.leading_zeros() as i32;
+    (
+        IVec3::new(x0 as i32, first(ys), first(zs)),
+        IVec3::new(x1 as i32, last(ys), last(zs)),
+    )
 }
 
 /// The map from index to world space, from any of OpenVDB's linear maps: the scale and
@@ -599,11 +615,6 @@ fn local(n: usize, log2: u32) -> IVec3 {
         ((n >> log2) & m) as i32,
         (n & m) as i32,
     )
-}
-
-#[inline]
-fn leaf_coord(n: usize) -> IVec3 {
-    local(n, 3)
 }
 
 /// Reads the topology of one internal node (`level` 5: 32³ children of 128³ voxels, level 4:
@@ -995,6 +1006,38 @@ fn blosc(src: &[u8], bytes: usize) -> Result<Vec<u8>, Msg> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A leaf's active box and count from its mask words are those of its set bits one by
+    /// one: on empty, full, single-bit and random masks.
+    #[test]
+    fn the_active_box_is_that_of_the_set_bits() {
+        let mut seed = 0xac7_u64;
+        let mut next = move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            seed ^ seed >> 29
+        };
+        let mut masks = vec![[0u64; 8], [u64::MAX; 8]];
+        masks.extend((0..512).step_by(37).map(|n| {
+            let mut m = [0u64; 8];
+            m[n / 64] = 1 << (n % 64);
+            m
+        }));
+        for k in 0..200 {
+            // Sparser as k grows: a few bits in a few words.
+            masks.push(std::array::from_fn(|_| {
+                (0..k % 4).fold(next(), |a, _| a & next()) & if next() % 3 == 0 { 0 } else { !0 }
+            }));
+        }
+        for m in masks {
+            let (mut lo, mut hi) = (IVec3::MAX, IVec3::MIN);
+            for c in set_bits(&m).map(|n| local(n, 3)) {
+                (lo, hi) = (lo.min(c), hi.max(c));
+            }
+            assert_eq!(active_box(&m), (lo, hi), "mask {m:x?}");
+        }
+    }
 
     /// The unshuffle puts byte `i` of item `j` back from `i n + j`, as the format defines,
     /// for floats and other item sizes, with and without bytes past the last whole item.
