@@ -6,6 +6,11 @@
 //! the children's ranges are sorted too and no node sorts again: `O(n)` per level after the
 //! first sort. The sweep along an axis takes the box of every suffix from one backward pass and
 //! that of every prefix on the way forward.
+//!
+//! The sides of the top nodes (down to `PAR_DEPTH`, of at least `PAR_CELLS` cells) are built
+//! on two cores (rayon's `join`), each over its own part of the orders and into arrays of its
+//! own, then copied after their parent with their node and run indices moved: the tree is the
+//! one a single core builds, node for node.
 
 use glam::Vec3;
 
@@ -50,39 +55,39 @@ impl KdSahTree {
                 cells.len()
             )));
         }
-        let n = cells.len();
-        let order = std::array::from_fn(|axis| by_coordinate(cells, axis));
-        let mut b = Builder {
-            cells,
-            leaf_cells,
-            order,
-            suffix: vec![EMPTY_BOX; n],
-            spill: Vec::with_capacity(n),
-            tree: KdSahTree {
-                nodes: Vec::with_capacity(2 * n.max(1)),
-                aux: Vec::with_capacity(2 * n.max(1)),
-                bounds: Vec::with_capacity(2 * n.max(1)),
-                runs: Vec::with_capacity(n),
-                leaf_cells,
-                depth: 0,
-            },
-        };
-        b.node(0, 0, n);
-        let mut tree = b.tree;
+        Ok(Self::build_split(cells, leaf_cells, PAR_CELLS))
+    }
+
+    /// The build, with the subtrees of nodes of at least `par_cells` cells (above
+    /// [`PAR_DEPTH`]) built on other cores: the tree is the same whatever `par_cells` is.
+    pub(super) fn build_split(cells: &CellGrid, leaf_cells: u32, par_cells: usize) -> KdSahTree {
+        let mut order: [Vec<u32>; 3] = std::array::from_fn(|axis| by_coordinate(cells, axis));
+        let [x, y, z] = &mut order;
+        let top = Builder::new(cells, leaf_cells, par_cells, [x, y, z]);
+        let mut tree = top.subtree(0);
         tree.nodes.shrink_to_fit();
         tree.aux.shrink_to_fit();
         tree.bounds.shrink_to_fit();
-        Ok(tree)
+        tree
     }
 
     /// The most bytes its build over `cells` holds at once: the node arrays at the capacity of
-    /// `2n` nodes they start with, the runs, and the three orders with the suffix boxes and the
-    /// spill list.
+    /// `2n` nodes and the runs, twice (the subtrees built on other cores are held in arrays of
+    /// their own until copied into their parent's), the three orders, and the suffix boxes and
+    /// spill list of the builders at work (together over at most the `n` cells).
     pub fn peak_bytes(cells: &CellGrid) -> u64 {
         let n = cells.len() as u64;
-        2 * n.max(1) * (4 + 4 + 24) + n * 4 + n * (3 * 4 + 24 + 4)
+        let nodes = 2 * n.max(1) * (4 + 4 + 24) + n * 4;
+        2 * nodes + n * 3 * 4 + n * (24 + 4)
     }
 }
+
+/// Nodes of at least this many cells, above [`PAR_DEPTH`], have their two subtrees built on
+/// two cores (their own arrays, joined after): below it the join costs more than it saves.
+const PAR_CELLS: usize = 4096;
+
+/// Subtrees are built on other cores down to this depth (up to 2^`PAR_DEPTH` at once).
+const PAR_DEPTH: u32 = 3;
 
 /// The best split of a node found so far.
 #[derive(Clone, Copy)]
@@ -96,8 +101,9 @@ struct Split {
 struct Builder<'a> {
     cells: &'a CellGrid,
     leaf_cells: u32,
-    /// The cells sorted along x, y and z; a node owns the same range of all three.
-    order: [Vec<u32>; 3],
+    par_cells: usize,
+    /// The subtree's cells sorted along x, y and z; a node owns the same range of all three.
+    order: [&'a mut [u32]; 3],
     /// Per position of a node's range, the box of the cells from there to its end.
     suffix: Vec<[Vec3; 2]>,
     /// Where a stable partition puts the cells above the plane for a moment.
@@ -105,14 +111,62 @@ struct Builder<'a> {
     tree: KdSahTree,
 }
 
-impl Builder<'_> {
+impl<'a> Builder<'a> {
+    fn new(
+        cells: &'a CellGrid,
+        leaf_cells: u32,
+        par_cells: usize,
+        order: [&'a mut [u32]; 3],
+    ) -> Self {
+        let n = order[0].len();
+        Builder {
+            cells,
+            leaf_cells,
+            par_cells,
+            order,
+            suffix: vec![EMPTY_BOX; n],
+            spill: Vec::with_capacity(n),
+            // Sized by the first node (see `node`).
+            tree: KdSahTree {
+                nodes: vec![],
+                aux: vec![],
+                bounds: vec![],
+                runs: vec![],
+                leaf_cells,
+                depth: 0,
+            },
+        }
+    }
+
+    /// The subtree over all of the builder's cells, rooted at `depth`, with node and run
+    /// indices counted from its own start.
+    fn subtree(mut self, depth: u32) -> KdSahTree {
+        let n = self.order[0].len();
+        self.node(depth, 0, n);
+        self.tree
+    }
+
+    /// Appends a subtree built on its own, its node and run indices moved past what is here.
+    fn append(&mut self, sub: KdSahTree) {
+        let t = &mut self.tree;
+        let (node_base, run_base) = (t.nodes.len() as u32, t.runs.len() as u32);
+        t.nodes.extend(sub.nodes.iter().map(|&n| {
+            if n.is_leaf() {
+                KdNode::leaf(n.leaf_offset() + run_base)
+            } else {
+                KdNode::inner(n.axis(), n.payload() + node_base)
+            }
+        }));
+        t.aux.extend_from_slice(&sub.aux);
+        t.bounds.extend_from_slice(&sub.bounds);
+        t.runs.extend_from_slice(&sub.runs);
+        t.depth = t.depth.max(sub.depth);
+    }
+
     /// Builds the node over the cells at `start..end` of the three orders, as the next node.
     fn node(&mut self, depth: u32, start: usize, end: usize) {
-        let index = self.tree.nodes.len();
         let cells = self.cells;
         let bounds = cells_box(cells, self.order[0][start..end].iter().copied());
-        self.tree.bounds.push(bounds);
-        self.tree.depth = self.tree.depth.max(depth);
         let n = end - start;
         let split = if n > 1 && depth < MAX_DEPTH {
             self.best_split(start, end, bounds)
@@ -121,18 +175,55 @@ impl Builder<'_> {
         };
         let leaf_cost = COST_CELL * n as f64;
         let split = split.filter(|s| n > self.leaf_cells as usize || s.cost < leaf_cost);
+        // Only a builder's first node can be split on two cores: below it, nodes are deeper
+        // and smaller. Such a builder holds its own node and then its sides' nodes; any other
+        // holds the at most `2n - 1` nodes of its cells.
+        let two_cores = split.is_some() && depth < PAR_DEPTH && n >= self.par_cells;
+        let t = &mut self.tree;
+        if t.nodes.capacity() == 0 && !two_cores {
+            let all = self.order[0].len();
+            t.nodes.reserve_exact(2 * all.max(1));
+            t.aux.reserve_exact(2 * all.max(1));
+            t.bounds.reserve_exact(2 * all.max(1));
+            t.runs.reserve_exact(all);
+        }
+        let index = t.nodes.len();
+        t.bounds.push(bounds);
+        t.depth = t.depth.max(depth);
         let Some(Split { axis, plane, .. }) = split else {
-            self.tree
-                .nodes
-                .push(KdNode::leaf(self.tree.runs.len() as u32));
-            self.tree.aux.push(n as u32);
-            self.tree.runs.extend_from_slice(&self.order[0][start..end]);
+            t.nodes.push(KdNode::leaf(t.runs.len() as u32));
+            t.aux.push(n as u32);
+            t.runs.extend_from_slice(&self.order[0][start..end]);
             return;
         };
         // A placeholder until the child above has its index.
-        self.tree.nodes.push(KdNode::leaf(0));
-        self.tree.aux.push(plane * cells.grid.cell);
+        t.nodes.push(KdNode::leaf(0));
+        t.aux.push(plane * cells.grid.cell);
         let k = self.partition(start, end, axis, plane);
+        if two_cores {
+            // The two sides on two cores, each over its own part of the orders, with scratch
+            // of its own: this builder's is not needed again.
+            (self.suffix, self.spill) = (vec![], vec![]);
+            let (leaf_cells, par_cells) = (self.leaf_cells, self.par_cells);
+            let [x, y, z] = &mut self.order;
+            let (x0, x1) = x[start..end].split_at_mut(k);
+            let (y0, y1) = y[start..end].split_at_mut(k);
+            let (z0, z1) = z[start..end].split_at_mut(k);
+            let (below, above) = rayon::join(
+                || Builder::new(cells, leaf_cells, par_cells, [x0, y0, z0]).subtree(depth + 1),
+                || Builder::new(cells, leaf_cells, par_cells, [x1, y1, z1]).subtree(depth + 1),
+            );
+            let t = &mut self.tree;
+            let more = below.nodes.len() + above.nodes.len();
+            t.nodes.reserve_exact(more);
+            t.aux.reserve_exact(more);
+            t.bounds.reserve_exact(more);
+            t.runs.reserve_exact(below.runs.len() + above.runs.len());
+            self.append(below);
+            self.tree.nodes[index] = KdNode::inner(axis, self.tree.nodes.len() as u32);
+            self.append(above);
+            return;
+        }
         self.node(depth + 1, start, start + k);
         self.tree.nodes[index] = KdNode::inner(axis, self.tree.nodes.len() as u32);
         self.node(depth + 1, start + k, end);

@@ -245,3 +245,42 @@ fn cells_are_ordered_by_coordinate_then_index() {
     }
     assert!(by_coordinate(&cell_set(UVec3::ONE, &[]), 0).is_empty());
 }
+
+/// Subtrees built on other cores and joined give the tree the one-core build gives, node for
+/// node: on a solid block, a hollow shell and scattered cells, with sides split down to a
+/// few cells so that every depth that may split on two cores does.
+#[test]
+fn subtrees_built_on_other_cores_join_into_the_same_tree() {
+    let mut seed = 0x7ee_u64;
+    let mut below = move |n: u32| {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((seed >> 33) % n as u64) as u32
+    };
+    let per_axis = UVec3::splat(20);
+    let solid = block(UVec3::ZERO, per_axis);
+    let shell: Vec<UVec3> = solid
+        .iter()
+        .copied()
+        .filter(|c| c.min_element() == 0 || c.max_element() == 19)
+        .collect();
+    let mut scattered: Vec<UVec3> = solid.iter().copied().filter(|_| below(5) == 0).collect();
+    scattered.dedup();
+    for (what, coords) in [("solid", solid), ("shell", shell), ("scattered", scattered)] {
+        let cells = cell_set(per_axis, &coords);
+        for leaf_cells in [1, 4] {
+            let one = KdSahTree::build_split(&cells, leaf_cells, usize::MAX);
+            for par_cells in [2, 64] {
+                let two = KdSahTree::build_split(&cells, leaf_cells, par_cells);
+                two.validate(&cells).expect("a joined tree is valid");
+                let what = format!("{what}, {leaf_cells} a leaf, two cores from {par_cells}");
+                assert_eq!(two.nodes, one.nodes, "{what}: nodes");
+                assert_eq!(two.aux, one.aux, "{what}: planes and counts");
+                assert_eq!(two.bounds, one.bounds, "{what}: boxes");
+                assert_eq!(two.runs, one.runs, "{what}: runs");
+                assert_eq!(two.depth, one.depth, "{what}: depth");
+            }
+        }
+    }
+}
