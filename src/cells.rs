@@ -680,17 +680,11 @@ mod tests {
     /// The edge bound is the largest difference of neighbours taken node by node, NaN skipped.
     #[test]
     fn edge_bound_is_the_largest_neighbour_difference() {
-        let mut seed = 0x5eed_u64;
-        let mut next = move || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 40) as f32 / (1u64 << 24) as f32
-        };
+        let mut rng = crate::test_rng::Rng::new(0x5eed);
         for side in 2..=9 {
             for k in 0..20 {
                 let block: Vec<f32> = (0..side * side * side)
-                    .map(|_| match next() {
+                    .map(|_| match rng.f32() {
                         u if k % 4 == 3 && u < 0.05 => f32::NAN,
                         u => (u - 0.5) * 8.0,
                     })

@@ -28,6 +28,12 @@ pub mod stats;
 pub mod traverse;
 pub mod trilinear;
 
+/// The seeded generator of the integration tests and the benches, for the unit tests too.
+#[cfg(test)]
+#[allow(dead_code)]
+#[path = "../tests/support/rng.rs"]
+mod test_rng;
+
 use std::time::Instant;
 
 pub use error::{Error, Result};

@@ -186,16 +186,7 @@ fn the_cells_stored_are_those_a_cell_by_cell_look_finds() {
                         .fields
                         .iter()
                         .map(|f| {
-                            let (mut a, mut b) = (f32::INFINITY, f32::NEG_INFINITY);
-                            for k in lo.z..=hi.z {
-                                for j in lo.y..=hi.y {
-                                    for i in lo.x..=hi.x {
-                                        let v = f.node_value(g, i, j, k);
-                                        a = a.min(v);
-                                        b = b.max(v);
-                                    }
-                                }
-                            }
+                            let (a, b) = node_range(f, g, lo, hi);
                             Class::of(a, b)
                         })
                         .collect();

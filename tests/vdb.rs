@@ -450,16 +450,7 @@ fn the_tree_keeps_its_geometry_signs_and_sparse_bounds() {
                 let lo = glam::UVec3::new(cx, cy, cz) * g.cell;
                 let hi = (lo + g.cell).min(g.dims - 1);
                 let (a, b) = f.bound(g, lo, hi).expect("a vdb field has a bound");
-                let (mut min, mut max) = (f32::INFINITY, f32::NEG_INFINITY);
-                for k in lo.z..=hi.z {
-                    for j in lo.y..=hi.y {
-                        for i in lo.x..=hi.x {
-                            let v = f.node_value(g, i, j, k);
-                            min = min.min(v);
-                            max = max.max(v);
-                        }
-                    }
-                }
+                let (min, max) = support::node_range(f, g, lo, hi);
                 assert!(
                     a <= min && max <= b,
                     "cell {cx} {cy} {cz}: {a}..{b} vs {min}..{max}"

@@ -463,3 +463,23 @@ pub fn has_data(file: &str) -> bool {
     }
     there
 }
+
+/// The least and greatest values of field `f` at the nodes `lo..=hi` of grid `g`, node by node.
+pub fn node_range(
+    f: &isocast::field::Field,
+    g: &isocast::field::Grid,
+    lo: glam::UVec3,
+    hi: glam::UVec3,
+) -> (f32, f32) {
+    let (mut min, mut max) = (f32::INFINITY, f32::NEG_INFINITY);
+    for k in lo.z..=hi.z {
+        for j in lo.y..=hi.y {
+            for i in lo.x..=hi.x {
+                let v = f.node_value(g, i, j, k);
+                min = min.min(v);
+                max = max.max(v);
+            }
+        }
+    }
+    (min, max)
+}

@@ -227,13 +227,8 @@ fn validate_catches_broken_trees() {
 /// coordinate, then index, does: on cells in no order, with repeated coordinates.
 #[test]
 fn cells_are_ordered_by_coordinate_then_index() {
-    let mut seed = 0x0d3_u64;
-    let mut below = move |n: u32| {
-        seed = seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((seed >> 33) % n as u64) as u32
-    };
+    let mut rng = crate::test_rng::Rng::new(0x0d3);
+    let mut below = move |n: u32| rng.below(n as usize) as u32;
     let coords: Vec<UVec3> = (0..500)
         .map(|_| UVec3::new(below(7), below(30), below(3)))
         .collect();
@@ -251,13 +246,8 @@ fn cells_are_ordered_by_coordinate_then_index() {
 /// few cells so that every depth that may split on two cores does.
 #[test]
 fn subtrees_built_on_other_cores_join_into_the_same_tree() {
-    let mut seed = 0x7ee_u64;
-    let mut below = move |n: u32| {
-        seed = seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((seed >> 33) % n as u64) as u32
-    };
+    let mut rng = crate::test_rng::Rng::new(0x7ee);
+    let mut below = move |n: u32| rng.below(n as usize) as u32;
     let per_axis = UVec3::splat(20);
     let solid = block(UVec3::ZERO, per_axis);
     let shell: Vec<UVec3> = solid
@@ -265,8 +255,7 @@ fn subtrees_built_on_other_cores_join_into_the_same_tree() {
         .copied()
         .filter(|c| c.min_element() == 0 || c.max_element() == 19)
         .collect();
-    let mut scattered: Vec<UVec3> = solid.iter().copied().filter(|_| below(5) == 0).collect();
-    scattered.dedup();
+    let scattered: Vec<UVec3> = solid.iter().copied().filter(|_| below(5) == 0).collect();
     for (what, coords) in [("solid", solid), ("shell", shell), ("scattered", scattered)] {
         let cells = cell_set(per_axis, &coords);
         for leaf_cells in [1, 4] {

@@ -1011,13 +1011,7 @@ mod tests {
     /// one: on empty, full, single-bit and random masks.
     #[test]
     fn the_active_box_is_that_of_the_set_bits() {
-        let mut seed = 0xac7_u64;
-        let mut next = move || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            seed ^ seed >> 29
-        };
+        let mut rng = crate::test_rng::Rng::new(0xac7);
         let mut masks = vec![[0u64; 8], [u64::MAX; 8]];
         masks.extend((0..512).step_by(37).map(|n| {
             let mut m = [0u64; 8];
@@ -1027,7 +1021,8 @@ mod tests {
         for k in 0..200 {
             // Sparser as k grows: a few bits in a few words.
             masks.push(std::array::from_fn(|_| {
-                (0..k % 4).fold(next(), |a, _| a & next()) & if next() % 3 == 0 { 0 } else { !0 }
+                (0..k % 4).fold(rng.u64(), |a, _| a & rng.u64())
+                    & if rng.below(3) == 0 { 0 } else { !0 }
             }));
         }
         for m in masks {
