@@ -147,7 +147,7 @@ impl Layer {
                 let slab = &mut l.slabs[f];
                 l.slots.push(Slot {
                     field: f as u32,
-                    offset: slab.len() as u32,
+                    offset: u32::try_from(slab.len()).expect("slab offsets fit in u32"),
                 });
                 slab.extend_from_slice(&b.blocks[s * block_len..(s + 1) * block_len]);
             }

@@ -83,7 +83,8 @@ impl KdSahTree {
 }
 
 /// Nodes of at least this many cells, above [`PAR_DEPTH`], have their two subtrees built on
-/// two cores (their own arrays, joined after): below it the join costs more than it saves.
+/// two cores (their own arrays, joined after), so that only builds that take a while are
+/// split and each join's copy is small beside its build (a choice, not a measured optimum).
 const PAR_CELLS: usize = 4096;
 
 /// Subtrees are built on other cores down to this depth (up to 2^`PAR_DEPTH` at once).
