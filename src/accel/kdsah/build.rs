@@ -147,6 +147,16 @@ impl<'a> Builder<'a> {
         self.tree
     }
 
+    /// Room for `nodes` more nodes (in every per-node array) and `runs` more run entries, at
+    /// exactly that, so that the arrays never double (the peak count relies on it).
+    fn reserve(&mut self, nodes: usize, runs: usize) {
+        let t = &mut self.tree;
+        t.nodes.reserve_exact(nodes);
+        t.aux.reserve_exact(nodes);
+        t.bounds.reserve_exact(nodes);
+        t.runs.reserve_exact(runs);
+    }
+
     /// Appends a subtree built on its own, its node and run indices moved past what is here.
     fn append(&mut self, sub: KdSahTree) {
         let t = &mut self.tree;
@@ -180,14 +190,11 @@ impl<'a> Builder<'a> {
         // and smaller. Such a builder holds its own node and then its sides' nodes; any other
         // holds the at most `2n - 1` nodes of its cells.
         let two_cores = split.is_some() && depth < PAR_DEPTH && n >= self.par_cells;
-        let t = &mut self.tree;
-        if t.nodes.capacity() == 0 && !two_cores {
+        if self.tree.nodes.capacity() == 0 && !two_cores {
             let all = self.order[0].len();
-            t.nodes.reserve_exact(2 * all.max(1));
-            t.aux.reserve_exact(2 * all.max(1));
-            t.bounds.reserve_exact(2 * all.max(1));
-            t.runs.reserve_exact(all);
+            self.reserve(2 * all.max(1), all);
         }
+        let t = &mut self.tree;
         let index = t.nodes.len();
         t.bounds.push(bounds);
         t.depth = t.depth.max(depth);
@@ -214,12 +221,10 @@ impl<'a> Builder<'a> {
                 || Builder::new(cells, leaf_cells, par_cells, [x0, y0, z0]).subtree(depth + 1),
                 || Builder::new(cells, leaf_cells, par_cells, [x1, y1, z1]).subtree(depth + 1),
             );
-            let t = &mut self.tree;
-            let more = below.nodes.len() + above.nodes.len();
-            t.nodes.reserve_exact(more);
-            t.aux.reserve_exact(more);
-            t.bounds.reserve_exact(more);
-            t.runs.reserve_exact(below.runs.len() + above.runs.len());
+            self.reserve(
+                below.nodes.len() + above.nodes.len(),
+                below.runs.len() + above.runs.len(),
+            );
             self.append(below);
             self.tree.nodes[index] = KdNode::inner(axis, self.tree.nodes.len() as u32);
             self.append(above);
