@@ -35,7 +35,7 @@
 //! the layers are joined in z order (their samples copied in parallel), so the cells and their
 //! order do not depend on the thread count.
 
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 
 use glam::{IVec3, UVec3, Vec3};
 use rayon::prelude::*;
@@ -232,6 +232,16 @@ impl Built {
     }
 }
 
+/// Why [`CellGrid::build_within`] refused a scene.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Refused {
+    /// The build would hold this many bytes at its peak, more than it was given.
+    Memory(u64),
+    /// Field `field`'s samples in the stored cells (at least `samples`) pass what a slot's
+    /// `u32` offset into its slab reaches.
+    Slab { field: usize, samples: u64 },
+}
+
 impl CellGrid {
     /// The cells of `scene`, with no bound on memory.
     pub fn build(scene: &Scene) -> CellGrid {
@@ -242,8 +252,15 @@ impl CellGrid {
     /// (each is held twice for a moment, as found and as laid out, so both count), the
     /// neighbour map and the interior bits. Where that would be passed, the build goes on
     /// counting what it finds without keeping it, and the error is the peak it would have
-    /// needed.
-    pub fn build_within(scene: &Scene, max_bytes: u64) -> Result<CellGrid, u64> {
+    /// needed. A field whose samples in the stored cells would pass what a slot's `u32`
+    /// offset reaches is refused the same way, before its slab is laid out.
+    pub fn build_within(scene: &Scene, max_bytes: u64) -> Result<CellGrid, Refused> {
+        Self::build_bounded(scene, max_bytes, u32::MAX as u64)
+    }
+
+    /// [`build_within`](Self::build_within) with `max_slab` samples at most in a field's slab
+    /// (`u32::MAX`; smaller in the tests, which cannot fill 16 GiB).
+    fn build_bounded(scene: &Scene, max_bytes: u64, max_slab: u64) -> Result<CellGrid, Refused> {
         let grid = scene.grid.clone();
         let n = grid.cells_per_axis();
         let side = grid.cell as usize + 1;
@@ -258,13 +275,24 @@ impl CellGrid {
         let held = AtomicU64::new(fixed as u64);
         let found = AtomicU64::new(0);
         let dropped = AtomicBool::new(false);
+        // Samples kept per field, and the first field found to pass `max_slab` (`usize::MAX`:
+        // none).
+        let slab_samples: Vec<AtomicU64> = (0..nf).map(|_| AtomicU64::new(0)).collect();
+        let too_long = AtomicUsize::new(usize::MAX);
         let keep = |b: &Built| {
             let cost = (b.bytes() + b.laid_out_bytes()) as u64;
             found.fetch_add(1, Ordering::Relaxed);
             let before = held.fetch_add(cost, Ordering::Relaxed);
-            let kept = before.saturating_add(cost) <= max_bytes;
+            let mut kept = before.saturating_add(cost) <= max_bytes;
             if !kept {
                 dropped.store(true, Ordering::Relaxed);
+            }
+            for &f in &b.fields {
+                let n = block_len as u64;
+                if slab_samples[f].fetch_add(n, Ordering::Relaxed) + n > max_slab {
+                    too_long.fetch_min(f, Ordering::Relaxed);
+                    kept = false;
+                }
             }
             kept
         };
@@ -364,8 +392,15 @@ impl CellGrid {
         // The map, sized by the cells found, comes on top of them.
         let found = found.into_inner() as usize;
         let need = held.into_inner() + map_bytes(found) as u64;
+        let f = too_long.into_inner();
+        if f != usize::MAX {
+            return Err(Refused::Slab {
+                field: f,
+                samples: slab_samples[f].load(Ordering::Relaxed),
+            });
+        }
         if dropped.into_inner() || need > max_bytes {
-            return Err(need);
+            return Err(Refused::Memory(need));
         }
         let count = found;
         let total = |len: fn(&Layer) -> usize| layers.iter().map(len).sum::<usize>();
@@ -714,5 +749,32 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// A field's slab is refused once its samples pass the bound a slot's offset reaches, and
+    /// a bound it stays within changes nothing.
+    #[test]
+    fn a_slab_past_its_offsets_reach_is_refused() {
+        let limits = crate::scene::LoadLimits::default();
+        // Three fields, each in its own cells' slab.
+        let scene = crate::scene::Scene::load("sphere-minus-cylinders", &limits).unwrap();
+        let free = CellGrid::build(&scene);
+        let len = |f: usize| free.slabs[f].len() as u64;
+        assert!((0..scene.fields.len()).all(|f| len(f) > 0));
+        for f in 0..scene.fields.len() {
+            let fit = CellGrid::build_bounded(&scene, u64::MAX, len(f) - 1);
+            let Err(Refused::Slab { field, samples }) = fit else {
+                panic!("field {f}'s slab one sample short is not refused");
+            };
+            // The lowest field of those past the bound is named, with all its samples.
+            assert!(
+                field <= f && len(field) >= len(f),
+                "field {field} named for {f}"
+            );
+            assert_eq!(samples, len(field), "samples named for field {field}");
+        }
+        let most = (0..scene.fields.len()).map(len).max().unwrap();
+        let bounded = CellGrid::build_bounded(&scene, u64::MAX, most).unwrap();
+        assert_eq!((bounded.slabs, bounded.slots), (free.slabs, free.slots));
     }
 }

@@ -39,7 +39,7 @@ use std::time::Instant;
 pub use error::{Error, Result};
 
 use accel::{AccelInfo, AccelOptions, Isosurface};
-use cells::CellGrid;
+use cells::{CellGrid, Refused};
 use scene::Scene;
 
 /// Most cells a grid may be cut into: the builder looks at every one, so this bounds the time
@@ -82,9 +82,19 @@ pub fn build_within(
         ))
     };
     let fields: u64 = scene.fields.iter().map(|f| f.source.memory_bytes()).sum();
-    let cells = CellGrid::build_within(scene, max_bytes.saturating_sub(fields)).map_err(|c| {
-        let what = format!("fields {}, building the cells {}", mib(fields), mib(c));
-        refuse(fields + c, what)
+    let cells = CellGrid::build_within(scene, max_bytes.saturating_sub(fields)).map_err(|r| {
+        match r {
+            Refused::Memory(c) => {
+                let what = format!("fields {}, building the cells {}", mib(fields), mib(c));
+                refuse(fields + c, what)
+            }
+            Refused::Slab { field, samples } => Error::Limit(format!(
+                "{}: field {}'s stored cells hold {samples} samples or more, more than the {} one field's slab can address; use a larger cell or a coarser grid",
+                scene.name,
+                scene.fields[field].name,
+                u32::MAX
+            )),
+        }
     })?;
     let kept = fields + cells.memory_bytes() as u64;
     let structure = (accel.peak_bytes)(&cells, opts);

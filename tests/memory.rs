@@ -5,7 +5,7 @@
 mod support;
 
 use isocast::accel::{ACCELS, AccelOptions};
-use isocast::cells::CellGrid;
+use isocast::cells::{CellGrid, Refused};
 use isocast::scene::BUILTIN;
 use support::{builtin, isocast, parse, stderr, tmp};
 
@@ -30,16 +30,20 @@ fn same_cells(a: &CellGrid, b: &CellGrid) -> Result<(), &'static str> {
 fn the_cells_build_within_exactly_the_bytes_a_refusal_names() {
     for b in BUILTIN {
         let scene = builtin(b.name);
-        let need = CellGrid::build_within(&scene, 0).expect_err("nothing fits in no bytes");
+        let Refused::Memory(need) =
+            CellGrid::build_within(&scene, 0).expect_err("nothing fits in no bytes")
+        else {
+            panic!("{}: refused for another reason than memory", b.name)
+        };
         let free = CellGrid::build(&scene);
         let within = CellGrid::build_within(&scene, need)
-            .unwrap_or_else(|n| panic!("{}: refused at the {need} bytes named ({n})", b.name));
+            .unwrap_or_else(|n| panic!("{}: refused at the {need} bytes named ({n:?})", b.name));
         if let Err(what) = same_cells(&free, &within) {
             panic!("{}: a bounded build has other {what}", b.name);
         }
         assert_eq!(
             CellGrid::build_within(&scene, need - 1).expect_err("one byte short"),
-            need,
+            Refused::Memory(need),
             "{}: the need named depends on the budget",
             b.name
         );
