@@ -1244,40 +1244,53 @@ fn inside_camera(rng: &mut Rng) -> CameraSpec {
 
 #[test]
 fn packet_samplers_hand_over_the_renderers_gradients() {
-    // With the fixed samples the packet sampler keeps its cells' corners, so it grades most
-    // hits; each graded normal must be the one found from scratch.
-    let settings = SampleSettings::new(10, Refine::Bisect);
-    for b in BUILTIN {
-        let scene = builtin(b.name);
-        let iso = build_with(&scene, 4);
-        let (w, h) = (64, 48);
-        let cam = camera_for(&scene, None, w, h);
-        let mut scratch = Scratch::default();
-        let (mut hits, mut graded) = (0, 0);
-        for v in ["packet", "hybrid"] {
-            let trace = traverse::find(v)
-                .expect("packet modes are registered")
-                .trace;
-            for by in (0..h).step_by(2) {
-                for bx in (0..w).step_by(4) {
-                    let rays: [Option<GridRay>; LANES] = std::array::from_fn(|l| {
-                        let (x, y) = (bx + l as u32 % 4, by + l as u32 / 4);
-                        Some(cam.ray(x, y).to_grid(&scene.grid.frame))
-                    });
-                    let p = packet(&iso, &rays);
-                    let q = iso.query(&settings);
-                    let found = trace(&*iso.accel, q, &p, &mut scratch);
-                    hits += found.hits().iter().filter(|h| h.is_some()).count();
-                    let label = format!("{} {v} block ({bx}, {by})", b.name);
-                    graded += check_gradients(&label, &iso, &p, &found);
+    // With the fixed samples the packet sampler keeps its cells' corners, and the exact
+    // search the corners of each hit's voxel, so both grade most of the packet walk's hits;
+    // each graded normal must be the one found from scratch. The built-in scenes from their cameras, and the
+    // OpenVDB dragon (many small cells, hits on their faces) where the data is there.
+    let mut scenes: Vec<Scene> = BUILTIN.iter().map(|b| builtin(b.name)).collect();
+    let d = isocast::scene::data::find("dragon-vdb").expect("a data scene");
+    if has_data(d.file) {
+        let limits = isocast::scene::LoadLimits::default();
+        scenes.push(Scene::load_data(d, &data_dir(), &limits).unwrap());
+    }
+    for scene in &scenes {
+        let iso = build_with(scene, 4);
+        for refine in [Refine::Bisect, Refine::Exact] {
+            let settings = SampleSettings::new(10, refine);
+            let (w, h) = (64, 48);
+            let cam = camera_for(scene, None, w, h);
+            let mut scratch = Scratch::default();
+            let (mut hits, mut graded) = (0, 0);
+            for v in ["packet", "hybrid"] {
+                let trace = traverse::find(v)
+                    .expect("packet modes are registered")
+                    .trace;
+                for by in (0..h).step_by(2) {
+                    for bx in (0..w).step_by(4) {
+                        let rays: [Option<GridRay>; LANES] = std::array::from_fn(|l| {
+                            let (x, y) = (bx + l as u32 % 4, by + l as u32 / 4);
+                            Some(cam.ray(x, y).to_grid(&scene.grid.frame))
+                        });
+                        let p = packet(&iso, &rays);
+                        let q = iso.query(&settings);
+                        let found = trace(&*iso.accel, q, &p, &mut scratch);
+                        let label = format!("{} {refine:?} {v} block ({bx}, {by})", scene.name);
+                        let g = check_gradients(&label, &iso, &p, &found);
+                        // The hybrid samples cells few lanes pass one by one, ungraded.
+                        if v == "packet" {
+                            hits += found.hits().iter().filter(|h| h.is_some()).count();
+                            graded += g;
+                        }
+                    }
                 }
             }
+            assert!(
+                graded * 2 > hits,
+                "{} {refine:?}: {graded} of {hits} hits graded",
+                scene.name
+            );
         }
-        assert!(
-            graded * 2 > hits,
-            "{}: {graded} of {hits} hits graded",
-            b.name
-        );
     }
 }
 

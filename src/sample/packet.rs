@@ -5,9 +5,9 @@
 //! bit for bit the scalar results; the tests hold them to that. Corner values come from the
 //! corner cache ([`super::corners`]); interpolation ([`super::lanes`]), the CSG program
 //! (`crate::csg::lanes`, or one of the short forms here), the sign-change search and the
-//! refinement run on all lanes together. The sampler is compiled once for each form a cell's
-//! CSG program takes (`±a`, `±min/max(±a, ±b)`, the interpreter), chosen once a cell: no
-//! sample tests its cell's form.
+//! refinement run on all lanes together. The sampler, and the exact search of
+//! [`super::exact::lanes`], are compiled once for each form a cell's CSG program takes (`±a`,
+//! `±min/max(±a, ±b)`, the interpreter), chosen once a cell: no sample tests its cell's form.
 
 use crate::cells::CellGrid;
 use crate::csg::lanes::run8;
@@ -16,7 +16,7 @@ use crate::simd::{F8, LANES, arr, bits, eq, gather_corners, ge, le, lt, mask, se
 
 use super::corners::{CACHED, Corners8, load_voxels, locate8};
 use super::exact::lanes::exact_x8;
-use super::lanes::{interpolate8, slot_gradient8};
+use super::lanes::{gradient8, interpolate8, slot_gradient8};
 
 use super::{
     BISECT_STEPS, CellSampler, NEUBAUER_STEPS, Refine, SECANT_STEPS, SKIP_SLACK, SampleSettings,
@@ -24,23 +24,30 @@ use super::{
 use crate::ray::{GridRay, PacketHits, RayPacket};
 
 /// How a cell's program makes its value from its slots' values on lanes. The form is chosen
-/// once a cell ([`first_hit_x8`]) and the sampler is compiled for each, so that every sample
+/// once a cell ([`first_hit_x8`]) and the samplers are compiled for each, so that every sample
 /// runs straight code: no test of the form, no call, no slot array per sample. Each form runs
 /// `run8`'s operations in `run8`'s order (the tests hold them to it), so the values are the
 /// interpreter's bit for bit.
-trait Eval: Copy {
+pub(super) trait Eval: Copy {
     /// Whether the slots' corners are kept across samples in `Sampler8::corners` (cells of at
     /// most [`CACHED`] slots); otherwise they are gathered for every sample.
     const KEEP: bool;
     /// The value from `slot(s)`, the value of slot `s`; only the slots the form reads are
     /// asked for.
     fn run(&self, slot: impl Fn(usize) -> F8) -> F8;
+
+    /// The gradient of `prog` (this form's program) at fractions `f` of the voxels whose slot
+    /// corners are `corners`: [`slot_gradient8`]'s, bit for bit.
+    #[inline(always)]
+    fn gradient(&self, prog: &[Op], corners: &[[F8; 8]], f: [F8; 3]) -> [F8; 3] {
+        slot_gradient8(prog, corners, f)
+    }
 }
 
 /// [`csg::Short`] on lanes: a sign is `-0.0` where the program negates (`NEG` flips the sign
 /// bit, as `x ^ -0.0` does) and `0.0` where it does not, so that no lane branches.
 #[derive(Clone, Copy)]
-struct One {
+pub(super) struct One {
     slot: usize,
     sign: F8,
 }
@@ -51,11 +58,18 @@ impl Eval for One {
     fn run(&self, slot: impl Fn(usize) -> F8) -> F8 {
         slot(self.slot) ^ self.sign
     }
+
+    /// The one slot decides everywhere: its gradient, negated as `slot_gradient8` negates
+    /// (the same sign flip), without the values that choose a decider.
+    #[inline(always)]
+    fn gradient(&self, _prog: &[Op], corners: &[[F8; 8]], f: [F8; 3]) -> [F8; 3] {
+        gradient8(&corners[self.slot], f).map(|d| d ^ self.sign)
+    }
 }
 
 /// `±min(±a, ±b)` or `±max(±a, ±b)`, signs as in [`One`].
 #[derive(Clone, Copy)]
-struct Two {
+pub(super) struct Two {
     a: usize,
     b: usize,
     sign_a: F8,
@@ -80,7 +94,7 @@ impl Eval for Two {
 
 /// Any other program, through `run8`; `KEEP` tells whether its `n` slots' corners are kept.
 #[derive(Clone, Copy)]
-struct Program<'a, const KEEP: bool> {
+pub(super) struct Program<'a, const KEEP: bool> {
     prog: &'a [Op],
     n: usize,
 }
@@ -165,14 +179,47 @@ pub fn first_hit_x8(
         };
     }
     let slots = cells.cell_slots(cell);
-    if s.refine == Refine::Exact && slots.len() <= SLOTS {
-        // Working arrays sized to the cell's slots, so that no call clears more than it uses.
-        let (c, r, any) = (cells, rays, s.any_hit);
-        return match slots.len() {
-            1 => exact_x8(&CellLanes::<1>::new(c, cell), r, (a, b), want, any),
-            2 => exact_x8(&CellLanes::<2>::new(c, cell), r, (a, b), want, any),
-            3 | 4 => exact_x8(&CellLanes::<4>::new(c, cell), r, (a, b), want, any),
-            _ => exact_x8(&CellLanes::<SLOTS>::new(c, cell), r, (a, b), want, any),
+    let n = slots.len();
+    if s.refine == Refine::Exact && n <= SLOTS {
+        // Working arrays sized to the cell's slots, so that no call clears more than it uses;
+        // the one- and two-field forms straight, the rest through the interpreter.
+        let (c, r, seg, any) = (cells, rays, (a, b), s.any_hit);
+        let sign = |neg: bool| splat(if neg { -0.0 } else { 0.0 });
+        return match Short::new(prog, n) {
+            Short::One { slot, neg } if n == 1 => {
+                let e = One {
+                    slot,
+                    sign: sign(neg),
+                };
+                exact_x8(&CellLanes::<1>::new(c, cell), e, r, seg, want, any)
+            }
+            Short::Two {
+                a,
+                b,
+                neg_a,
+                neg_b,
+                neg,
+                max,
+            } if n == 2 => {
+                let e = Two {
+                    a,
+                    b,
+                    sign_a: sign(neg_a),
+                    sign_b: sign(neg_b),
+                    sign: sign(neg),
+                    max,
+                };
+                exact_x8(&CellLanes::<2>::new(c, cell), e, r, seg, want, any)
+            }
+            _ => {
+                let e = Program::<true> { prog, n };
+                match n {
+                    1 => exact_x8(&CellLanes::<1>::new(c, cell), e, r, seg, want, any),
+                    2 => exact_x8(&CellLanes::<2>::new(c, cell), e, r, seg, want, any),
+                    3 | 4 => exact_x8(&CellLanes::<4>::new(c, cell), e, r, seg, want, any),
+                    _ => exact_x8(&CellLanes::<SLOTS>::new(c, cell), e, r, seg, want, any),
+                }
+            }
         };
     }
     // The adaptive search branches per lane (its step lengths), which lanes cannot share: its
@@ -472,7 +519,7 @@ impl<'a> Sampler8<'a> {
             t_hit = select(mask(bracketed), r, t_hit);
         }
         let (graded, grad) = if E::KEEP && found != 0 {
-            (found, self.gradient(t_hit, found))
+            (found, self.gradient(&e, t_hit, found))
         } else {
             (0, [splat(0.0); 3])
         };
@@ -489,9 +536,9 @@ impl<'a> Sampler8<'a> {
     /// The gradient at `t` of the lanes in `lanes`, from the kept corners (loaded where a
     /// lane's hit voxel is not the one kept): the steps of `gradient_normals8`, so its bits.
     #[inline]
-    fn gradient(&mut self, t: F8, lanes: u32) -> [F8; 3] {
+    fn gradient<E: Eval>(&mut self, e: &E, t: F8, lanes: u32) -> [F8; 3] {
         let f = self.kept_corners_at(select(mask(lanes), t, splat(0.0)), lanes);
-        slot_gradient8(self.cell.prog, &self.corners[..self.cell.n], f)
+        e.gradient(self.cell.prog, &self.corners[..self.cell.n], f)
     }
 
     /// The lane twin of `super::refine`: the same steps, lanes frozen where the scalar loop

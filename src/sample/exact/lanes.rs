@@ -6,14 +6,16 @@
 //! cubics, their monotone pieces and the narrowing of the pieces that change sign. Lanes retire as
 //! they hit or leave the cell. Every value is computed in the scalar twin's operation order
 //! (no fused multiply-adds; `fast_min`/`fast_max` against `min_ps`/`max_ps`), and each lane's
-//! control flow is the scalar one's, so the results agree to the bit.
+//! control flow is the scalar one's, so the results agree to the bit. The CSG value comes
+//! through the cell's form (`Eval`, chosen by `first_hit_x8`), in the interpreter's order; the
+//! gradient at each hit is handed over to the renderer from the hit voxel's corners.
 
 use super::{ROOT_STEPS, ROOT_TOL, cubic_along, horner};
 use crate::csg::Op;
-use crate::csg::lanes::run8;
 use crate::ray::{PacketHits, RayPacket};
+use crate::sample::corners::CACHED;
 use crate::sample::lanes::interpolate8;
-use crate::sample::packet::{CellLanes, Skip8};
+use crate::sample::packet::{CellLanes, Eval, Skip8};
 use crate::simd::{
     F8, LANES, arr, bits, eq, gather_corners, ge, le, lt, mask, select, splat, word_bits,
 };
@@ -116,10 +118,15 @@ fn changes(f: &[F8; 4], j: usize) -> F8 {
 }
 
 /// The exact first hit in cell `c` (at most `N` slots, with a program) of the lanes of
-/// `want` over their segments `[a, b]` (with `any`, see `SampleSettings::any_hit`). No
-/// gradient is handed over.
-pub fn exact_x8<const N: usize>(
+/// `want` over their segments `[a, b]` (with `any`, see `SampleSettings::any_hit`).
+///
+/// Cells of at most [`CACHED`] slots hand the gradient at each hit over (`graded`), as
+/// `gradient_normals8` would find it from scratch, bit for bit: from the corners of the voxel
+/// each lane hit in, kept as they were gathered, or gathered again where the hit point falls in
+/// another voxel (a hit clamped to a face), so that the renderer loads no corners for normals.
+pub(in crate::sample) fn exact_x8<const N: usize, E: Eval>(
     c: &CellLanes<N>,
+    e: E,
     rays: &RayPacket,
     (a, b): (F8, F8),
     want: u32,
@@ -139,10 +146,15 @@ pub fn exact_x8<const N: usize>(
     let (base0, f0) = c.locate(rays, t0);
     let idx0: [u32; LANES] = bytemuck::cast(base0.fast_trunc_int());
     let mut vals = [zero; N];
-    for (v, bl) in vals.iter_mut().zip(blocks) {
-        *v = interpolate8(&gather_corners(bl, &idx0, side), f0);
+    // Per lane, the corners of the voxel of its hit so far (the start's at first) and that
+    // voxel's block index: what the gradient at the hit is taken from.
+    let mut kept = [[zero; 8]; N];
+    let mut kept_base = base0;
+    for ((v, k), bl) in vals.iter_mut().zip(kept.iter_mut()).zip(blocks) {
+        *k = gather_corners(bl, &idx0, side);
+        *v = interpolate8(k, f0);
     }
-    let value = run8(prog, &vals[..n]);
+    let value = e.run(|s| vals[s]);
     let entered = bits(le(value, zero)) & want;
     let mut out = PacketHits {
         t: arr(t0),
@@ -162,10 +174,12 @@ pub fn exact_x8<const N: usize>(
         cells.hi[cell as usize].max_element(),
     );
     let reach = skip.reach(value);
+    let start = t0;
     let t0 = t0 + reach;
     let past = bits(ge(t0, t1) & lt(zero, reach));
     let mut walking = want & !entered & !past;
     if walking == 0 {
+        hand_over(c, e, rays, &mut out, start, (&mut kept, kept_base));
         return out;
     }
 
@@ -219,18 +233,29 @@ pub fn exact_x8<const N: usize>(
             let base = vox[0] + side_f * (vox[1] + side_f * vox[2]);
             let idx: [u32; LANES] = bytemuck::cast(base.fast_trunc_int());
             let p: [F8; 3] = std::array::from_fn(|k| o[k] + d[k] * ta - vox[k]);
-            for (cubic, bl) in cubics.iter_mut().zip(blocks) {
-                *cubic = Cubic8::along(&gather_corners(bl, &idx, side), p, d);
+            let mut corners = [[zero; 8]; N];
+            for ((cubic, cs), bl) in cubics.iter_mut().zip(corners.iter_mut()).zip(blocks) {
+                *cs = gather_corners(bl, &idx, side);
+                *cubic = Cubic8::along(cs, p, d);
             }
             let len = tb - ta;
-            let (found, s) = first_root_inside::<N>(prog, lone, &cubics[..n], len, open, any);
+            let (found, s) = first_root_inside::<N, E>(e, lone, &cubics[..n], len, open, any);
             if found != 0 {
                 let t = ta + s;
                 let t = select(lt(t, t0), t0, t);
                 let t = select(lt(t1, t), t1, t);
-                t_hit = select(mask(found), t, t_hit);
+                let fm = mask(found);
+                t_hit = select(fm, t, t_hit);
                 out.hit |= found;
                 walking &= !found;
+                if N <= CACHED {
+                    for (k, cs) in kept[..n].iter_mut().zip(&corners) {
+                        for (kj, &cj) in k.iter_mut().zip(cs) {
+                            *kj = select(fm, cj, *kj);
+                        }
+                    }
+                    kept_base = select(fm, base, kept_base);
+                }
             }
         }
         // Lanes at their segment's end miss.
@@ -264,15 +289,52 @@ pub fn exact_x8<const N: usize>(
         }
         ta = select(wmask, tb, ta);
     }
-    out.t = arr(t_hit);
+    hand_over(c, e, rays, &mut out, t_hit, (&mut kept, kept_base));
     out
+}
+
+/// Sets the hits' `t` and, for cells of at most [`CACHED`] slots, hands their gradient over:
+/// the steps of `cell_gradient8` (the hit point located in the cell, the deciding slot's
+/// gradient there), with the corners of `kept` (of the voxels at block indices `kept_base`)
+/// where a lane's hit point lies in its kept voxel, else gathered again.
+#[inline(always)]
+fn hand_over<const N: usize, E: Eval>(
+    c: &CellLanes<N>,
+    e: E,
+    rays: &RayPacket,
+    out: &mut PacketHits,
+    t_hit: F8,
+    (kept, kept_base): (&mut [[F8; 8]; N], F8),
+) {
+    out.t = arr(t_hit);
+    if N > CACHED || out.hit == 0 {
+        return;
+    }
+    let hm = mask(out.hit);
+    // Other lanes are located at the ray origin, clamped into the cell, as
+    // `cell_gradient8` does.
+    let (base, f) = c.locate(rays, select(hm, t_hit, splat(0.0)));
+    let moved = !bits(eq(base, kept_base)) & out.hit;
+    let blocks = c.blocks();
+    if moved != 0 {
+        let idx: [u32; LANES] = bytemuck::cast(base.fast_trunc_int());
+        let m = mask(moved);
+        for (k, bl) in kept.iter_mut().zip(blocks) {
+            let g = gather_corners(bl, &idx, c.side);
+            for (kj, gj) in k.iter_mut().zip(g) {
+                *kj = select(m, gj, *kj);
+            }
+        }
+    }
+    out.grad = e.gradient(c.prog, &kept[..blocks.len()], f);
+    out.graded = out.hit;
 }
 
 /// The twin of `CellSampler::first_root_inside` for the lanes of `open`: the lanes with a
 /// root where the program is `<= 0`, and that root per lane.
 #[inline(always)]
-fn first_root_inside<const N: usize>(
-    prog: &[Op],
+fn first_root_inside<const N: usize, E: Eval>(
+    e: E,
     lone: Option<usize>,
     cubics: &[Cubic8],
     len: F8,
@@ -280,13 +342,8 @@ fn first_root_inside<const N: usize>(
     any_hit: bool,
 ) -> (u32, F8) {
     let zero = splat(0.0);
-    let mut vals = [zero; N];
-    let n = cubics.len();
-    for (v, c) in vals.iter_mut().zip(cubics) {
-        *v = c.0[0];
-    }
     // The voxel's start.
-    let start = bits(le(run8(prog, &vals[..n]), zero)) & open;
+    let start = bits(le(e.run(|s| cubics[s].0[0]), zero)) & open;
     let mut found = start;
     let mut best = select(mask(start), zero, splat(f32::INFINITY));
     let rest = open & !start;
@@ -327,10 +384,8 @@ fn first_root_inside<const N: usize>(
             if bits(better) == 0 {
                 continue;
             }
-            for (i, (v, ci)) in vals.iter_mut().zip(cubics).enumerate() {
-                *v = if i == k { zero } else { ci.at(s) };
-            }
-            let inside = better & le(run8(prog, &vals[..n]), zero);
+            let at_root = e.run(|i| if i == k { zero } else { cubics[i].at(s) });
+            let inside = better & le(at_root, zero);
             best = select(inside, s, best);
             found |= bits(inside);
         }
