@@ -121,9 +121,9 @@ fn changes(f: &[F8; 4], j: usize) -> F8 {
 /// `want` over their segments `[a, b]` (with `any`, see `SampleSettings::any_hit`).
 ///
 /// Cells of at most [`CACHED`] slots hand the gradient at each hit over (`graded`), as
-/// `gradient_normals8` would find it from scratch, bit for bit: from the corners of the voxel
-/// each lane hit in, kept as they were gathered, or gathered again where the hit point falls in
-/// another voxel (a hit clamped to a face), so that the renderer loads no corners for normals.
+/// `gradient_normals8` would find it from scratch, bit for bit, from the corners of the hit
+/// voxels gathered once more while the cell's blocks are at hand, so that the renderer does
+/// not locate and load them again for normals.
 pub(in crate::sample) fn exact_x8<const N: usize, E: Eval>(
     c: &CellLanes<N>,
     e: E,
@@ -146,13 +146,8 @@ pub(in crate::sample) fn exact_x8<const N: usize, E: Eval>(
     let (base0, f0) = c.locate(rays, t0);
     let idx0: [u32; LANES] = bytemuck::cast(base0.fast_trunc_int());
     let mut vals = [zero; N];
-    // Per lane, the corners of the voxel of its hit so far (the start's at first) and that
-    // voxel's block index: what the gradient at the hit is taken from.
-    let mut kept = [[zero; 8]; N];
-    let mut kept_base = base0;
-    for ((v, k), bl) in vals.iter_mut().zip(kept.iter_mut()).zip(blocks) {
-        *k = gather_corners(bl, &idx0, side);
-        *v = interpolate8(k, f0);
+    for (v, bl) in vals.iter_mut().zip(blocks) {
+        *v = interpolate8(&gather_corners(bl, &idx0, side), f0);
     }
     let value = e.run(|s| vals[s]);
     let entered = bits(le(value, zero)) & want;
@@ -179,7 +174,7 @@ pub(in crate::sample) fn exact_x8<const N: usize, E: Eval>(
     let past = bits(ge(t0, t1) & lt(zero, reach));
     let mut walking = want & !entered & !past;
     if walking == 0 {
-        hand_over(c, e, rays, &mut out, start, (&mut kept, kept_base));
+        hand_over(c, e, rays, &mut out, start);
         return out;
     }
 
@@ -233,10 +228,8 @@ pub(in crate::sample) fn exact_x8<const N: usize, E: Eval>(
             let base = vox[0] + side_f * (vox[1] + side_f * vox[2]);
             let idx: [u32; LANES] = bytemuck::cast(base.fast_trunc_int());
             let p: [F8; 3] = std::array::from_fn(|k| o[k] + d[k] * ta - vox[k]);
-            let mut corners = [[zero; 8]; N];
-            for ((cubic, cs), bl) in cubics.iter_mut().zip(corners.iter_mut()).zip(blocks) {
-                *cs = gather_corners(bl, &idx, side);
-                *cubic = Cubic8::along(cs, p, d);
+            for (cubic, bl) in cubics.iter_mut().zip(blocks) {
+                *cubic = Cubic8::along(&gather_corners(bl, &idx, side), p, d);
             }
             let len = tb - ta;
             let (found, s) = first_root_inside::<N, E>(e, lone, &cubics[..n], len, open, any);
@@ -244,18 +237,9 @@ pub(in crate::sample) fn exact_x8<const N: usize, E: Eval>(
                 let t = ta + s;
                 let t = select(lt(t, t0), t0, t);
                 let t = select(lt(t1, t), t1, t);
-                let fm = mask(found);
-                t_hit = select(fm, t, t_hit);
+                t_hit = select(mask(found), t, t_hit);
                 out.hit |= found;
                 walking &= !found;
-                if N <= CACHED {
-                    for (k, cs) in kept[..n].iter_mut().zip(&corners) {
-                        for (kj, &cj) in k.iter_mut().zip(cs) {
-                            *kj = select(fm, cj, *kj);
-                        }
-                    }
-                    kept_base = select(fm, base, kept_base);
-                }
             }
         }
         // Lanes at their segment's end miss.
@@ -289,14 +273,13 @@ pub(in crate::sample) fn exact_x8<const N: usize, E: Eval>(
         }
         ta = select(wmask, tb, ta);
     }
-    hand_over(c, e, rays, &mut out, t_hit, (&mut kept, kept_base));
+    hand_over(c, e, rays, &mut out, t_hit);
     out
 }
 
 /// Sets the hits' `t` and, for cells of at most [`CACHED`] slots, hands their gradient over:
-/// the steps of `cell_gradient8` (the hit point located in the cell, the deciding slot's
-/// gradient there), with the corners of `kept` (of the voxels at block indices `kept_base`)
-/// where a lane's hit point lies in its kept voxel, else gathered again.
+/// the steps of `cell_gradient8` (the hit point located in the cell, the corners of its voxel
+/// gathered, the deciding slot's gradient there).
 #[inline(always)]
 fn hand_over<const N: usize, E: Eval>(
     c: &CellLanes<N>,
@@ -304,29 +287,21 @@ fn hand_over<const N: usize, E: Eval>(
     rays: &RayPacket,
     out: &mut PacketHits,
     t_hit: F8,
-    (kept, kept_base): (&mut [[F8; 8]; N], F8),
 ) {
     out.t = arr(t_hit);
     if N > CACHED || out.hit == 0 {
         return;
     }
-    let hm = mask(out.hit);
     // Other lanes are located at the ray origin, clamped into the cell, as
     // `cell_gradient8` does.
-    let (base, f) = c.locate(rays, select(hm, t_hit, splat(0.0)));
-    let moved = !bits(eq(base, kept_base)) & out.hit;
+    let (base, f) = c.locate(rays, select(mask(out.hit), t_hit, splat(0.0)));
+    let idx: [u32; LANES] = bytemuck::cast(base.fast_trunc_int());
     let blocks = c.blocks();
-    if moved != 0 {
-        let idx: [u32; LANES] = bytemuck::cast(base.fast_trunc_int());
-        let m = mask(moved);
-        for (k, bl) in kept.iter_mut().zip(blocks) {
-            let g = gather_corners(bl, &idx, c.side);
-            for (kj, gj) in k.iter_mut().zip(g) {
-                *kj = select(m, gj, *kj);
-            }
-        }
+    let mut corners = [[splat(0.0); 8]; N];
+    for (cs, bl) in corners.iter_mut().zip(blocks) {
+        *cs = gather_corners(bl, &idx, c.side);
     }
-    out.grad = e.gradient(c.prog, &kept[..blocks.len()], f);
+    out.grad = e.gradient(c.prog, &corners[..blocks.len()], f);
     out.graded = out.hit;
 }
 
