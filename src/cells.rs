@@ -35,7 +35,7 @@
 //! the layers are joined in z order (their samples copied in parallel), so the cells and their
 //! order do not depend on the thread count.
 
-use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 use glam::{IVec3, UVec3, Vec3};
 use rayon::prelude::*;
@@ -275,10 +275,9 @@ impl CellGrid {
         let held = AtomicU64::new(fixed as u64);
         let found = AtomicU64::new(0);
         let dropped = AtomicBool::new(false);
-        // Samples kept per field, and the first field found to pass `max_slab` (`usize::MAX`:
-        // none).
+        // Samples per field of the cells found; a cell that would take a field past
+        // `max_slab` is not kept.
         let slab_samples: Vec<AtomicU64> = (0..nf).map(|_| AtomicU64::new(0)).collect();
-        let too_long = AtomicUsize::new(usize::MAX);
         let keep = |b: &Built| {
             let cost = (b.bytes() + b.laid_out_bytes()) as u64;
             found.fetch_add(1, Ordering::Relaxed);
@@ -290,7 +289,6 @@ impl CellGrid {
             for &f in &b.fields {
                 let n = block_len as u64;
                 if slab_samples[f].fetch_add(n, Ordering::Relaxed) + n > max_slab {
-                    too_long.fetch_min(f, Ordering::Relaxed);
                     kept = false;
                 }
             }
@@ -392,11 +390,11 @@ impl CellGrid {
         // The map, sized by the cells found, comes on top of them.
         let found = found.into_inner() as usize;
         let need = held.into_inner() + map_bytes(found) as u64;
-        let f = too_long.into_inner();
-        if f != usize::MAX {
+        let samples: Vec<u64> = slab_samples.into_iter().map(|a| a.into_inner()).collect();
+        if let Some(field) = samples.iter().position(|&k| k > max_slab) {
             return Err(Refused::Slab {
-                field: f,
-                samples: slab_samples[f].load(Ordering::Relaxed),
+                field,
+                samples: samples[field],
             });
         }
         if dropped.into_inner() || need > max_bytes {

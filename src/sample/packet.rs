@@ -111,42 +111,56 @@ impl<const K: bool> Eval for Program<'_, K> {
     }
 }
 
+/// The short forms of a cell program on lanes, or `Program` for any other: what
+/// [`with_form!`] and the exact search's dispatch in [`first_hit_x8`] choose from.
+enum Form {
+    One(One),
+    Two(Two),
+    Program,
+}
+
+impl Form {
+    /// The form of `prog`, whose cell has `n` slots.
+    #[inline(always)]
+    fn of(prog: &[Op], n: usize) -> Form {
+        let sign = |neg: bool| splat(if neg { -0.0 } else { 0.0 });
+        match Short::new(prog, n) {
+            Short::One { slot, neg } => Form::One(One {
+                slot,
+                sign: sign(neg),
+            }),
+            Short::Two {
+                a,
+                b,
+                neg_a,
+                neg_b,
+                neg,
+                max,
+            } => Form::Two(Two {
+                a,
+                b,
+                sign_a: sign(neg_a),
+                sign_b: sign(neg_b),
+                sign: sign(neg),
+                max,
+            }),
+            Short::Program => Form::Program,
+        }
+    }
+}
+
 /// Runs `$body` with `$e` bound to the form of `prog` (whose cell has `n` slots).
 macro_rules! with_form {
     ($prog:expr, $n:expr, |$e:ident| $body:expr) => {{
         let (prog, n): (&[Op], usize) = ($prog, $n);
-        let sign = |neg: bool| splat(if neg { -0.0 } else { 0.0 });
         if n > CACHED {
             let $e = Program::<false> { prog, n };
             $body
         } else {
-            match Short::new(prog, n) {
-                Short::One { slot, neg } => {
-                    let $e = One {
-                        slot,
-                        sign: sign(neg),
-                    };
-                    $body
-                }
-                Short::Two {
-                    a,
-                    b,
-                    neg_a,
-                    neg_b,
-                    neg,
-                    max,
-                } => {
-                    let $e = Two {
-                        a,
-                        b,
-                        sign_a: sign(neg_a),
-                        sign_b: sign(neg_b),
-                        sign: sign(neg),
-                        max,
-                    };
-                    $body
-                }
-                Short::Program => {
+            match Form::of(prog, n) {
+                Form::One($e) => $body,
+                Form::Two($e) => $body,
+                Form::Program => {
                     let $e = Program::<true> { prog, n };
                     $body
                 }
@@ -184,33 +198,9 @@ pub fn first_hit_x8(
         // Working arrays sized to the cell's slots, so that no call clears more than it uses;
         // the one- and two-field forms straight, the rest through the interpreter.
         let (c, r, seg, any) = (cells, rays, (a, b), s.any_hit);
-        let sign = |neg: bool| splat(if neg { -0.0 } else { 0.0 });
-        return match Short::new(prog, n) {
-            Short::One { slot, neg } if n == 1 => {
-                let e = One {
-                    slot,
-                    sign: sign(neg),
-                };
-                exact_x8(&CellLanes::<1>::new(c, cell), e, r, seg, want, any)
-            }
-            Short::Two {
-                a,
-                b,
-                neg_a,
-                neg_b,
-                neg,
-                max,
-            } if n == 2 => {
-                let e = Two {
-                    a,
-                    b,
-                    sign_a: sign(neg_a),
-                    sign_b: sign(neg_b),
-                    sign: sign(neg),
-                    max,
-                };
-                exact_x8(&CellLanes::<2>::new(c, cell), e, r, seg, want, any)
-            }
+        return match Form::of(prog, n) {
+            Form::One(e) if n == 1 => exact_x8(&CellLanes::<1>::new(c, cell), e, r, seg, want, any),
+            Form::Two(e) if n == 2 => exact_x8(&CellLanes::<2>::new(c, cell), e, r, seg, want, any),
             _ => {
                 let e = Program::<true> { prog, n };
                 match n {
