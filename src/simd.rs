@@ -329,16 +329,20 @@ static CPU_MESSAGE_BYTES: [u8; CPU_MESSAGE.len()] = {
 };
 
 /// `out[k]` lane `i` = corner `k` of the voxel at `base[i]` of a block of `side`³ values, in
-/// the order of [`crate::trilinear::corners`]. Each lane's 8 corners are loaded into
-/// one vector with two bounds checks, one per z layer, and the 8 lane vectors are transposed
-/// into corner vectors in registers. (AVX2 hardware gathers and lane-by-lane inserts
-/// measured slower.)
+/// the order of [`crate::trilinear::corners`], for the lanes of `lanes`; the other lanes'
+/// corners are 0. Each lane's 8 corners are loaded into one vector with two bounds checks, one
+/// per z layer, and the 8 lane vectors are transposed into corner vectors in registers. A lane
+/// that no result needs costs no loads and touches no cache line of the block: the exact
+/// search's voxels hold two or three lanes of eight. (AVX2 hardware gathers and lane-by-lane
+/// inserts measured slower.)
 #[inline(always)]
-pub fn gather_corners(data: &[f32], base: &[u32; LANES], side: usize) -> [F8; 8] {
-    // A loop rather than `base.map`, which the compiler left as a call.
+pub fn gather_corners(data: &[f32], base: &[u32; LANES], side: usize, lanes: u32) -> [F8; 8] {
     let mut per_lane = [splat(0.0); LANES];
-    for (v, &b) in per_lane.iter_mut().zip(base) {
-        *v = F8::from(crate::trilinear::corners(data, b as usize, side));
+    let mut m = lanes & ((1 << LANES) - 1);
+    while m != 0 {
+        let l = m.trailing_zeros() as usize;
+        per_lane[l] = F8::from(crate::trilinear::corners(data, base[l] as usize, side));
+        m &= m - 1;
     }
     F8::transpose(per_lane)
 }
@@ -377,10 +381,18 @@ mod tests {
                 let k = (seed * 31 + l as u32 * 17) % 64;
                 k % 4 + side * (k / 4 % 4 + side * (k / 16))
             });
-            let got = gather_corners(&data, &base, side as usize);
+            // Every lane, then the lanes of a mask that changes with the seed; the others 0.
+            let lanes = if seed % 2 == 0 { 0xff } else { seed * 37 % 256 };
+            let got = gather_corners(&data, &base, side as usize, lanes);
             for (k, &o) in offsets.iter().enumerate() {
-                let want: [f32; LANES] = std::array::from_fn(|l| data[(base[l] + o) as usize]);
-                assert_eq!(arr(got[k]), want, "corner {k}, bases {base:?}");
+                let want: [f32; LANES] = std::array::from_fn(|l| {
+                    if lanes & (1 << l) != 0 {
+                        data[(base[l] + o) as usize]
+                    } else {
+                        0.0
+                    }
+                });
+                assert_eq!(arr(got[k]), want, "corner {k}, bases {base:?}, lanes {lanes:#x}");
             }
         }
     }

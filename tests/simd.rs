@@ -566,9 +566,15 @@ fn gather_corners_matches_scalar_corners() {
                 }),
                 _ => std::array::from_fn(|_| voxel(&mut rng)),
             };
-            let got = gather_corners(&block, &base.map(|b| b as u32), side).map(arr);
+            // All lanes, or some: the lanes left out read as 0.
+            let lanes = if k % 3 == 0 { 0xff } else { rng.below(256) as u32 };
+            let got = gather_corners(&block, &base.map(|b| b as u32), side, lanes).map(arr);
             for (l, &b) in base.iter().enumerate() {
-                let want = corners(&block, b, side);
+                let want = if lanes & (1 << l) != 0 {
+                    corners(&block, b, side)
+                } else {
+                    [0.0; 8]
+                };
                 for c in 0..8 {
                     assert_eq!(
                         got[c][l].to_bits(),

@@ -66,7 +66,8 @@ pub fn locate8(
 /// voxel), and often only some lanes move on: the lanes wanted then fall into a few voxels,
 /// each loaded once and blended into the lanes in it (any lane in it, wanted or not, so that a
 /// cache of the lanes' voxels stays right for all). Lanes spread over more voxels take one
-/// gather of all lanes. (Always inlined: called through slices it costs a tenth more.)
+/// gather of the wanted lanes, blended over the others' cached corners. (Always inlined:
+/// called through slices it costs a tenth more.)
 #[inline(always)]
 pub fn load_voxels(
     blocks: &[&[f32]],
@@ -99,10 +100,15 @@ pub fn load_voxels(
             _ => blend_groups::<3>(blocks, side, &groups, corners),
         }
     } else {
+        // The lanes wanted only, blended over the others' cached corners.
+        let m = mask(want);
         for (c, block) in corners.iter_mut().zip(blocks) {
-            *c = gather_corners(block, &idx, side);
+            let new = gather_corners(block, &idx, side, want);
+            for (ck, nk) in c.iter_mut().zip(new) {
+                *ck = select(m, nk, *ck);
+            }
         }
-        (1 << LANES) - 1
+        want
     }
 }
 

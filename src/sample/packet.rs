@@ -398,7 +398,7 @@ impl<'a> Sampler8<'a> {
             let (base, f) = self.cell.locate(self.rays, t);
             let idx: [u32; LANES] = bytemuck::cast(base.fast_trunc_int());
             let (blocks, side) = (self.cell.blocks(), self.cell.side);
-            e.run(|s| interpolate8(&gather_corners(blocks[s], &idx, side), f))
+            e.run(|s| interpolate8(&gather_corners(blocks[s], &idx, side, care), f))
         }
     }
 

@@ -147,7 +147,7 @@ pub(in crate::sample) fn exact_x8<const N: usize, E: Eval>(
     let idx0: [u32; LANES] = bytemuck::cast(base0.fast_trunc_int());
     let mut vals = [zero; N];
     for (v, bl) in vals.iter_mut().zip(blocks) {
-        *v = interpolate8(&gather_corners(bl, &idx0, side), f0);
+        *v = interpolate8(&gather_corners(bl, &idx0, side, want), f0);
     }
     let value = e.run(|s| vals[s]);
     let entered = bits(le(value, zero)) & want;
@@ -229,7 +229,7 @@ pub(in crate::sample) fn exact_x8<const N: usize, E: Eval>(
             let idx: [u32; LANES] = bytemuck::cast(base.fast_trunc_int());
             let p: [F8; 3] = std::array::from_fn(|k| o[k] + d[k] * ta - vox[k]);
             for (cubic, bl) in cubics.iter_mut().zip(blocks) {
-                *cubic = Cubic8::along(&gather_corners(bl, &idx, side), p, d);
+                *cubic = Cubic8::along(&gather_corners(bl, &idx, side, open), p, d);
             }
             let len = tb - ta;
             let (found, s) = first_root_inside::<N, E>(e, lone, &cubics[..n], len, open, any);
@@ -299,7 +299,7 @@ fn hand_over<const N: usize, E: Eval>(
     let blocks = c.blocks();
     let mut corners = [[splat(0.0); 8]; N];
     for (cs, bl) in corners.iter_mut().zip(blocks) {
-        *cs = gather_corners(bl, &idx, c.side);
+        *cs = gather_corners(bl, &idx, c.side, out.hit);
     }
     out.grad = e.gradient(c.prog, &corners[..blocks.len()], f);
     out.graded = out.hit;
