@@ -190,12 +190,13 @@ impl<'a> Renderer<'a> {
     }
 
     /// Traces the primary rays of one 4×2 block (lanes with `cols[l] == u32::MAX` are outside
-    /// the image) as one packet.
+    /// the image) as one packet, whose walk may start at the structure's node `entry`.
     fn trace_block(
         &self,
         primary: &PrimaryRays,
         cols: &[u32; LANES],
         rows: &[u32; LANES],
+        entry: u32,
         scratch: &mut Scratch,
     ) -> BlockHits {
         let max = self.iso.cells.grid.grid_max().as_vec3();
@@ -231,7 +232,7 @@ impl<'a> Renderer<'a> {
         if non_empty(t0.fast_max(ce), exit.fast_min(cx)) & valid == 0 {
             return out;
         }
-        (p.t0, p.t1, p.valid) = (arr(t0), arr(exit), valid);
+        (p.t0, p.t1, p.valid, p.entry) = (arr(t0), arr(exit), valid, entry);
         let q = self.iso.query(&self.opts.settings);
         let found = (self.opts.traversal.trace)(&*self.iso.accel, q, &p, scratch);
         let frame = &self.iso.cells.grid.frame;
@@ -452,6 +453,8 @@ impl<'a> Renderer<'a> {
     ) {
         let (w, h) = (self.opts.width, self.opts.height);
         let (x1, y1) = ((x0 + TILE).min(w), (out.y0 + BAND).min(h));
+        // Where the tile's packet walks may start: found once for all of its rays.
+        let entry = (self.iso.accel).entry(&primary.frustum([x0, x1 - 1], [out.y0, y1 - 1]));
         for by in (out.y0..y1).step_by(BLOCK_H as usize) {
             for bx in (x0..x1).step_by(BLOCK_W as usize) {
                 if !self.seen.meets(bx, bx + BLOCK_W, by, by + BLOCK_H) {
@@ -463,7 +466,7 @@ impl<'a> Renderer<'a> {
                     let inside = |l: usize| px(l).0 < x1 && px(l).1 < y1;
                     let cols = std::array::from_fn(|l| if inside(l) { px(l).0 } else { u32::MAX });
                     let rows = std::array::from_fn(|l| if inside(l) { px(l).1 } else { u32::MAX });
-                    let b = self.trace_block(primary, &cols, &rows, scratch);
+                    let b = self.trace_block(primary, &cols, &rows, entry, scratch);
                     if b.hit == 0 {
                         break 'block;
                     }

@@ -392,7 +392,11 @@ mod tests {
                         0.0
                     }
                 });
-                assert_eq!(arr(got[k]), want, "corner {k}, bases {base:?}, lanes {lanes:#x}");
+                assert_eq!(
+                    arr(got[k]),
+                    want,
+                    "corner {k}, bases {base:?}, lanes {lanes:#x}"
+                );
             }
         }
     }

@@ -567,7 +567,11 @@ fn gather_corners_matches_scalar_corners() {
                 _ => std::array::from_fn(|_| voxel(&mut rng)),
             };
             // All lanes, or some: the lanes left out read as 0.
-            let lanes = if k % 3 == 0 { 0xff } else { rng.below(256) as u32 };
+            let lanes = if k % 3 == 0 {
+                0xff
+            } else {
+                rng.below(256) as u32
+            };
             let got = gather_corners(&block, &base.map(|b| b as u32), side, lanes).map(arr);
             for (l, &b) in base.iter().enumerate() {
                 let want = if lanes & (1 << l) != 0 {

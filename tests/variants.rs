@@ -381,3 +381,69 @@ fn fetching_cells_ahead_changes_nothing() {
         }
     }
 }
+
+/// A tile's frustum holds every ray of the tile and rules out what lies a few pixels outside
+/// it, and the kd-trees' entry found with it lies below the root for a good share of the tiles
+/// that meet the cells (a third to a half on these scenes at this size). (That the walks from it find what they find from the root, every test above checks:
+/// the renderer starts each primary packet at its tile's entry.)
+#[test]
+fn a_tiles_frustum_holds_its_rays_and_its_entry_is_below_the_root() {
+    use isocast::ray::packet::PrimaryRays;
+    use isocast::render::{BAND, TILE};
+    let mut rng = Rng::new(29);
+    let (w, h) = (259u32, 163u32);
+    for name in ["sphere", "thin-sheet", "drilled-blocks"] {
+        let scene = builtin(name);
+        let spec = random_camera(&mut rng, &scene);
+        for cam in [
+            camera_for(&scene, None, w, h),
+            camera_for(&scene, Some(&spec), w, h),
+        ] {
+            for accel in ["kd", "kd-sah"] {
+                let info = isocast::accel::find(accel).expect("registered");
+                let iso = build_accel(&scene, info, 4);
+                let primary = PrimaryRays::new(&cam, &iso.cells.grid.frame);
+                let bounds = iso.accel.bounds();
+                let (mut meeting, mut deeper) = (0, 0);
+                for y0 in (0..h).step_by(BAND as usize) {
+                    for x0 in (0..w).step_by(TILE as usize) {
+                        let (x1, y1) = ((x0 + TILE).min(w) - 1, (y0 + BAND).min(h) - 1);
+                        let f = primary.frustum([x0, x1], [y0, y1]);
+                        let point = |x: u32, y: u32, t: f32| {
+                            let (_, o, d) = primary.block(&[x; LANES], &[y; LANES]);
+                            let lane0 = |v: [isocast::simd::F8; 3]| {
+                                Vec3::from_array(v.map(|c| isocast::simd::arr(c)[0]))
+                            };
+                            lane0(o) + lane0(d) * t
+                        };
+                        for y in y0..=y1 {
+                            for x in x0..=x1 {
+                                for t in [0.5, 10.0, 100.0, 1000.0] {
+                                    let p = point(x, y, t);
+                                    assert!(f.may_meet([p, p]), "{name} pixel {x},{y} t {t}");
+                                }
+                            }
+                        }
+                        // Four pixels left of the tile, or below it, 100 units out: outside.
+                        if x0 >= 4 {
+                            let p = point(x0 - 4, y0, 100.0);
+                            assert!(!f.may_meet([p, p]), "{name} tile {x0},{y0} left");
+                        }
+                        if y1 + 4 < h {
+                            let p = point(x0, y1 + 4, 100.0);
+                            assert!(!f.may_meet([p, p]), "{name} tile {x0},{y0} below");
+                        }
+                        if f.may_meet(bounds) {
+                            meeting += 1;
+                            deeper += (iso.accel.entry(&f) != 0) as u32;
+                        }
+                    }
+                }
+                assert!(
+                    meeting > 0 && deeper * 4 > meeting,
+                    "{name} {accel}: {deeper} of {meeting} tiles meeting the cells start below the root"
+                );
+            }
+        }
+    }
+}

@@ -1,7 +1,7 @@
 //! Seeded fixtures shared by the benches: a built-in scene's `Isosurface`, its camera, the
 //! 4×2 packets of primary rays for an image size (`Camera::ray` per pixel, clipped to the grid
-//! box and started at `max(enter, 0)` as the renderer does), and one cell with eight rays
-//! through it for the kernels.
+//! box and started at `max(enter, 0)` as the renderer does, each at its 16×2 tile's entry), and
+//! one cell with eight rays through it for the kernels.
 //! Every fixture is a pure function of its arguments, so runs compare like with like.
 
 // Each bench binary compiles this module and uses only part of it.
@@ -9,8 +9,9 @@
 
 use glam::{DVec3, Vec3};
 use isocast::accel::{AccelInfo, AccelOptions, Isosurface};
+use isocast::ray::packet::PrimaryRays;
 use isocast::ray::{Camera, GridRay, RayPacket, clip_box};
-use isocast::render::{BLOCK_H, BLOCK_W};
+use isocast::render::{BAND, BLOCK_H, BLOCK_W, TILE};
 use isocast::scene::{LoadLimits, Scene};
 use isocast::simd::LANES;
 
@@ -42,9 +43,14 @@ pub fn primary_packets(iso: &Isosurface, camera: &Camera) -> Vec<RayPacket> {
     let grid = &iso.cells.grid;
     let max = grid.grid_max().as_vec3();
     let (w, h) = (camera.width, camera.height);
+    let primary = PrimaryRays::new(camera, &grid.frame);
     let mut out = vec![];
     for by in (0..h).step_by(BLOCK_H as usize) {
         for bx in (0..w).step_by(BLOCK_W as usize) {
+            // The tile's entry, as the renderer finds it once a tile (not timed here).
+            let (x0, y0) = (bx / TILE * TILE, by / BAND * BAND);
+            let (x1, y1) = ((x0 + TILE).min(w) - 1, (y0 + BAND).min(h) - 1);
+            let entry = iso.accel.entry(&primary.frustum([x0, x1], [y0, y1]));
             let mut rays = [GridRay {
                 origin: Vec3::ZERO,
                 dir: Vec3::X,
@@ -65,7 +71,8 @@ pub fn primary_packets(iso: &Isosurface, camera: &Camera) -> Vec<RayPacket> {
                     valid |= 1 << l;
                 }
             }
-            let p = RayPacket::with_ranges(&rays, t0, t1, valid);
+            let mut p = RayPacket::with_ranges(&rays, t0, t1, valid);
+            p.entry = entry;
             out.push(p);
         }
     }

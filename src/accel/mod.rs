@@ -5,7 +5,8 @@
 //! A structure is built from the [`CellGrid`] and [`AccelOptions`] and answers, through
 //! [`Accel`], everything the rest of the renderer asks of it: the first hit of a single ray or
 //! of a packet's lanes (cells are sampled by the shared code of [`leaf`], so structures differ
-//! only in which cells they hand it in what order), the box of all cells for culling, its
+//! only in which cells they hand it in what order), where a tile's packets may start (an
+//! entry node for the tile's frustum), the box of all cells for culling, its
 //! memory and shape for `info` and `--stats`, and a check of its invariants for the tests. Each
 //! structure may keep per-thread memory in the shared [`Scratch`]. Every structure agrees hit
 //! for hit with [`linear`], the brute-force list, by the tie rule of [`leaf`].
@@ -25,7 +26,7 @@ use glam::Vec3;
 
 use crate::cells::CellGrid;
 use crate::error::Result;
-use crate::ray::{GridRay, Hit, PacketHits, RayPacket};
+use crate::ray::{Frustum, GridRay, Hit, PacketHits, RayPacket};
 use crate::sample::SampleSettings;
 use crate::sample::corners::Corners8;
 use crate::simd::{F8, LANES};
@@ -112,6 +113,14 @@ pub trait Accel: Send + Sync {
 
     /// The first hit on `[t0, t1]` of a single ray.
     fn trace(&self, q: Query, ray: &GridRay, t0: f32, t1: f32, s: &mut Scratch) -> Option<Hit>;
+
+    /// A node where the packet walk of any packet of rays in `frustum` may start instead of
+    /// the root, with the same hits (`RayPacket::entry`): the subtrees it leaves out hold no
+    /// box those rays can meet. 0, the root, for a structure without entry points.
+    fn entry(&self, frustum: &Frustum) -> u32 {
+        let _ = frustum;
+        0
+    }
 
     /// The first hits of a packet's valid lanes, walked together. Lanes still looking once no
     /// more than `single_at` remain may be finished as single rays, and a cell that no more

@@ -4,15 +4,18 @@
 //! traversal by the grid's [`Frame`], once per ray: a [`GridRay`] one at a
 //! time, a [`RayPacket`] eight at a time on lanes. The ray parameter `t` is unchanged by that
 //! map, so it stays the world distance from the eye. What a ray finds is a [`Hit`]; what a
-//! packet finds, lane by lane, is [`PacketHits`].
+//! packet finds, lane by lane, is [`PacketHits`]. A tile of primary rays is bounded by its
+//! [`Frustum`], for a structure's entry point.
 
 pub mod camera;
+pub mod frustum;
 pub mod hit;
 pub mod packet;
 
 use glam::{DVec3, Vec3};
 
 pub use camera::Camera;
+pub use frustum::Frustum;
 pub use hit::{Hit, PacketHits};
 pub use packet::RayPacket;
 

@@ -5,7 +5,8 @@
 
 use glam::Vec3;
 
-use super::{Camera, GridRay};
+use super::frustum::plane_normal;
+use super::{Camera, Frustum, GridRay};
 use crate::field::Frame;
 use crate::field::frame::DirToGrid;
 use crate::simd::{F8, LANES, bits, eq, finite, flush_subnormal, ge, inverse, le, select, splat};
@@ -21,6 +22,9 @@ pub struct RayPacket {
     pub t0: [f32; LANES],
     pub t1: [f32; LANES],
     pub valid: u32,
+    /// The node of the structure where the packet's walk may start instead of its root, found
+    /// for the frustum of the packet's rays by `Accel::entry` (0: the root).
+    pub entry: u32,
 }
 
 impl RayPacket {
@@ -72,6 +76,7 @@ impl RayPacket {
             t0,
             t1,
             valid,
+            entry: 0,
         }
     }
 
@@ -142,13 +147,17 @@ pub struct PrimaryRays {
     /// Per column: the image-plane x of SPEC 3; per row: y.
     xs: Vec<f32>,
     ys: Vec<f32>,
+    /// Per column, the unit normal of the plane of its rays through the eye, facing the
+    /// columns after it; per row, the same facing the rows below it (`frustum`).
+    col_planes: Vec<Vec3>,
+    row_planes: Vec<Vec3>,
 }
 
 impl PrimaryRays {
     pub fn new(camera: &Camera, frame: &Frame) -> PrimaryRays {
         let (w, h) = (camera.width as f64, camera.height as f64);
         let aspect = w / h;
-        PrimaryRays {
+        let mut rays = PrimaryRays {
             eye_grid: frame.point_to_grid(camera.eye).as_vec3(),
             forward: camera.forward.as_vec3(),
             right: camera.right.as_vec3(),
@@ -160,7 +169,39 @@ impl PrimaryRays {
             ys: (0..camera.height)
                 .map(|r| ((1.0 - 2.0 * (r as f64 + 0.5) / h) * camera.tan_half) as f32)
                 .collect(),
-        }
+            col_planes: Vec::new(),
+            row_planes: Vec::new(),
+        };
+        // Each line's plane from its two ends, the image's far corners apart; it faces the
+        // next line (or away from the one before, for the last).
+        let (w, h) = (camera.width, camera.height);
+        let (mid_c, mid_r) = (w / 2, h / 2);
+        let side = |n: u32, i: u32, at: &dyn Fn(u32) -> Vec3| {
+            if i + 1 < n {
+                at(i + 1)
+            } else {
+                -at(i.saturating_sub(1))
+            }
+        };
+        rays.col_planes = (0..w)
+            .map(|c| {
+                let towards = side(w, c, &|c| rays.dir(c, mid_r));
+                plane_normal(rays.dir(c, 0), rays.dir(c, h.saturating_sub(1)), towards)
+            })
+            .collect();
+        rays.row_planes = (0..h)
+            .map(|r| {
+                let towards = side(h, r, &|r| rays.dir(mid_c, r));
+                plane_normal(rays.dir(0, r), rays.dir(w.saturating_sub(1), r), towards)
+            })
+            .collect();
+        rays
+    }
+
+    /// The grid direction of the ray of pixel (`col`, `row`), as [`PrimaryRays::block`] makes it.
+    fn dir(&self, col: u32, row: u32) -> Vec3 {
+        let (_, _, d) = self.block(&[col; LANES], &[row; LANES]);
+        Vec3::from_array(d.map(|d| crate::simd::arr(d)[0]))
     }
 
     /// The rays of pixels `cols[l]`, `rows[l]` (lanes with `cols[l] == u32::MAX` are unused and
@@ -182,6 +223,19 @@ impl PrimaryRays {
         let origin = self.eye_grid.to_array().map(splat);
         let dir = self.to_grid.apply(world);
         (world, origin, dir)
+    }
+
+    /// The frustum of the pixels in columns `cols[0]..=cols[1]` and rows `rows[0]..=rows[1]`:
+    /// between the planes of its first and last columns and rows.
+    pub fn frustum(&self, cols: [u32; 2], rows: [u32; 2]) -> Frustum {
+        let (c, r) = (&self.col_planes, &self.row_planes);
+        let normals = [
+            c[cols[0] as usize],
+            -c[cols[1] as usize],
+            r[rows[0] as usize],
+            -r[rows[1] as usize],
+        ];
+        Frustum::new(self.eye_grid, normals)
     }
 }
 

@@ -26,7 +26,7 @@ use glam::Vec3;
 use super::leaf::counted_run;
 use super::{Accel, AccelInfo, Query, Scratch, Shape};
 use crate::cells::CellGrid;
-use crate::ray::{GridRay, Hit, PacketHits, RayPacket};
+use crate::ray::{Frustum, GridRay, Hit, PacketHits, RayPacket};
 
 pub const INFO: AccelInfo = AccelInfo {
     name: "kd",
@@ -133,6 +133,10 @@ impl<T: KdAccel> Accel for T {
     fn trace(&self, q: Query, ray: &GridRay, t0: f32, t1: f32, s: &mut Scratch) -> Option<Hit> {
         crate::count!(s.counters.rays += 1);
         single::trace_range(self, q, ray, [t0, t1], [t0, t1], None, s).map(|r| r.hit)
+    }
+
+    fn entry(&self, frustum: &Frustum) -> u32 {
+        packet::entry(self, frustum)
     }
 
     fn trace_packet(&self, q: Query, p: &RayPacket, single_at: u32, s: &mut Scratch) -> PacketHits {

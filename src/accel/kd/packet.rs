@@ -17,13 +17,16 @@
 //! the single-ray walk does; each lane visits exactly the nodes the single-ray walk visits.
 //! A lane with a hit stays in the walk only for stacked far children that start no later than
 //! its hit cell's entry (the rule of `accel::leaf`).
+//!
+//! A packet starts at `RayPacket::entry`, which [`entry`] finds for a tile's frustum: the
+//! steps above it, where every lane would go to one child, are not taken.
 
 use super::layout::{KdLayout, TaggedNode};
 use super::single::trace_range;
 use crate::accel::leaf::{Nearest8, Ranked};
 use crate::accel::{Query, Scratch};
 use crate::ray::packet::{clip_box8_with, finite_axes};
-use crate::ray::{PacketHits, RayPacket};
+use crate::ray::{Frustum, PacketHits, RayPacket};
 use crate::simd::{F8, LANES, arr, bits, le, lt, mask, select, splat};
 
 /// The packet walk; lanes still alive are finished as single rays once no more than
@@ -62,7 +65,7 @@ pub(crate) fn trace_packet<T: KdLayout>(
     let mut done = 0u32;
 
     scratch.packet_stack.clear();
-    let mut index = 0usize;
+    let mut index = p.entry as usize;
     let mut tmin = select(valid, t0, inf);
     let mut tmax = select(valid, t1, -inf);
     loop {
@@ -152,6 +155,29 @@ pub(crate) fn trace_packet<T: KdLayout>(
         tmax = -inf;
     }
     best.hits(done)
+}
+
+/// The deepest node on the path from the root along which every ray of `frustum` goes to
+/// one child only, the other child's box being out of the frustum's reach: a walk started
+/// there finds what it finds from the root. Its ranges there are those the walk from the
+/// root would have (the node's box lies inside every box and on the side of every plane
+/// above it, and the clip is monotone), and the walk from the root takes no lane into the
+/// subtrees left out, or none past their box clip.
+pub(crate) fn entry<T: KdLayout>(tree: &T, frustum: &Frustum) -> u32 {
+    let mut index = 0usize;
+    loop {
+        let node = tree.node(index);
+        if node.is_leaf() {
+            return index as u32;
+        }
+        let (below, above) = tree.children(index, node);
+        let meets = |i: usize| frustum.may_meet(tree.node_bounds(i));
+        index = match (meets(below), meets(above)) {
+            (true, false) => below,
+            (false, true) => above,
+            _ => return index as u32,
+        };
+    }
 }
 
 /// Traces lanes `lanes` one by one from `from` (or their start), keeping the hits already in
