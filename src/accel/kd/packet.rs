@@ -61,6 +61,9 @@ pub(crate) fn trace_packet<T: KdLayout>(
     let t1 = F8::from(p.t1);
     let inf = splat(f32::INFINITY);
     let valid = mask(p.valid);
+    // Per axis, the infinity on the far side (taken by index in the loop: a branch on the
+    // axis there was mispredicted as often as the axes change).
+    let beyond = neg.map(|n| if n { -inf } else { inf });
     let mut best = Nearest8::new();
     let mut done = 0u32;
 
@@ -113,7 +116,7 @@ pub(crate) fn trace_packet<T: KdLayout>(
             let ts = (plane - rays.origin[axis]) * inv[axis];
             let in_plane = ts.is_nan();
             let flat = bits(in_plane) & live;
-            let ts = select(in_plane, if neg[axis] { -inf } else { inf }, ts);
+            let ts = select(in_plane, beyond[axis], ts);
             let (below, above) = tree.children(index, node);
             let (near, far) = if neg[axis] {
                 (above, below)
