@@ -175,33 +175,40 @@ impl PrimaryRays {
         // Each line's plane from its two ends, the image's far corners apart; it faces the
         // next line (or away from the one before, for the last).
         let (w, h) = (camera.width, camera.height);
-        let (mid_c, mid_r) = (w / 2, h / 2);
-        let side = |n: u32, i: u32, at: &dyn Fn(u32) -> Vec3| {
-            if i + 1 < n {
-                at(i + 1)
-            } else {
-                -at(i.saturating_sub(1))
-            }
+        let (last_c, last_r) = (w.saturating_sub(1), h.saturating_sub(1));
+        let planes = |n: u32, ends: &dyn Fn(u32) -> [(u32, u32); 3]| -> Vec<Vec3> {
+            let pixels: Vec<(u32, u32)> = (0..n).flat_map(ends).collect();
+            let d = rays.dirs(&pixels);
+            (0..n as usize)
+                .map(|i| {
+                    let [a, b, mid] = [d[3 * i], d[3 * i + 1], d[3 * i + 2]];
+                    let towards = match d.get(3 * i + 5) {
+                        Some(&next) => next - mid,
+                        None => mid - d[(3 * i).saturating_sub(1)],
+                    };
+                    plane_normal(a, b, towards)
+                })
+                .collect()
         };
-        rays.col_planes = (0..w)
-            .map(|c| {
-                let towards = side(w, c, &|c| rays.dir(c, mid_r));
-                plane_normal(rays.dir(c, 0), rays.dir(c, h.saturating_sub(1)), towards)
-            })
-            .collect();
-        rays.row_planes = (0..h)
-            .map(|r| {
-                let towards = side(h, r, &|r| rays.dir(mid_c, r));
-                plane_normal(rays.dir(0, r), rays.dir(w.saturating_sub(1), r), towards)
-            })
-            .collect();
+        let cols = planes(w, &|c| [(c, 0), (c, last_r), (c, h / 2)]);
+        let rows = planes(h, &|r| [(0, r), (last_c, r), (w / 2, r)]);
+        (rays.col_planes, rays.row_planes) = (cols, rows);
         rays
     }
 
-    /// The grid direction of the ray of pixel (`col`, `row`), as [`PrimaryRays::block`] makes it.
-    fn dir(&self, col: u32, row: u32) -> Vec3 {
-        let (_, _, d) = self.block(&[col; LANES], &[row; LANES]);
-        Vec3::from_array(d.map(|d| crate::simd::arr(d)[0]))
+    /// The grid directions of the rays of `pixels` (column, row), as [`PrimaryRays::block`]
+    /// makes them, eight at a time.
+    fn dirs(&self, pixels: &[(u32, u32)]) -> Vec<Vec3> {
+        let mut out = Vec::with_capacity(pixels.len());
+        for chunk in pixels.chunks(LANES) {
+            let at = |l: usize| chunk[l.min(chunk.len() - 1)];
+            let cols = std::array::from_fn(|l| at(l).0);
+            let rows = std::array::from_fn(|l| at(l).1);
+            let (_, _, d) = self.block(&cols, &rows);
+            let d = d.map(crate::simd::arr);
+            out.extend((0..chunk.len()).map(|l| Vec3::new(d[0][l], d[1][l], d[2][l])));
+        }
+        out
     }
 
     /// The rays of pixels `cols[l]`, `rows[l]` (lanes with `cols[l] == u32::MAX` are unused and
