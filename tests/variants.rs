@@ -382,10 +382,40 @@ fn fetching_cells_ahead_changes_nothing() {
     }
 }
 
+/// On the OpenVDB dragon (where the data is there), from its framing camera and from close,
+/// where its 40,555 small cells fill the frame: every structure with every mode, primary
+/// packets from their tiles' entries, agrees with `linear` traced one ray at a time.
+#[test]
+fn variants_agree_with_linear_on_the_openvdb_dragon() {
+    use glam::DVec3;
+    use isocast::scene::CameraSpec;
+    let d = isocast::scene::data::find("dragon-vdb").expect("a data scene");
+    if !has_data(d.file) {
+        return;
+    }
+    let limits = isocast::scene::LoadLimits::default();
+    let scene = Scene::load_data(d, &data_dir(), &limits).expect("the data scene loads");
+    let isos = every_accel(&scene, 4);
+    let grid = &isos[0].1.cells.grid;
+    let centre = grid.frame.point_to_world(grid.grid_max() * 0.5);
+    let close = CameraSpec {
+        eye: centre + DVec3::new(0.0, 0.0, 0.12),
+        target: centre,
+        up: DVec3::Y,
+        fov_y: 40.0,
+    };
+    for (label, spec) in [("framing", None), ("close", Some(&close))] {
+        let cam = camera_for(&scene, spec, 40, 30);
+        let want = agree_all(&format!("dragon-vdb {label}"), &scene, &isos, &cam);
+        assert!(want.hits > 100, "dragon-vdb {label}: {} hits", want.hits);
+    }
+}
+
 /// A tile's frustum holds every ray of the tile and rules out what lies a few pixels outside
 /// it, and the kd-trees' entry found with it lies below the root for a good share of the tiles
-/// that meet the cells (a third to a half on these scenes at this size). (That the walks from it find what they find from the root, every test above checks:
-/// the renderer starts each primary packet at its tile's entry.)
+/// that meet the cells (a third to a half on these scenes at this size). That the walks from
+/// it find what they find from the root, every test above checks: the renderer starts each
+/// primary packet at its tile's entry.
 #[test]
 fn a_tiles_frustum_holds_its_rays_and_its_entry_is_below_the_root() {
     use isocast::ray::packet::PrimaryRays;
