@@ -454,7 +454,10 @@ impl<'a> Renderer<'a> {
         let (w, h) = (self.opts.width, self.opts.height);
         let (x1, y1) = ((x0 + TILE).min(w), (out.y0 + BAND).min(h));
         // Where the tile's packet walks may start: found once for all of its rays.
-        let entry = (self.iso.accel).entry(&primary.frustum([x0, x1 - 1], [out.y0, y1 - 1]));
+        let entry = self
+            .iso
+            .accel
+            .entry(&primary.frustum([x0, x1 - 1], [out.y0, y1 - 1]));
         for by in (out.y0..y1).step_by(BLOCK_H as usize) {
             for bx in (x0..x1).step_by(BLOCK_W as usize) {
                 if !self.seen.meets(bx, bx + BLOCK_W, by, by + BLOCK_H) {

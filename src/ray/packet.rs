@@ -179,14 +179,18 @@ impl PrimaryRays {
         let planes = |n: u32, ends: &dyn Fn(u32) -> [(u32, u32); 3]| -> Vec<Vec3> {
             let pixels: Vec<(u32, u32)> = (0..n).flat_map(ends).collect();
             let d = rays.dirs(&pixels);
-            (0..n as usize)
+            let lines: Vec<&[Vec3]> = d.chunks(3).collect();
+            let mid = |i: usize| lines[i][2];
+            (0..lines.len())
                 .map(|i| {
-                    let [a, b, mid] = [d[3 * i], d[3 * i + 1], d[3 * i + 2]];
-                    let towards = match d.get(3 * i + 5) {
-                        Some(&next) => next - mid,
-                        None => mid - d[(3 * i).saturating_sub(1)],
+                    // Towards the next line's middle ray, or from the one before (a single
+                    // line's slab needs no side).
+                    let towards = match (lines.get(i + 1), i.checked_sub(1)) {
+                        (Some(_), _) => mid(i + 1) - mid(i),
+                        (None, Some(before)) => mid(i) - mid(before),
+                        (None, None) => Vec3::ZERO,
                     };
-                    plane_normal(a, b, towards)
+                    plane_normal(lines[i][0], lines[i][1], towards)
                 })
                 .collect()
         };
